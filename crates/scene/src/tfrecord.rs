@@ -206,17 +206,44 @@ impl<R: Read + Seek> RecordReader<R> {
             self.seek_to(self.pos)?;
             return Ok(self.pos < self.file_len);
         }
-        let mut candidate = self.pos + 1;
-        while candidate + HEADER_LEN + FOOTER_LEN <= self.file_len {
-            if self.plausible_header(candidate)? {
-                self.pos = candidate;
-                self.seek_to(self.pos)?;
-                return Ok(true);
+        match self.scan_for_header(self.pos + 1)? {
+            Some(found) => {
+                self.pos = found;
+                Ok(true)
             }
-            candidate += 1;
+            None => {
+                self.pos = self.file_len;
+                Ok(false)
+            }
         }
-        self.pos = self.file_len;
-        Ok(false)
+    }
+
+    /// The first offset at or after `from` holding a plausible record header, scanning
+    /// the file in chunks (each candidate costs one 8-byte CRC).
+    fn scan_for_header(&mut self, from: u64) -> Result<Option<u64>> {
+        const CHUNK: usize = 1 << 16;
+        let mut window = vec![0u8; CHUNK + HEADER_LEN as usize];
+        let mut start = from;
+        while start + HEADER_LEN + FOOTER_LEN <= self.file_len {
+            let n = ((self.file_len - start) as usize).min(window.len());
+            self.seek_to(start)?;
+            self.inner.read_exact(&mut window[..n]).map_err(|e| Error::io(&self.path, e))?;
+            let n_candidates = n.saturating_sub(HEADER_LEN as usize - 1).min(CHUNK);
+            for i in 0..n_candidates {
+                let header = &window[i..i + HEADER_LEN as usize];
+                let len = u64::from_le_bytes(header[..8].try_into().expect("8 bytes"));
+                let stored = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
+                let offset = start + i as u64;
+                if stored == masked_crc32c(&header[..8])
+                    && len <= self.max_record_len
+                    && offset + HEADER_LEN + len + FOOTER_LEN <= self.file_len
+                {
+                    return Ok(Some(offset));
+                }
+            }
+            start += n_candidates.max(1) as u64;
+        }
+        Ok(None)
     }
 
     /// The end of the record at `offset` if its header is intact and it fits in the file.

@@ -114,9 +114,13 @@ impl<R: Read + Seek> Iterator for ScenarioReader<R> {
                 Some(Ok(s)) => return Some(Ok(s)),
                 Some(Err(e)) if self.options.skip_corrupt && !matches!(e, Error::Io { .. }) => {
                     self.n_skipped += 1;
-                    if self.skip_errors.len() < MAX_KEPT_SKIP_ERRORS {
-                        self.skip_errors.push(e);
+                    // A payload that failed to decode was read whole: the framing is
+                    // already past it. Framing errors need the reader to move on.
+                    if matches!(e, Error::Decode { .. } | Error::TfExample { .. } | Error::Invalid { .. }) {
+                        push_skip(&mut self.skip_errors, e);
+                        continue;
                     }
+                    push_skip(&mut self.skip_errors, e);
                     match self.records.skip_bad_record() {
                         Ok(true) => {}
                         Ok(false) => self.finished = true,
@@ -133,6 +137,12 @@ impl<R: Read + Seek> Iterator for ScenarioReader<R> {
             }
         }
         None
+    }
+}
+
+fn push_skip(kept: &mut Vec<Error>, e: Error) {
+    if kept.len() < MAX_KEPT_SKIP_ERRORS {
+        kept.push(e);
     }
 }
 
