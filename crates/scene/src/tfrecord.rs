@@ -227,7 +227,9 @@ impl<R: Read + Seek> RecordReader<R> {
         while start + HEADER_LEN + FOOTER_LEN <= self.file_len {
             let n = ((self.file_len - start) as usize).min(window.len());
             self.seek_to(start)?;
-            self.inner.read_exact(&mut window[..n]).map_err(|e| Error::io(&self.path, e))?;
+            self.inner
+                .read_exact(&mut window[..n])
+                .map_err(|e| Error::io(&self.path, e))?;
             let n_candidates = n.saturating_sub(HEADER_LEN as usize - 1).min(CHUNK);
             for i in 0..n_candidates {
                 let header = &window[i..i + HEADER_LEN as usize];

@@ -116,7 +116,10 @@ impl<R: Read + Seek> Iterator for ScenarioReader<R> {
                     self.n_skipped += 1;
                     // A payload that failed to decode was read whole: the framing is
                     // already past it. Framing errors need the reader to move on.
-                    if matches!(e, Error::Decode { .. } | Error::TfExample { .. } | Error::Invalid { .. }) {
+                    if matches!(
+                        e,
+                        Error::Decode { .. } | Error::TfExample { .. } | Error::Invalid { .. }
+                    ) {
                         push_skip(&mut self.skip_errors, e);
                         continue;
                     }

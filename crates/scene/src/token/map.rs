@@ -237,7 +237,9 @@ fn densify_closed(points: &[Point3], spacing: f64, out: &mut Vec<Point3>) {
         let b = points[(i + 1) % points.len()];
         let length = ((b.x - a.x).powi(2) + (b.y - a.y).powi(2) + (b.z - a.z).powi(2)).sqrt();
         // Capped so that a corrupt far-away vertex cannot blow up memory.
-        let steps = ((length / spacing).ceil() as usize).clamp(1, MAX_STEPS_PER_EDGE);
+        // The relative slack keeps an edge of exactly k spacings at k steps after rounding.
+        let steps =
+            ((length / spacing * (1.0 - 1e-9)).ceil() as usize).clamp(1, MAX_STEPS_PER_EDGE);
         for s in 0..steps {
             let f = s as f64 / steps as f64;
             out.push(Point3 {
