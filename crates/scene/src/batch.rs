@@ -4,9 +4,7 @@
 //! `u8` (1 = real, 0 = padding) so that they load straight into tensors.
 
 use crate::error::{Error, Result};
-use crate::token::{
-    map_channel::MAP_CHANNELS, Frame, SceneTokens, TokenizerConfig, FUTURE_CHANNELS,
-};
+use crate::token::{map_channel::MAP_CHANNELS, Frame, SceneTokens, TokenizerConfig, FUTURE_CHANNELS};
 
 /// How far agent and map dimensions are padded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -66,17 +64,11 @@ pub fn collate(scenes: &[SceneTokens], cfg: &TokenizerConfig, padding: Padding) 
     let views = || scenes.iter().flat_map(|s| s.views.iter());
     let (a, s) = match padding {
         Padding::ConfigMax => (cfg.max_agents, cfg.max_map_segments),
-        Padding::BatchMax => (
-            views().map(|v| v.n_agents).max().unwrap_or(0),
-            views().map(|v| v.n_segments).max().unwrap_or(0),
-        ),
+        Padding::BatchMax => {
+            (views().map(|v| v.n_agents).max().unwrap_or(0), views().map(|v| v.n_segments).max().unwrap_or(0))
+        }
     };
-    let (h, ca, p, f) = (
-        cfg.n_history,
-        cfg.agent_channels(),
-        cfg.points_per_segment,
-        cfg.n_future,
-    );
+    let (h, ca, p, f) = (cfg.n_history, cfg.agent_channels(), cfg.points_per_segment, cfg.n_future);
     let n_views = scenes.len() * 2;
     let mut batch = Batch {
         scenario_ids: scenes.iter().map(|s| s.scenario_id.clone()).collect(),
@@ -110,11 +102,7 @@ pub fn collate(scenes: &[SceneTokens], cfg: &TokenizerConfig, padding: Padding) 
             Ok(())
         };
         check("agents length", view.agents.len(), view.n_agents * h * ca)?;
-        check(
-            "map length",
-            view.map.len(),
-            view.n_segments * p * MAP_CHANNELS,
-        )?;
+        check("map length", view.map.len(), view.n_segments * p * MAP_CHANNELS)?;
         check("future length", view.future.len(), 2 * f * FUTURE_CHANNELS)?;
         if view.n_agents > a || view.n_segments > s {
             return Err(Error::Shape {
@@ -129,8 +117,7 @@ pub fn collate(scenes: &[SceneTokens], cfg: &TokenizerConfig, padding: Padding) 
         batch.map[vi * s * p * MAP_CHANNELS..][..view.map.len()].copy_from_slice(&view.map);
         copy_mask(&mut batch.map_valid[vi * s * p..], &view.map_valid);
         batch.map_present[vi * s..][..view.n_segments].fill(1);
-        batch.future[vi * 2 * f * FUTURE_CHANNELS..][..view.future.len()]
-            .copy_from_slice(&view.future);
+        batch.future[vi * 2 * f * FUTURE_CHANNELS..][..view.future.len()].copy_from_slice(&view.future);
         copy_mask(&mut batch.future_valid[vi * 2 * f..], &view.future_valid);
     }
     Ok(batch)

@@ -1,9 +1,26 @@
 //! Conversion between the wire structs ([`crate::proto`]) and the model ([`crate::scenario`]),
 //! with the validation that keeps garbage out: every rule names the field it checks.
+//!
+//! Both decoders (prost's, via [`scenario_from_proto`], and the fast one in
+//! [`crate::fast_decode`]) produce a [`RawScenario`] and share [`RawScenario::finish`], so
+//! they accept and reject exactly the same records with the same messages.
 
 use crate::error::{Error, RecordLocation, Result};
 use crate::proto;
 use crate::scenario::*;
+
+/// A decoded scenario whose enum codes and indices are still the raw wire values.
+#[derive(Debug, Default)]
+pub(crate) struct RawScenario {
+    /// Everything but the fields below (and with headings not yet normalized).
+    pub scenario: Scenario,
+    pub current_time_index: i32,
+    pub sdc_track_index: Option<i32>,
+    /// `(track_index, difficulty)` as on the wire.
+    pub tracks_to_predict: Vec<(i32, i32)>,
+    /// One raw object type code per track.
+    pub object_types: Vec<i32>,
+}
 
 struct Checker<'a> {
     at: &'a RecordLocation,
@@ -22,210 +39,192 @@ impl Checker<'_> {
 
     fn index(&self, field: impl Into<String>, value: i32, len: usize, what: &str) -> Result<usize> {
         if value < 0 || value as usize >= len {
-            return Err(self.invalid(
-                field,
-                format!("{value} is not a valid index into {len} {what}"),
-            ));
+            return Err(self.invalid(field, format!("{value} is not a valid index into {len} {what}")));
         }
         Ok(value as usize)
     }
 
-    fn point(&self, field: impl FnOnce() -> String, p: &proto::MapPoint) -> Result<Point3> {
-        let point = Point3 {
-            x: p.x.unwrap_or(0.0),
-            y: p.y.unwrap_or(0.0),
-            z: p.z.unwrap_or(0.0),
-        };
-        if !(point.x.is_finite() && point.y.is_finite() && point.z.is_finite()) {
-            return Err(self.invalid(
-                field(),
-                format!(
-                    "non-finite map point ({}, {}, {})",
-                    point.x, point.y, point.z
-                ),
-            ));
+    /// Checks that every point is finite; `field(i)` names point `i`.
+    fn points(&self, field: impl Fn(usize) -> String, points: &[Point3]) -> Result<()> {
+        match points.iter().position(|p| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite())) {
+            None => Ok(()),
+            Some(i) => {
+                let p = points[i];
+                Err(self.invalid(field(i), format!("non-finite map point ({}, {}, {})", p.x, p.y, p.z)))
+            }
         }
-        Ok(point)
     }
+}
 
-    fn points(&self, field: &str, points: &[proto::MapPoint]) -> Result<Vec<Point3>> {
-        points
-            .iter()
-            .enumerate()
-            .map(|(i, p)| self.point(|| format!("{field}[{i}]"), p))
-            .collect()
+impl RawScenario {
+    /// Checks every rule of the format, resolves indices and enum codes, and normalizes
+    /// headings to [-pi, pi). `at` names the record in errors.
+    pub fn finish(self, at: &RecordLocation) -> Result<Scenario> {
+        let RawScenario { mut scenario, current_time_index, sdc_track_index, tracks_to_predict, object_types } = self;
+        let check = Checker { at, scenario_id: &scenario.id };
+        let n_steps = scenario.timestamps.len();
+        if n_steps == 0 {
+            return Err(check.invalid("timestamps_seconds", "is empty; a scenario needs at least one step"));
+        }
+        if let Some(bad) = scenario.timestamps.iter().position(|t| !t.is_finite()) {
+            return Err(check.invalid(format!("timestamps_seconds[{bad}]"), "is not finite"));
+        }
+        let current = check.index("current_time_index", current_time_index, n_steps, "steps")?;
+        for (index, (track, &code)) in scenario.tracks.iter_mut().zip(&object_types).enumerate() {
+            if track.states.len() != n_steps {
+                return Err(check.invalid(
+                    format!("tracks[{index}].states"),
+                    format!("has {} states but the scenario has {n_steps} timestamps", track.states.len()),
+                ));
+            }
+            track.object_type = ObjectType::from_code(code).ok_or_else(|| {
+                check.invalid(format!("tracks[{index}].object_type"), format!("unknown object type code {code}"))
+            })?;
+            for (t, state) in track.states.iter_mut().enumerate() {
+                if state.valid && !state_is_finite(state) {
+                    return Err(check.invalid(
+                        format!("tracks[{index}].states[{t}]"),
+                        format!("valid state with a non-finite value: {state:?}"),
+                    ));
+                }
+                state.heading = normalize_angle(state.heading);
+            }
+        }
+        let n_tracks = scenario.tracks.len();
+        let sdc = match sdc_track_index {
+            None | Some(-1) => None,
+            Some(v) => Some(check.index("sdc_track_index", v, n_tracks, "tracks")?),
+        };
+        let mut requests = Vec::with_capacity(tracks_to_predict.len());
+        for (i, &(track_index, difficulty)) in tracks_to_predict.iter().enumerate() {
+            let field = format!("tracks_to_predict[{i}].track_index");
+            requests.push(RequiredPrediction {
+                track_index: check.index(field, track_index, n_tracks, "tracks")?,
+                difficulty,
+            });
+        }
+        for (i, f) in scenario.map_features.iter().enumerate() {
+            let indexed = |part: &'static str| move |j: usize| format!("map_features[{i}].{part}[{j}]");
+            match &f.kind {
+                MapFeatureKind::Lane(l) => check.points(indexed("lane.polyline"), &l.polyline)?,
+                MapFeatureKind::RoadLine(l) => check.points(indexed("road_line.polyline"), &l.polyline)?,
+                MapFeatureKind::RoadEdge(e) => check.points(indexed("road_edge.polyline"), &e.polyline)?,
+                MapFeatureKind::StopSign(s) => check
+                    .points(|_| format!("map_features[{i}].stop_sign.position"), std::slice::from_ref(&s.position))?,
+                MapFeatureKind::Crosswalk(p) => check.points(indexed("crosswalk.polygon"), p)?,
+                MapFeatureKind::SpeedBump(p) => check.points(indexed("speed_bump.polygon"), p)?,
+                MapFeatureKind::Driveway(p) => check.points(indexed("driveway.polygon"), p)?,
+                MapFeatureKind::Unset => {}
+            }
+        }
+        for (t, d) in scenario.dynamic_map_states.iter().enumerate() {
+            for (j, s) in d.lane_states.iter().enumerate() {
+                let field = |_| format!("dynamic_map_states[{t}].lane_states[{j}].stop_point");
+                check.points(field, std::slice::from_ref(&s.stop_point))?;
+            }
+        }
+        scenario.current_time_index = current;
+        scenario.sdc_track_index = sdc;
+        scenario.tracks_to_predict = requests;
+        Ok(scenario)
     }
+}
+
+fn state_is_finite(s: &ObjectState) -> bool {
+    s.x.is_finite()
+        && s.y.is_finite()
+        && s.z.is_finite()
+        && [s.length, s.width, s.height, s.heading, s.vx, s.vy].iter().all(|v| v.is_finite())
 }
 
 /// Converts a decoded wire scenario into the model, checking its invariants.
 ///
 /// `at` names the record in errors. Headings are normalized to [-pi, pi).
 pub fn scenario_from_proto(wire: proto::Scenario, at: &RecordLocation) -> Result<Scenario> {
-    let id = wire.scenario_id.clone().unwrap_or_default();
-    let check = Checker {
-        at,
-        scenario_id: &id,
-    };
-    let n_steps = wire.timestamps_seconds.len();
-    if n_steps == 0 {
-        return Err(check.invalid(
-            "timestamps_seconds",
-            "is empty; a scenario needs at least one step",
-        ));
-    }
-    if let Some(bad) = wire.timestamps_seconds.iter().position(|t| !t.is_finite()) {
-        return Err(check.invalid(format!("timestamps_seconds[{bad}]"), "is not finite"));
-    }
-    let current = wire.current_time_index.unwrap_or(0);
-    let current_time_index = check.index("current_time_index", current, n_steps, "steps")?;
+    raw_from_proto(wire).finish(at)
+}
+
+fn raw_from_proto(wire: proto::Scenario) -> RawScenario {
+    let object_types = wire.tracks.iter().map(|t| t.object_type.unwrap_or(0)).collect();
     let tracks = wire
         .tracks
-        .iter()
-        .enumerate()
-        .map(|(i, t)| track_from_proto(&check, i, t, n_steps))
-        .collect::<Result<Vec<_>>>()?;
-    let sdc_track_index = match wire.sdc_track_index {
-        None => None,
-        Some(-1) => None,
-        Some(v) => Some(check.index("sdc_track_index", v, tracks.len(), "tracks")?),
-    };
-    let tracks_to_predict = wire
-        .tracks_to_predict
-        .iter()
-        .enumerate()
-        .map(|(i, r)| {
-            let field = format!("tracks_to_predict[{i}].track_index");
-            let track_index =
-                check.index(field, r.track_index.unwrap_or(0), tracks.len(), "tracks")?;
-            Ok(RequiredPrediction {
-                track_index,
-                difficulty: r.difficulty.unwrap_or(0),
-            })
+        .into_iter()
+        .map(|t| Track {
+            id: t.id.unwrap_or(0),
+            object_type: ObjectType::Unset,
+            states: t
+                .states
+                .iter()
+                .map(|s| ObjectState {
+                    x: s.center_x.unwrap_or(0.0),
+                    y: s.center_y.unwrap_or(0.0),
+                    z: s.center_z.unwrap_or(0.0),
+                    length: s.length.unwrap_or(0.0),
+                    width: s.width.unwrap_or(0.0),
+                    height: s.height.unwrap_or(0.0),
+                    heading: s.heading.unwrap_or(0.0),
+                    vx: s.velocity_x.unwrap_or(0.0),
+                    vy: s.velocity_y.unwrap_or(0.0),
+                    valid: s.valid.unwrap_or(false),
+                })
+                .collect(),
         })
-        .collect::<Result<Vec<_>>>()?;
-    let map_features = wire
-        .map_features
-        .iter()
-        .enumerate()
-        .map(|(i, f)| feature_from_proto(&check, i, f))
-        .collect::<Result<Vec<_>>>()?;
+        .collect();
     let dynamic_map_states = wire
         .dynamic_map_states
         .iter()
-        .enumerate()
-        .map(|(t, d)| {
-            let lane_states = d
+        .map(|d| DynamicMapState {
+            lane_states: d
                 .lane_states
                 .iter()
-                .enumerate()
-                .map(|(j, s)| {
-                    let field = || format!("dynamic_map_states[{t}].lane_states[{j}].stop_point");
-                    Ok(SignalLaneState {
-                        lane: s.lane.unwrap_or(0),
-                        state: s.state.unwrap_or(0),
-                        stop_point: check.point(field, &s.stop_point.unwrap_or_default())?,
-                    })
+                .map(|s| SignalLaneState {
+                    lane: s.lane.unwrap_or(0),
+                    state: s.state.unwrap_or(0),
+                    stop_point: point_from_proto(&s.stop_point.unwrap_or_default()),
                 })
-                .collect::<Result<Vec<_>>>()?;
-            Ok(DynamicMapState { lane_states })
+                .collect(),
         })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(Scenario {
-        id,
-        timestamps: wire.timestamps_seconds,
-        current_time_index,
-        tracks,
-        map_features,
-        dynamic_map_states,
-        sdc_track_index,
-        tracks_to_predict,
-        objects_of_interest: wire.objects_of_interest,
-    })
+        .collect();
+    RawScenario {
+        scenario: Scenario {
+            id: wire.scenario_id.unwrap_or_default(),
+            timestamps: wire.timestamps_seconds,
+            current_time_index: 0,
+            tracks,
+            map_features: wire.map_features.iter().map(feature_from_proto).collect(),
+            dynamic_map_states,
+            sdc_track_index: None,
+            tracks_to_predict: Vec::new(),
+            objects_of_interest: wire.objects_of_interest,
+        },
+        current_time_index: wire.current_time_index.unwrap_or(0),
+        sdc_track_index: wire.sdc_track_index,
+        tracks_to_predict: wire
+            .tracks_to_predict
+            .iter()
+            .map(|r| (r.track_index.unwrap_or(0), r.difficulty.unwrap_or(0)))
+            .collect(),
+        object_types,
+    }
 }
 
-fn track_from_proto(
-    check: &Checker,
-    index: usize,
-    wire: &proto::Track,
-    n_steps: usize,
-) -> Result<Track> {
-    if wire.states.len() != n_steps {
-        return Err(check.invalid(
-            format!("tracks[{index}].states"),
-            format!(
-                "has {} states but the scenario has {n_steps} timestamps",
-                wire.states.len()
-            ),
-        ));
-    }
-    let code = wire.object_type.unwrap_or(0);
-    let object_type = ObjectType::from_code(code).ok_or_else(|| {
-        check.invalid(
-            format!("tracks[{index}].object_type"),
-            format!("unknown object type code {code}"),
-        )
-    })?;
-    let mut states = Vec::with_capacity(n_steps);
-    for (t, s) in wire.states.iter().enumerate() {
-        let state = ObjectState {
-            x: s.center_x.unwrap_or(0.0),
-            y: s.center_y.unwrap_or(0.0),
-            z: s.center_z.unwrap_or(0.0),
-            length: s.length.unwrap_or(0.0),
-            width: s.width.unwrap_or(0.0),
-            height: s.height.unwrap_or(0.0),
-            heading: s.heading.unwrap_or(0.0),
-            vx: s.velocity_x.unwrap_or(0.0),
-            vy: s.velocity_y.unwrap_or(0.0),
-            valid: s.valid.unwrap_or(false),
-        };
-        if state.valid {
-            let finite = state.x.is_finite()
-                && state.y.is_finite()
-                && state.z.is_finite()
-                && [
-                    state.length,
-                    state.width,
-                    state.height,
-                    state.heading,
-                    state.vx,
-                    state.vy,
-                ]
-                .iter()
-                .all(|v| v.is_finite());
-            if !finite {
-                return Err(check.invalid(
-                    format!("tracks[{index}].states[{t}]"),
-                    format!("valid state with a non-finite value: {state:?}"),
-                ));
-            }
-        }
-        states.push(ObjectState {
-            heading: normalize_angle(state.heading),
-            ..state
-        });
-    }
-    Ok(Track {
-        id: wire.id.unwrap_or(0),
-        object_type,
-        states,
-    })
+fn point_from_proto(p: &proto::MapPoint) -> Point3 {
+    Point3 { x: p.x.unwrap_or(0.0), y: p.y.unwrap_or(0.0), z: p.z.unwrap_or(0.0) }
 }
 
-fn feature_from_proto(
-    check: &Checker,
-    index: usize,
-    wire: &proto::MapFeature,
-) -> Result<MapFeature> {
+fn points_from_proto(points: &[proto::MapPoint]) -> Vec<Point3> {
+    points.iter().map(point_from_proto).collect()
+}
+
+fn feature_from_proto(wire: &proto::MapFeature) -> MapFeature {
     use proto::FeatureData as F;
-    let field = format!("map_features[{index}]");
     let kind = match &wire.feature_data {
         None => MapFeatureKind::Unset,
         Some(F::Lane(l)) => MapFeatureKind::Lane(Lane {
             speed_limit_mph: l.speed_limit_mph.unwrap_or(0.0),
             lane_type: l.r#type.unwrap_or(0),
             interpolating: l.interpolating.unwrap_or(false),
-            polyline: check.points(&format!("{field}.lane.polyline"), &l.polyline)?,
+            polyline: points_from_proto(&l.polyline),
             entry_lanes: l.entry_lanes.clone(),
             exit_lanes: l.exit_lanes.clone(),
             left_neighbors: l.left_neighbors.iter().map(neighbor_from_proto).collect(),
@@ -235,36 +234,24 @@ fn feature_from_proto(
         }),
         Some(F::RoadLine(l)) => MapFeatureKind::RoadLine(RoadLine {
             line_type: l.r#type.unwrap_or(0),
-            polyline: check.points(&format!("{field}.road_line.polyline"), &l.polyline)?,
+            polyline: points_from_proto(&l.polyline),
         }),
         Some(F::RoadEdge(e)) => MapFeatureKind::RoadEdge(RoadEdge {
             edge_type: e.r#type.unwrap_or(0),
-            polyline: check.points(&format!("{field}.road_edge.polyline"), &e.polyline)?,
+            polyline: points_from_proto(&e.polyline),
         }),
         Some(F::StopSign(s)) => MapFeatureKind::StopSign(StopSign {
             lanes: s.lane.clone(),
-            position: check.point(
-                || format!("{field}.stop_sign.position"),
-                &s.position.unwrap_or_default(),
-            )?,
+            position: point_from_proto(&s.position.unwrap_or_default()),
         }),
-        Some(F::Crosswalk(p)) => MapFeatureKind::Crosswalk(
-            check.points(&format!("{field}.crosswalk.polygon"), &p.polygon)?,
-        ),
-        Some(F::SpeedBump(p)) => MapFeatureKind::SpeedBump(
-            check.points(&format!("{field}.speed_bump.polygon"), &p.polygon)?,
-        ),
-        Some(F::Driveway(p)) => MapFeatureKind::Driveway(
-            check.points(&format!("{field}.driveway.polygon"), &p.polygon)?,
-        ),
+        Some(F::Crosswalk(p)) => MapFeatureKind::Crosswalk(points_from_proto(&p.polygon)),
+        Some(F::SpeedBump(p)) => MapFeatureKind::SpeedBump(points_from_proto(&p.polygon)),
+        Some(F::Driveway(p)) => MapFeatureKind::Driveway(points_from_proto(&p.polygon)),
     };
-    Ok(MapFeature {
-        id: wire.id.unwrap_or(0),
-        kind,
-    })
+    MapFeature { id: wire.id.unwrap_or(0), kind }
 }
 
-fn boundary_from_proto(b: &proto::BoundarySegment) -> BoundarySegment {
+pub(crate) fn boundary_from_proto(b: &proto::BoundarySegment) -> BoundarySegment {
     BoundarySegment {
         lane_start_index: b.lane_start_index.unwrap_or(0),
         lane_end_index: b.lane_end_index.unwrap_or(0),
@@ -273,7 +260,7 @@ fn boundary_from_proto(b: &proto::BoundarySegment) -> BoundarySegment {
     }
 }
 
-fn neighbor_from_proto(n: &proto::LaneNeighbor) -> LaneNeighbor {
+pub(crate) fn neighbor_from_proto(n: &proto::LaneNeighbor) -> LaneNeighbor {
     LaneNeighbor {
         feature_id: n.feature_id.unwrap_or(0),
         self_start_index: n.self_start_index.unwrap_or(0),
@@ -283,7 +270,6 @@ fn neighbor_from_proto(n: &proto::LaneNeighbor) -> LaneNeighbor {
         boundaries: n.boundaries.iter().map(boundary_from_proto).collect(),
     }
 }
-
 /// Converts the model back into wire structs; every field is written (present).
 pub fn scenario_to_proto(s: &Scenario) -> proto::Scenario {
     proto::Scenario {
@@ -344,11 +330,7 @@ fn track_to_proto(t: &Track) -> proto::Track {
 }
 
 fn point_to_proto(p: &Point3) -> proto::MapPoint {
-    proto::MapPoint {
-        x: Some(p.x),
-        y: Some(p.y),
-        z: Some(p.z),
-    }
+    proto::MapPoint { x: Some(p.x), y: Some(p.y), z: Some(p.z) }
 }
 
 fn points_to_proto(points: &[Point3]) -> Vec<proto::MapPoint> {
@@ -391,30 +373,18 @@ fn feature_to_proto(f: &MapFeature) -> proto::MapFeature {
             left_boundaries: l.left_boundaries.iter().map(boundary_to_proto).collect(),
             right_boundaries: l.right_boundaries.iter().map(boundary_to_proto).collect(),
         })),
-        MapFeatureKind::RoadLine(l) => Some(F::RoadLine(proto::RoadLine {
-            r#type: Some(l.line_type),
-            polyline: points_to_proto(&l.polyline),
-        })),
-        MapFeatureKind::RoadEdge(e) => Some(F::RoadEdge(proto::RoadEdge {
-            r#type: Some(e.edge_type),
-            polyline: points_to_proto(&e.polyline),
-        })),
-        MapFeatureKind::StopSign(s) => Some(F::StopSign(proto::StopSign {
-            lane: s.lanes.clone(),
-            position: Some(point_to_proto(&s.position)),
-        })),
-        MapFeatureKind::Crosswalk(p) => Some(F::Crosswalk(proto::Polygon {
-            polygon: points_to_proto(p),
-        })),
-        MapFeatureKind::SpeedBump(p) => Some(F::SpeedBump(proto::Polygon {
-            polygon: points_to_proto(p),
-        })),
-        MapFeatureKind::Driveway(p) => Some(F::Driveway(proto::Polygon {
-            polygon: points_to_proto(p),
-        })),
+        MapFeatureKind::RoadLine(l) => {
+            Some(F::RoadLine(proto::RoadLine { r#type: Some(l.line_type), polyline: points_to_proto(&l.polyline) }))
+        }
+        MapFeatureKind::RoadEdge(e) => {
+            Some(F::RoadEdge(proto::RoadEdge { r#type: Some(e.edge_type), polyline: points_to_proto(&e.polyline) }))
+        }
+        MapFeatureKind::StopSign(s) => {
+            Some(F::StopSign(proto::StopSign { lane: s.lanes.clone(), position: Some(point_to_proto(&s.position)) }))
+        }
+        MapFeatureKind::Crosswalk(p) => Some(F::Crosswalk(proto::Polygon { polygon: points_to_proto(p) })),
+        MapFeatureKind::SpeedBump(p) => Some(F::SpeedBump(proto::Polygon { polygon: points_to_proto(p) })),
+        MapFeatureKind::Driveway(p) => Some(F::Driveway(proto::Polygon { polygon: points_to_proto(p) })),
     };
-    proto::MapFeature {
-        id: Some(f.id),
-        feature_data,
-    }
+    proto::MapFeature { id: Some(f.id), feature_data }
 }

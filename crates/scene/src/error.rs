@@ -18,13 +18,7 @@ pub struct RecordLocation {
 
 impl std::fmt::Display for RecordLocation {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{}: record {} at byte offset {}",
-            self.path.display(),
-            self.record_index,
-            self.byte_offset
-        )
+        write!(f, "{}: record {} at byte offset {}", self.path.display(), self.record_index, self.byte_offset)
     }
 }
 
@@ -133,9 +127,6 @@ pub enum Error {
 
 impl Error {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io {
-            path: path.into(),
-            source,
-        }
+        Error::Io { path: path.into(), source }
     }
 }

@@ -21,6 +21,7 @@
 mod batch;
 mod convert;
 mod error;
+mod fast_decode;
 mod pair;
 pub mod proto;
 mod scenario;
@@ -28,6 +29,7 @@ mod summary;
 pub mod testdata;
 pub mod tfrecord;
 pub mod token;
+mod wire;
 mod womd;
 
 pub use batch::{collate, Batch, Padding};
@@ -38,6 +40,6 @@ pub use scenario::*;
 pub use summary::{MapFeatureCounts, ScenarioSummary, TrackTypeCounts};
 pub use token::{tokenize, tokenize_pair, SceneTokens, TargetView, TokenizerConfig};
 pub use womd::{
-    decode_scenario, encode_scenario, read_scenarios, write_atomically, write_payloads,
+    decode_scenario, decode_scenario_with_prost, encode_scenario, read_scenarios, write_atomically, write_payloads,
     write_scenarios, ReadOptions, ScenarioReader,
 };

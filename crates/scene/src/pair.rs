@@ -10,12 +10,7 @@ use crate::scenario::Scenario;
 /// at the current step are used.
 pub fn target_pair(scenario: &Scenario) -> Result<[usize; 2]> {
     let now = scenario.current_time_index;
-    let valid_now = |index: usize| {
-        scenario.tracks[index]
-            .states
-            .get(now)
-            .is_some_and(|s| s.valid)
-    };
+    let valid_now = |index: usize| scenario.tracks[index].states.get(now).is_some_and(|s| s.valid);
     let interest: Vec<usize> = scenario
         .objects_of_interest
         .iter()
@@ -27,11 +22,7 @@ pub fn target_pair(scenario: &Scenario) -> Result<[usize; 2]> {
             return Ok([a, b]);
         }
     }
-    let mut predict = scenario
-        .tracks_to_predict
-        .iter()
-        .map(|r| r.track_index)
-        .filter(|&i| valid_now(i));
+    let mut predict = scenario.tracks_to_predict.iter().map(|r| r.track_index).filter(|&i| valid_now(i));
     let first = predict.next();
     let second = predict.find(|&i| Some(i) != first);
     match (first, second) {

@@ -41,9 +41,7 @@ impl Scenario {
 
     /// True when any step carries a traffic-signal state.
     pub fn has_traffic_lights(&self) -> bool {
-        self.dynamic_map_states
-            .iter()
-            .any(|d| !d.lane_states.is_empty())
+        self.dynamic_map_states.iter().any(|d| !d.lane_states.is_empty())
     }
 }
 
@@ -204,21 +202,14 @@ impl MapFeatureKind {
             MapFeatureKind::RoadLine(l) => &l.polyline,
             MapFeatureKind::RoadEdge(e) => &e.polyline,
             MapFeatureKind::StopSign(s) => std::slice::from_ref(&s.position),
-            MapFeatureKind::Crosswalk(p)
-            | MapFeatureKind::SpeedBump(p)
-            | MapFeatureKind::Driveway(p) => p,
+            MapFeatureKind::Crosswalk(p) | MapFeatureKind::SpeedBump(p) | MapFeatureKind::Driveway(p) => p,
             MapFeatureKind::Unset => &[],
         }
     }
 
     /// True for polygons (crosswalk, speed bump, driveway), whose last point joins the first.
     pub fn is_polygon(&self) -> bool {
-        matches!(
-            self,
-            MapFeatureKind::Crosswalk(_)
-                | MapFeatureKind::SpeedBump(_)
-                | MapFeatureKind::Driveway(_)
-        )
+        matches!(self, MapFeatureKind::Crosswalk(_) | MapFeatureKind::SpeedBump(_) | MapFeatureKind::Driveway(_))
     }
 }
 
@@ -348,19 +339,11 @@ mod tests {
 
     #[test]
     fn angles_wrap_into_half_open_range() {
-        for (input, expected) in [
-            (0.0, 0.0),
-            (PI, -PI),
-            (-PI, -PI),
-            (3.0 * PI, -PI),
-            (7.0, 7.0 - 2.0 * PI),
-            (-4.0, -4.0 + 2.0 * PI),
-        ] {
+        for (input, expected) in
+            [(0.0, 0.0), (PI, -PI), (-PI, -PI), (3.0 * PI, -PI), (7.0, 7.0 - 2.0 * PI), (-4.0, -4.0 + 2.0 * PI)]
+        {
             let got = normalize_angle(input);
-            assert!(
-                (got - expected).abs() < 1e-5,
-                "{input} -> {got}, expected {expected}"
-            );
+            assert!((got - expected).abs() < 1e-5, "{input} -> {got}, expected {expected}");
             assert!((-PI..PI).contains(&got), "{input} -> {got}");
         }
     }

@@ -100,11 +100,7 @@ impl ScenarioSummary {
             n_map_features: scenario.map_features.len(),
             map_feature_kinds: kinds,
             sdc_track_index: scenario.sdc_track_index,
-            tracks_to_predict: scenario
-                .tracks_to_predict
-                .iter()
-                .map(|r| r.track_index)
-                .collect(),
+            tracks_to_predict: scenario.tracks_to_predict.iter().map(|r| r.track_index).collect(),
             objects_of_interest: scenario.objects_of_interest.clone(),
             has_traffic_lights: scenario.has_traffic_lights(),
         }

@@ -16,9 +16,7 @@ pub fn shared_data_dir() -> Option<PathBuf> {
         return dir.is_dir().then_some(dir);
     }
     let here = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    here.ancestors()
-        .map(|a| a.join("shared").join("data"))
-        .find(|d| d.join("README.md").is_file())
+    here.ancestors().map(|a| a.join("shared").join("data")).find(|d| d.join("README.md").is_file())
 }
 
 /// A file under the shared data directory, for a test named `who`.
@@ -26,11 +24,11 @@ pub fn shared_data_dir() -> Option<PathBuf> {
 /// Returns `None` (after saying the test is skipped, and why) when the data is missing;
 /// panics instead when `CI=true`, because CI must test against the real files.
 pub fn shared_file(who: &str, relative: &str) -> Option<PathBuf> {
-    let found = shared_data_dir()
-        .map(|d| d.join(relative))
-        .filter(|p| p.is_file());
+    let found = shared_data_dir().map(|d| d.join(relative)).filter(|p| p.is_file());
     if found.is_none() {
-        let why = format!("{who}: shared data file {relative} not found (set {SHARED_DATA_ENV} or place the data in ../shared/data)");
+        let why = format!(
+            "{who}: shared data file {relative} not found (set {SHARED_DATA_ENV} or place the data in ../shared/data)"
+        );
         if std::env::var("CI").is_ok_and(|v| v == "true") {
             panic!("{why}; under CI missing data is a failure");
         }
@@ -59,59 +57,32 @@ pub fn synthetic_crossing(variant: u32) -> Scenario {
     let dt = 0.1;
     let timestamps: Vec<f64> = (0..n_steps).map(|t| t as f64 * dt).collect();
     let bump = f64::from(variant % 7) * 0.3;
-    let straight =
-        |id: i32, object_type, start: (f64, f64), heading: f64, speed: f64, valid_from: usize| {
-            let (s, c) = heading.sin_cos();
-            let states = (0..n_steps)
-                .map(|t| {
-                    let d = speed * t as f64 * dt;
-                    ObjectState {
-                        x: start.0 + c * d,
-                        y: start.1 + s * d,
-                        z: 0.5,
-                        length: if object_type == ObjectType::Pedestrian {
-                            0.6
-                        } else {
-                            4.6
-                        },
-                        width: if object_type == ObjectType::Pedestrian {
-                            0.6
-                        } else {
-                            1.9
-                        },
-                        height: 1.6,
-                        heading: normalize_angle(heading as f32),
-                        vx: (speed * c) as f32,
-                        vy: (speed * s) as f32,
-                        valid: t >= valid_from,
-                    }
-                })
-                .collect();
-            Track {
-                id,
-                object_type,
-                states,
-            }
-        };
+    let straight = |id: i32, object_type, start: (f64, f64), heading: f64, speed: f64, valid_from: usize| {
+        let (s, c) = heading.sin_cos();
+        let states = (0..n_steps)
+            .map(|t| {
+                let d = speed * t as f64 * dt;
+                ObjectState {
+                    x: start.0 + c * d,
+                    y: start.1 + s * d,
+                    z: 0.5,
+                    length: if object_type == ObjectType::Pedestrian { 0.6 } else { 4.6 },
+                    width: if object_type == ObjectType::Pedestrian { 0.6 } else { 1.9 },
+                    height: 1.6,
+                    heading: normalize_angle(heading as f32),
+                    vx: (speed * c) as f32,
+                    vy: (speed * s) as f32,
+                    valid: t >= valid_from,
+                }
+            })
+            .collect();
+        Track { id, object_type, states }
+    };
     let tracks = vec![
         straight(1, ObjectType::Vehicle, (-40.0, -1.75), 0.0, 8.0 + bump, 0),
-        straight(
-            2,
-            ObjectType::Vehicle,
-            (1.75, -45.0),
-            std::f64::consts::FRAC_PI_2,
-            9.0 - bump,
-            0,
-        ),
+        straight(2, ObjectType::Vehicle, (1.75, -45.0), std::f64::consts::FRAC_PI_2, 9.0 - bump, 0),
         straight(3, ObjectType::Vehicle, (-52.0, -1.75), 0.0, 8.0 + bump, 3),
-        straight(
-            4,
-            ObjectType::Pedestrian,
-            (6.0, 8.0),
-            std::f64::consts::PI,
-            0.2,
-            0,
-        ),
+        straight(4, ObjectType::Pedestrian, (6.0, 8.0), std::f64::consts::PI, 0.2, 0),
         straight(5, ObjectType::Vehicle, (-20.0, -6.0), 0.0, 0.0, 0),
     ];
     let line = |from: (f64, f64), to: (f64, f64), spacing: f64| -> Vec<Point3> {
@@ -120,11 +91,7 @@ pub fn synthetic_crossing(variant: u32) -> Scenario {
         (0..=n)
             .map(|i| {
                 let f = i as f64 / n as f64;
-                Point3 {
-                    x: from.0 + f * (to.0 - from.0),
-                    y: from.1 + f * (to.1 - from.1),
-                    z: 0.0,
-                }
+                Point3 { x: from.0 + f * (to.0 - from.0), y: from.1 + f * (to.1 - from.1), z: 0.0 }
             })
             .collect()
     };
@@ -145,60 +112,28 @@ pub fn synthetic_crossing(variant: u32) -> Scenario {
         lane(103, (-1.75, 60.0), (-1.75, -60.0), vec![]),
         MapFeature {
             id: 200,
-            kind: MapFeatureKind::RoadLine(RoadLine {
-                line_type: 7,
-                polyline: line((-60.0, 0.0), (-8.0, 0.0), 0.5),
-            }),
+            kind: MapFeatureKind::RoadLine(RoadLine { line_type: 7, polyline: line((-60.0, 0.0), (-8.0, 0.0), 0.5) }),
         },
         MapFeature {
             id: 300,
-            kind: MapFeatureKind::RoadEdge(RoadEdge {
-                edge_type: 1,
-                polyline: line((-60.0, -3.7), (-3.7, -3.7), 0.5),
-            }),
+            kind: MapFeatureKind::RoadEdge(RoadEdge { edge_type: 1, polyline: line((-60.0, -3.7), (-3.7, -3.7), 0.5) }),
         },
         MapFeature {
             id: 301,
-            kind: MapFeatureKind::RoadEdge(RoadEdge {
-                edge_type: 1,
-                polyline: line((3.7, -60.0), (3.7, -3.7), 0.5),
-            }),
+            kind: MapFeatureKind::RoadEdge(RoadEdge { edge_type: 1, polyline: line((3.7, -60.0), (3.7, -3.7), 0.5) }),
         },
         MapFeature {
             id: 400,
             kind: MapFeatureKind::Crosswalk(vec![
-                Point3 {
-                    x: 4.0,
-                    y: -3.5,
-                    z: 0.0,
-                },
-                Point3 {
-                    x: 7.0,
-                    y: -3.5,
-                    z: 0.0,
-                },
-                Point3 {
-                    x: 7.0,
-                    y: 3.5,
-                    z: 0.0,
-                },
-                Point3 {
-                    x: 4.0,
-                    y: 3.5,
-                    z: 0.0,
-                },
+                Point3 { x: 4.0, y: -3.5, z: 0.0 },
+                Point3 { x: 7.0, y: -3.5, z: 0.0 },
+                Point3 { x: 7.0, y: 3.5, z: 0.0 },
+                Point3 { x: 4.0, y: 3.5, z: 0.0 },
             ]),
         },
         MapFeature {
             id: 500,
-            kind: MapFeatureKind::StopSign(StopSign {
-                lanes: vec![102],
-                position: Point3 {
-                    x: 4.0,
-                    y: -5.0,
-                    z: 0.0,
-                },
-            }),
+            kind: MapFeatureKind::StopSign(StopSign { lanes: vec![102], position: Point3 { x: 4.0, y: -5.0, z: 0.0 } }),
         },
     ];
     Scenario {
@@ -210,14 +145,8 @@ pub fn synthetic_crossing(variant: u32) -> Scenario {
         dynamic_map_states: vec![DynamicMapState::default(); n_steps],
         sdc_track_index: Some(2),
         tracks_to_predict: vec![
-            RequiredPrediction {
-                track_index: 0,
-                difficulty: 1,
-            },
-            RequiredPrediction {
-                track_index: 1,
-                difficulty: 1,
-            },
+            RequiredPrediction { track_index: 0, difficulty: 1 },
+            RequiredPrediction { track_index: 1, difficulty: 1 },
         ],
         objects_of_interest: vec![1, 2],
     }

@@ -53,10 +53,7 @@ impl RecordReader<std::io::BufReader<std::fs::File>> {
         if meta.is_dir() {
             return Err(Error::io(
                 path,
-                std::io::Error::new(
-                    std::io::ErrorKind::InvalidInput,
-                    "is a directory, not a TFRecord file",
-                ),
+                std::io::Error::new(std::io::ErrorKind::InvalidInput, "is a directory, not a TFRecord file"),
             ));
         }
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
@@ -68,21 +65,9 @@ impl<R: Read + Seek> RecordReader<R> {
     /// Wraps a reader positioned at the start of a TFRecord stream; `path` names it in errors.
     pub fn new(mut inner: R, path: impl Into<PathBuf>) -> Result<Self> {
         let path = path.into();
-        let file_len = inner
-            .seek(SeekFrom::End(0))
-            .map_err(|e| Error::io(&path, e))?;
-        inner
-            .seek(SeekFrom::Start(0))
-            .map_err(|e| Error::io(&path, e))?;
-        Ok(Self {
-            inner,
-            path,
-            file_len,
-            pos: 0,
-            index: 0,
-            max_record_len: DEFAULT_MAX_RECORD_LEN,
-            needs_seek: false,
-        })
+        let file_len = inner.seek(SeekFrom::End(0)).map_err(|e| Error::io(&path, e))?;
+        inner.seek(SeekFrom::Start(0)).map_err(|e| Error::io(&path, e))?;
+        Ok(Self { inner, path, file_len, pos: 0, index: 0, max_record_len: DEFAULT_MAX_RECORD_LEN, needs_seek: false })
     }
 
     /// Sets the record length cap. By default, this is [`DEFAULT_MAX_RECORD_LEN`].
@@ -108,11 +93,7 @@ impl<R: Read + Seek> RecordReader<R> {
 
     /// The location of the record that starts at the current position.
     pub fn location(&self) -> RecordLocation {
-        RecordLocation {
-            path: self.path.clone(),
-            record_index: self.index,
-            byte_offset: self.pos,
-        }
+        RecordLocation { path: self.path.clone(), record_index: self.index, byte_offset: self.pos }
     }
 
     /// Reads the next record's payload into `buf` (replacing its contents).
@@ -142,19 +123,10 @@ impl<R: Read + Seek> RecordReader<R> {
         let stored = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
         let computed = masked_crc32c(&header[..8]);
         if stored != computed {
-            return Err(Error::CrcMismatch {
-                at,
-                what: "length",
-                stored,
-                computed,
-            });
+            return Err(Error::CrcMismatch { at, what: "length", stored, computed });
         }
         if len > self.max_record_len {
-            return Err(Error::RecordTooLong {
-                at,
-                length: len,
-                cap: self.max_record_len,
-            });
+            return Err(Error::RecordTooLong { at, length: len, cap: self.max_record_len });
         }
         let body_available = available - HEADER_LEN;
         if len + FOOTER_LEN > body_available {
@@ -166,28 +138,26 @@ impl<R: Read + Seek> RecordReader<R> {
             });
         }
         buf.clear();
-        buf.resize(len as usize, 0);
+        buf.reserve(len as usize);
+        // read_to_end fills spare capacity without zeroing it first.
+        let got = (&mut self.inner).take(len).read_to_end(buf).map_err(|e| Error::io(&self.path, e))?;
+        if got as u64 != len {
+            let available = got as u64;
+            return Err(Error::Truncated {
+                at,
+                what: "payload (the file shrank while being read)",
+                needed: len,
+                available,
+            });
+        }
         let mut footer = [0u8; 4];
-        let read = self
-            .inner
-            .read_exact(buf)
-            .and_then(|()| self.inner.read_exact(&mut footer));
-        read.map_err(|e| Error::io(&self.path, e))?;
+        self.inner.read_exact(&mut footer).map_err(|e| Error::io(&self.path, e))?;
         let stored = u32::from_le_bytes(footer);
         let computed = masked_crc32c(buf);
         if stored != computed {
-            return Err(Error::CrcMismatch {
-                at,
-                what: "payload",
-                stored,
-                computed,
-            });
+            return Err(Error::CrcMismatch { at, what: "payload", stored, computed });
         }
-        let info = RecordInfo {
-            index: self.index,
-            offset: self.pos,
-            len,
-        };
+        let info = RecordInfo { index: self.index, offset: self.pos, len };
         self.pos += HEADER_LEN + len + FOOTER_LEN;
         self.index += 1;
         Ok(Some(info))
@@ -227,9 +197,7 @@ impl<R: Read + Seek> RecordReader<R> {
         while start + HEADER_LEN + FOOTER_LEN <= self.file_len {
             let n = ((self.file_len - start) as usize).min(window.len());
             self.seek_to(start)?;
-            self.inner
-                .read_exact(&mut window[..n])
-                .map_err(|e| Error::io(&self.path, e))?;
+            self.inner.read_exact(&mut window[..n]).map_err(|e| Error::io(&self.path, e))?;
             let n_candidates = n.saturating_sub(HEADER_LEN as usize - 1).min(CHUNK);
             for i in 0..n_candidates {
                 let header = &window[i..i + HEADER_LEN as usize];
@@ -263,9 +231,7 @@ impl<R: Read + Seek> RecordReader<R> {
         }
         self.seek_to(offset)?;
         let mut header = [0u8; 12];
-        self.inner
-            .read_exact(&mut header)
-            .map_err(|e| Error::io(&self.path, e))?;
+        self.inner.read_exact(&mut header).map_err(|e| Error::io(&self.path, e))?;
         let len = u64::from_le_bytes(header[..8].try_into().expect("8 bytes"));
         let stored = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
         Ok(stored == masked_crc32c(&header[..8])
@@ -276,32 +242,21 @@ impl<R: Read + Seek> RecordReader<R> {
     fn peek_len(&mut self, offset: u64) -> Result<u64> {
         self.seek_to(offset)?;
         let mut len = [0u8; 8];
-        self.inner
-            .read_exact(&mut len)
-            .map_err(|e| Error::io(&self.path, e))?;
+        self.inner.read_exact(&mut len).map_err(|e| Error::io(&self.path, e))?;
         Ok(u64::from_le_bytes(len))
     }
 
     fn read_header(&mut self, at: &RecordLocation, available: u64) -> Result<[u8; 12]> {
         if available < HEADER_LEN {
-            return Err(Error::Truncated {
-                at: at.clone(),
-                what: "length and its CRC",
-                needed: HEADER_LEN,
-                available,
-            });
+            return Err(Error::Truncated { at: at.clone(), what: "length and its CRC", needed: HEADER_LEN, available });
         }
         let mut header = [0u8; 12];
-        self.inner
-            .read_exact(&mut header)
-            .map_err(|e| Error::io(&self.path, e))?;
+        self.inner.read_exact(&mut header).map_err(|e| Error::io(&self.path, e))?;
         Ok(header)
     }
 
     fn seek_to(&mut self, offset: u64) -> Result<()> {
-        self.inner
-            .seek(SeekFrom::Start(offset))
-            .map_err(|e| Error::io(&self.path, e))?;
+        self.inner.seek(SeekFrom::Start(offset)).map_err(|e| Error::io(&self.path, e))?;
         Ok(())
     }
 }
@@ -315,10 +270,7 @@ pub struct RecordWriter<W> {
 impl<W: Write> RecordWriter<W> {
     /// Wraps a byte sink.
     pub fn new(inner: W) -> Self {
-        Self {
-            inner,
-            n_records: 0,
-        }
+        Self { inner, n_records: 0 }
     }
 
     /// Appends one record.
@@ -327,8 +279,7 @@ impl<W: Write> RecordWriter<W> {
         self.inner.write_all(&len)?;
         self.inner.write_all(&masked_crc32c(&len).to_le_bytes())?;
         self.inner.write_all(payload)?;
-        self.inner
-            .write_all(&masked_crc32c(payload).to_le_bytes())?;
+        self.inner.write_all(&masked_crc32c(payload).to_le_bytes())?;
         self.n_records += 1;
         Ok(())
     }
@@ -388,15 +339,8 @@ mod tests {
         bytes[8..12].copy_from_slice(&masked_crc32c(&len).to_le_bytes());
         let mut reader = RecordReader::new(Cursor::new(bytes), "x.tfrecord").unwrap();
         let err = reader.read_next(&mut Vec::new()).unwrap_err();
-        assert!(
-            matches!(err, Error::RecordTooLong { length, .. } if length == 1 << 60),
-            "{err}"
-        );
-        assert!(
-            err.to_string()
-                .contains("x.tfrecord: record 0 at byte offset 0"),
-            "{err}"
-        );
+        assert!(matches!(err, Error::RecordTooLong { length, .. } if length == 1 << 60), "{err}");
+        assert!(err.to_string().contains("x.tfrecord: record 0 at byte offset 0"), "{err}");
     }
 
     #[test]
@@ -407,10 +351,7 @@ mod tests {
         let mut buf = Vec::new();
         assert!(reader.read_next(&mut buf).unwrap().is_some());
         let err = reader.read_next(&mut buf).unwrap_err();
-        assert!(
-            matches!(err, Error::CrcMismatch { what: "length", .. }),
-            "{err}"
-        );
+        assert!(matches!(err, Error::CrcMismatch { what: "length", .. }), "{err}");
         assert!(reader.skip_bad_record().unwrap());
         reader.read_next(&mut buf).unwrap().unwrap();
         assert_eq!(buf, b"third");
@@ -421,8 +362,7 @@ mod tests {
     fn truncated_tail_is_named() {
         let bytes = framed(&[b"first", b"second"]);
         for cut in 22..bytes.len() {
-            let mut reader =
-                RecordReader::new(Cursor::new(bytes[..cut].to_vec()), "<memory>").unwrap();
+            let mut reader = RecordReader::new(Cursor::new(bytes[..cut].to_vec()), "<memory>").unwrap();
             let mut buf = Vec::new();
             reader.read_next(&mut buf).unwrap().unwrap();
             let err = reader.read_next(&mut buf).unwrap_err();

@@ -25,10 +25,7 @@ pub struct ReadOptions {
 
 impl Default for ReadOptions {
     fn default() -> Self {
-        Self {
-            max_record_len: DEFAULT_MAX_RECORD_LEN,
-            skip_corrupt: false,
-        }
+        Self { max_record_len: DEFAULT_MAX_RECORD_LEN, skip_corrupt: false }
     }
 }
 
@@ -64,14 +61,7 @@ impl<R: Read + Seek> ScenarioReader<R> {
     }
 
     fn from_records(records: RecordReader<R>, options: ReadOptions) -> Self {
-        Self {
-            records,
-            options,
-            buf: Vec::new(),
-            finished: false,
-            n_skipped: 0,
-            skip_errors: Vec::new(),
-        }
+        Self { records, options, buf: Vec::new(), finished: false, n_skipped: 0, skip_errors: Vec::new() }
     }
 
     /// Records skipped as corrupt so far (only in `skip_corrupt` mode).
@@ -116,10 +106,7 @@ impl<R: Read + Seek> Iterator for ScenarioReader<R> {
                     self.n_skipped += 1;
                     // A payload that failed to decode was read whole: the framing is
                     // already past it. Framing errors need the reader to move on.
-                    if matches!(
-                        e,
-                        Error::Decode { .. } | Error::TfExample { .. } | Error::Invalid { .. }
-                    ) {
+                    if matches!(e, Error::Decode { .. } | Error::TfExample { .. } | Error::Invalid { .. }) {
                         push_skip(&mut self.skip_errors, e);
                         continue;
                     }
@@ -154,10 +141,17 @@ pub fn decode_scenario(payload: &[u8], at: &RecordLocation) -> Result<Scenario> 
     if looks_like_tf_example(payload) {
         return Err(Error::TfExample { at: at.clone() });
     }
-    let wire = proto::Scenario::decode(payload).map_err(|e| Error::Decode {
-        at: at.clone(),
-        reason: e.to_string(),
-    })?;
+    let raw = crate::fast_decode::decode_raw(payload).map_err(|reason| Error::Decode { at: at.clone(), reason })?;
+    raw.finish(at)
+}
+
+/// Decodes one record's payload through prost's structs: the reference path that
+/// [`decode_scenario`]'s fast decoder is tested against. Same results, about half the speed.
+pub fn decode_scenario_with_prost(payload: &[u8], at: &RecordLocation) -> Result<Scenario> {
+    if looks_like_tf_example(payload) {
+        return Err(Error::TfExample { at: at.clone() });
+    }
+    let wire = proto::Scenario::decode(payload).map_err(|e| Error::Decode { at: at.clone(), reason: e.to_string() })?;
     scenario_from_proto(wire, at)
 }
 
@@ -173,10 +167,7 @@ pub fn read_scenarios(path: impl AsRef<Path>) -> Result<Vec<Scenario>> {
 
 /// Writes scenarios to a TFRecord file atomically: a temporary file beside `path` is
 /// written, synced and renamed over it, so a crash never leaves a partial file.
-pub fn write_scenarios<'a>(
-    path: impl AsRef<Path>,
-    scenarios: impl IntoIterator<Item = &'a Scenario>,
-) -> Result<u64> {
+pub fn write_scenarios<'a>(path: impl AsRef<Path>, scenarios: impl IntoIterator<Item = &'a Scenario>) -> Result<u64> {
     let path = path.as_ref();
     write_atomically(path, |file| {
         let mut writer = RecordWriter::new(BufWriter::new(file));
@@ -184,36 +175,19 @@ pub fn write_scenarios<'a>(
             writer.write_record(&encode_scenario(s))?;
         }
         let n = writer.n_records();
-        writer
-            .into_inner()?
-            .into_inner()
-            .map_err(|e| e.into_error())?
-            .sync_all()?;
+        writer.into_inner()?.into_inner().map_err(|e| e.into_error())?.sync_all()?;
         Ok(n)
     })
 }
 
 /// Runs `write` on a fresh temporary file next to `path`, then renames it into place.
 /// On any error the temporary file is removed and `path` is untouched.
-pub fn write_atomically<T>(
-    path: &Path,
-    write: impl FnOnce(std::fs::File) -> std::io::Result<T>,
-) -> Result<T> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path.file_name().ok_or_else(|| {
-        Error::io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path"),
-        )
-    })?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
+pub fn write_atomically<T>(path: &Path, write: impl FnOnce(std::fs::File) -> std::io::Result<T>) -> Result<T> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .ok_or_else(|| Error::io(path, std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path")))?;
+    let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
     let result = std::fs::File::create(&tmp).and_then(write);
     match result {
         Ok(value) => {
@@ -273,10 +247,7 @@ fn read_varint(bytes: &[u8]) -> Option<(u64, &[u8])> {
 }
 
 /// Writes raw payloads as TFRecords to any sink (for tests and tools that copy records).
-pub fn write_payloads<W: Write>(
-    sink: W,
-    payloads: impl IntoIterator<Item = impl AsRef<[u8]>>,
-) -> std::io::Result<W> {
+pub fn write_payloads<W: Write>(sink: W, payloads: impl IntoIterator<Item = impl AsRef<[u8]>>) -> std::io::Result<W> {
     let mut writer = RecordWriter::new(sink);
     for p in payloads {
         writer.write_record(p.as_ref())?;

@@ -35,23 +35,13 @@ fn first_records(path: &Path, n: usize) -> Vec<u8> {
 }
 
 fn read_all(path: &Path, skip_corrupt: bool) -> (Vec<Result<Scenario, Error>>, u64) {
-    let mut reader = ScenarioReader::open(
-        path,
-        ReadOptions {
-            skip_corrupt,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut reader = ScenarioReader::open(path, ReadOptions { skip_corrupt, ..Default::default() }).unwrap();
     let results: Vec<_> = reader.by_ref().collect();
     (results, reader.n_skipped())
 }
 
 fn ids(results: &[Result<Scenario, Error>]) -> Vec<String> {
-    results
-        .iter()
-        .map(|r| r.as_ref().unwrap().id.clone())
-        .collect()
+    results.iter().map(|r| r.as_ref().unwrap().id.clone()).collect()
 }
 
 /// Runs every corruption on a copy of `original` (at least 3 records).
@@ -64,20 +54,12 @@ fn check_corruptions(original: &[u8]) {
     let (good, _) = read_all(&clean, false);
     let all_ids = ids(&good);
     let without = |i: usize| -> Vec<String> {
-        all_ids
-            .iter()
-            .enumerate()
-            .filter(|(j, _)| *j != i)
-            .map(|(_, s)| s.clone())
-            .collect()
+        all_ids.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, s)| s.clone()).collect()
     };
     let bad_at = offsets[1];
     let expect_named = |err: &Error, path: &Path, record: usize, offset: usize| {
         let msg = err.to_string();
-        let want = format!(
-            "{}: record {record} at byte offset {offset}",
-            path.display()
-        );
+        let want = format!("{}: record {record} at byte offset {offset}", path.display());
         assert!(msg.contains(&want), "message {msg:?} lacks {want:?}");
     };
 
@@ -89,16 +71,7 @@ fn check_corruptions(original: &[u8]) {
     let (results, _) = read_all(&path, false);
     assert_eq!(results.len(), 2);
     let err = results[1].as_ref().unwrap_err();
-    assert!(
-        matches!(
-            err,
-            Error::CrcMismatch {
-                what: "payload",
-                ..
-            }
-        ),
-        "{err}"
-    );
+    assert!(matches!(err, Error::CrcMismatch { what: "payload", .. }), "{err}");
     expect_named(err, &path, 1, bad_at);
     let (results, skipped) = read_all(&path, true);
     assert_eq!((ids(&results), skipped), (without(1), 1));
@@ -110,10 +83,7 @@ fn check_corruptions(original: &[u8]) {
     std::fs::write(&path, &bytes).unwrap();
     let (results, _) = read_all(&path, false);
     let err = results[1].as_ref().unwrap_err();
-    assert!(
-        matches!(err, Error::CrcMismatch { what: "length", .. }),
-        "{err}"
-    );
+    assert!(matches!(err, Error::CrcMismatch { what: "length", .. }), "{err}");
     expect_named(err, &path, 1, bad_at);
     let (results, skipped) = read_all(&path, true);
     assert_eq!((ids(&results), skipped), (without(1), 1));
@@ -183,14 +153,10 @@ fn empty_file_has_no_scenarios() {
 #[test]
 fn directory_and_missing_file_are_named() {
     let dir = tempfile::tempdir().unwrap();
-    let Err(err) = ScenarioReader::open(dir.path(), ReadOptions::default()) else {
-        panic!("a directory opened")
-    };
+    let Err(err) = ScenarioReader::open(dir.path(), ReadOptions::default()) else { panic!("a directory opened") };
     assert!(err.to_string().contains("is a directory"), "{err}");
     let missing = dir.path().join("missing.tfrecord");
-    let Err(err) = ScenarioReader::open(&missing, ReadOptions::default()) else {
-        panic!("a missing file opened")
-    };
+    let Err(err) = ScenarioReader::open(&missing, ReadOptions::default()) else { panic!("a missing file opened") };
     assert!(err.to_string().contains("missing.tfrecord"), "{err}");
 }
 
@@ -198,11 +164,8 @@ fn directory_and_missing_file_are_named() {
 fn garbage_payload_with_valid_framing_is_a_decode_error() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("garbage.tfrecord");
-    let sink = nashformer_scene::write_payloads(
-        Vec::new(),
-        [&[0xff_u8, 0xff, 0xff, 0xff][..], b"\x0a\x05abc"],
-    )
-    .unwrap();
+    let sink =
+        nashformer_scene::write_payloads(Vec::new(), [&[0xff_u8, 0xff, 0xff, 0xff][..], b"\x0a\x05abc"]).unwrap();
     std::fs::write(&path, sink).unwrap();
     let (results, _) = read_all(&path, false);
     let err = results[0].as_ref().unwrap_err();

@@ -7,9 +7,7 @@
 use std::collections::HashMap;
 
 use nashformer_scene::testdata::{shared_data_dir, shared_file, REAL_SCENARIO_FILES};
-use nashformer_scene::{
-    proto, read_scenarios, Error, ReadOptions, ScenarioReader, ScenarioSummary,
-};
+use nashformer_scene::{proto, read_scenarios, Error, ReadOptions, ScenarioReader, ScenarioSummary};
 use prost::Message;
 
 /// Per-scenario counts parsed from the README's provenance tables.
@@ -27,25 +25,15 @@ fn readme_expectations() -> Option<HashMap<String, Expected>> {
     let mut out = HashMap::new();
     for line in readme.lines().filter(|l| l.starts_with("| ")) {
         let cells: Vec<&str> = line.split('|').map(str::trim).collect();
-        let Some(id) = cells
-            .get(2)
-            .and_then(|c| c.strip_prefix('`'))
-            .and_then(|c| c.strip_suffix('`'))
-        else {
+        let Some(id) = cells.get(2).and_then(|c| c.strip_prefix('`')).and_then(|c| c.strip_suffix('`')) else {
             continue;
         };
         let tracks = cells.iter().find(|c| {
-            c.split_once(" (").is_some_and(|(n, rest)| {
-                n.parse::<usize>().is_ok() && rest.ends_with(')') && rest.contains('/')
-            })
+            c.split_once(" (")
+                .is_some_and(|(n, rest)| n.parse::<usize>().is_ok() && rest.ends_with(')') && rest.contains('/'))
         });
-        let map = cells.iter().find(|c| {
-            c.split_once(": ")
-                .is_some_and(|(n, _)| n.parse::<usize>().is_ok())
-        });
-        let ttp = cells
-            .iter()
-            .find(|c| c.ends_with("(chosen)") || c.ends_with("(source)"));
+        let map = cells.iter().find(|c| c.split_once(": ").is_some_and(|(n, _)| n.parse::<usize>().is_ok()));
+        let ttp = cells.iter().find(|c| c.ends_with("(chosen)") || c.ends_with("(source)"));
         let (Some(tracks), Some(map), Some(ttp)) = (tracks, map, ttp) else {
             continue;
         };
@@ -55,11 +43,7 @@ fn readme_expectations() -> Option<HashMap<String, Expected>> {
             id.to_string(),
             Expected {
                 n_tracks: n.parse().unwrap(),
-                by_type: types
-                    .trim_end_matches(')')
-                    .split('/')
-                    .map(|v| v.parse().unwrap())
-                    .collect(),
+                by_type: types.trim_end_matches(')').split('/').map(|v| v.parse().unwrap()).collect(),
                 n_map_features: n_map.parse().unwrap(),
                 kinds: kinds
                     .split(", ")
@@ -77,34 +61,20 @@ fn readme_expectations() -> Option<HashMap<String, Expected>> {
 
 #[test]
 fn official_scenario_counts_match_the_readme() {
-    let Some(path) = shared_file(
-        "official_scenario_counts",
-        "womd/motion_data_one_scenario.tfrecord",
-    ) else {
+    let Some(path) = shared_file("official_scenario_counts", "womd/motion_data_one_scenario.tfrecord") else {
         return;
     };
     let scenarios = read_scenarios(&path).unwrap();
     assert_eq!(scenarios.len(), 1);
     let s = ScenarioSummary::of(&scenarios[0]);
     assert_eq!(s.scenario_id, "637f20cafde22ff8");
-    assert_eq!(
-        (
-            s.n_tracks,
-            s.track_types.vehicle,
-            s.track_types.pedestrian,
-            s.track_types.cyclist
-        ),
-        (83, 70, 10, 3)
-    );
+    assert_eq!((s.n_tracks, s.track_types.vehicle, s.track_types.pedestrian, s.track_types.cyclist), (83, 70, 10, 3));
     assert_eq!(s.n_map_features, 301);
     assert_eq!(s.tracks_to_predict, vec![72, 43, 42]);
     assert_eq!((s.n_steps, s.current_time_index), (91, 10));
     assert!(s.has_traffic_lights);
 
-    let Some(path) = shared_file(
-        "official_scenario_counts",
-        "womd/womd_scenario_input.tfrecord",
-    ) else {
+    let Some(path) = shared_file("official_scenario_counts", "womd/womd_scenario_input.tfrecord") else {
         return;
     };
     let scenarios = read_scenarios(&path).unwrap();
@@ -127,32 +97,19 @@ fn converted_files_match_the_readme_tables() {
     for (path, n_scenarios, n_tracks) in [(real, 43, 2906), (nusc, 30, 2086)] {
         let scenarios = read_scenarios(&path).unwrap();
         assert_eq!(scenarios.len(), n_scenarios, "{}", path.display());
-        assert_eq!(
-            scenarios.iter().map(|s| s.tracks.len()).sum::<usize>(),
-            n_tracks
-        );
+        assert_eq!(scenarios.iter().map(|s| s.tracks.len()).sum::<usize>(), n_tracks);
         for scenario in &scenarios {
             let s = ScenarioSummary::of(scenario);
             let e = &expected[&s.scenario_id];
             let t = s.track_types;
             let by_type = [t.vehicle, t.pedestrian, t.cyclist, t.other];
             assert_eq!(s.n_tracks, e.n_tracks, "{}", s.scenario_id);
-            assert_eq!(
-                &by_type[..e.by_type.len()],
-                &e.by_type[..],
-                "{}",
-                s.scenario_id
-            );
+            assert_eq!(&by_type[..e.by_type.len()], &e.by_type[..], "{}", s.scenario_id);
             assert_eq!(s.n_map_features, e.n_map_features, "{}", s.scenario_id);
             let kinds = serde_json::to_value(s.map_feature_kinds).unwrap();
             for (kind, count) in kinds.as_object().unwrap() {
                 let want = e.kinds.get(kind).copied().unwrap_or(0);
-                assert_eq!(
-                    count.as_u64().unwrap() as usize,
-                    want,
-                    "{} {kind}",
-                    s.scenario_id
-                );
+                assert_eq!(count.as_u64().unwrap() as usize, want, "{} {kind}", s.scenario_id);
             }
             assert_eq!(s.tracks_to_predict.len(), e.n_ttp, "{}", s.scenario_id);
             assert_eq!((s.n_steps, s.current_time_index), (91, 10));
@@ -187,26 +144,14 @@ fn round_trip_is_lossless_on_every_real_scenario() {
             let (at, payload) = record.unwrap();
             let wire = proto::Scenario::decode(payload).unwrap();
             let bytes = wire.encode_to_vec();
-            assert!(
-                proto::Scenario::decode(&bytes[..]).unwrap() == wire,
-                "{at}: wire round trip differs"
-            );
+            assert!(proto::Scenario::decode(&bytes[..]).unwrap() == wire, "{at}: wire round trip differs");
             if file == "womd/womd_scenario_input.tfrecord" {
-                assert_eq!(
-                    bytes.len() + 2,
-                    payload.len(),
-                    "{at}: only the empty field 3 may be dropped"
-                );
+                assert_eq!(bytes.len() + 2, payload.len(), "{at}: only the empty field 3 may be dropped");
             } else {
-                assert!(
-                    bytes == payload,
-                    "{at}: wire re-encoding differs from the file's bytes"
-                );
+                assert!(bytes == payload, "{at}: wire re-encoding differs from the file's bytes");
             }
             let model = nashformer_scene::decode_scenario(payload, &at).unwrap();
-            let again =
-                nashformer_scene::decode_scenario(&nashformer_scene::encode_scenario(&model), &at)
-                    .unwrap();
+            let again = nashformer_scene::decode_scenario(&nashformer_scene::encode_scenario(&model), &at).unwrap();
             assert!(again == model, "{at}: model round trip differs");
             n += 1;
         }
@@ -222,9 +167,6 @@ fn tf_example_file_is_named_as_such() {
     let err = read_scenarios(&path).unwrap_err();
     assert!(matches!(err, Error::TfExample { .. }), "{err}");
     let message = err.to_string();
-    assert!(
-        message.contains("motion_data_one_example.tfrecord: record 0 at byte offset 0"),
-        "{message}"
-    );
+    assert!(message.contains("motion_data_one_example.tfrecord: record 0 at byte offset 0"), "{message}");
     assert!(message.contains("tf.Example"), "{message}");
 }

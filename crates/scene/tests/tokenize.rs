@@ -2,12 +2,9 @@
 //! whole scene, and padding / masks in batches.
 
 use nashformer_scene::testdata::{shared_file, synthetic_crossing};
-use nashformer_scene::token::{
-    agent_channel as ac, map_channel as mc, MapSegments, FUTURE_CHANNELS,
-};
+use nashformer_scene::token::{agent_channel as ac, map_channel as mc, MapSegments, FUTURE_CHANNELS};
 use nashformer_scene::{
-    collate, normalize_angle, read_scenarios, tokenize, Padding, Scenario, SceneTokens,
-    TokenizerConfig,
+    collate, normalize_angle, read_scenarios, tokenize, Padding, Scenario, SceneTokens, TokenizerConfig,
 };
 
 fn close(a: f32, b: f32, tol: f32) -> bool {
@@ -30,8 +27,7 @@ fn moved(scenario: &Scenario, theta: f64, dx: f64, dy: f64, dz: f64) -> Scenario
         }
     }
     let encoded = nashformer_scene::encode_scenario(&out);
-    let mut wire =
-        <nashformer_scene::proto::Scenario as prost::Message>::decode(&encoded[..]).unwrap();
+    let mut wire = <nashformer_scene::proto::Scenario as prost::Message>::decode(&encoded[..]).unwrap();
     let mut move_point = |p: &mut nashformer_scene::proto::MapPoint| {
         let (x, y) = point(p.x.unwrap(), p.y.unwrap());
         (p.x, p.y, p.z) = (Some(x), Some(y), Some(p.z.unwrap() + dz));
@@ -43,48 +39,28 @@ fn moved(scenario: &Scenario, theta: f64, dx: f64, dy: f64, dz: f64) -> Scenario
             Some(F::RoadLine(l)) => l.polyline.iter_mut().for_each(&mut move_point),
             Some(F::RoadEdge(l)) => l.polyline.iter_mut().for_each(&mut move_point),
             Some(F::StopSign(st)) => st.position.iter_mut().for_each(&mut move_point),
-            Some(F::Crosswalk(p) | F::SpeedBump(p) | F::Driveway(p)) => {
-                p.polygon.iter_mut().for_each(&mut move_point)
-            }
+            Some(F::Crosswalk(p) | F::SpeedBump(p) | F::Driveway(p)) => p.polygon.iter_mut().for_each(&mut move_point),
             None => {}
         }
     }
-    let at = nashformer_scene::RecordLocation {
-        path: "<moved>".into(),
-        record_index: 0,
-        byte_offset: 0,
-    };
+    let at = nashformer_scene::RecordLocation { path: "<moved>".into(), record_index: 0, byte_offset: 0 };
     nashformer_scene::scenario_from_proto(wire, &at).unwrap()
 }
 
 fn assert_same_tokens(a: &SceneTokens, b: &SceneTokens, tol: f32) {
     assert_eq!(a.target_track_indices, b.target_track_indices);
     for (va, vb) in a.views.iter().zip(&b.views) {
-        assert_eq!(
-            va.agent_track_indices, vb.agent_track_indices,
-            "{}",
-            a.scenario_id
-        );
+        assert_eq!(va.agent_track_indices, vb.agent_track_indices, "{}", a.scenario_id);
         assert_eq!(va.agents_valid, vb.agents_valid);
-        assert_eq!(
-            va.map_feature_indices, vb.map_feature_indices,
-            "{}",
-            a.scenario_id
-        );
+        assert_eq!(va.map_feature_indices, vb.map_feature_indices, "{}", a.scenario_id);
         assert_eq!(va.map_valid, vb.map_valid);
         assert_eq!(va.future_valid, vb.future_valid);
-        for (name, xs, ys) in [
-            ("agents", &va.agents, &vb.agents),
-            ("map", &va.map, &vb.map),
-            ("future", &va.future, &vb.future),
-        ] {
+        for (name, xs, ys) in
+            [("agents", &va.agents, &vb.agents), ("map", &va.map, &vb.map), ("future", &va.future, &vb.future)]
+        {
             assert_eq!(xs.len(), ys.len());
             for (i, (x, y)) in xs.iter().zip(ys.iter()).enumerate() {
-                assert!(
-                    close(*x, *y, tol),
-                    "{} {name}[{i}]: {x} vs {y}",
-                    a.scenario_id
-                );
+                assert!(close(*x, *y, tol), "{} {name}[{i}]: {x} vs {y}", a.scenario_id);
             }
         }
     }
@@ -106,15 +82,8 @@ fn hand_computed_values_on_the_crossing() {
     let step = |slot: usize, k: usize| &v0.agents[(slot * h + k) * c..][..c];
     // Track 1 (slot 1) at (1.75, -36) in a frame at (-32, -1.75) heading 0.
     let other_now = step(1, 10);
-    assert!(
-        close(other_now[ac::X], 33.75, 1e-4) && close(other_now[ac::Y], -34.25, 1e-4),
-        "{other_now:?}"
-    );
-    assert!(close(
-        other_now[after + ac::after_time::SIN_HEADING],
-        1.0,
-        1e-6
-    ));
+    assert!(close(other_now[ac::X], 33.75, 1e-4) && close(other_now[ac::Y], -34.25, 1e-4), "{other_now:?}");
+    assert!(close(other_now[after + ac::after_time::SIN_HEADING], 1.0, 1e-6));
     assert!(close(other_now[after + ac::after_time::VY], 9.0, 1e-5));
     assert_eq!(other_now[ac::IS_TARGET], 1.0);
     assert_eq!(other_now[ac::IS_SDC], 0.0);
@@ -122,50 +91,27 @@ fn hand_computed_values_on_the_crossing() {
     // Slot 0 is the target itself: the origin at the current step, 0.8 m back one step earlier.
     assert!(close(step(0, 10)[ac::X], 0.0, 1e-5));
     assert!(close(step(0, 9)[ac::X], -0.8, 1e-5));
-    assert!(close(
-        step(0, 9)[after + ac::after_time::TIME_S],
-        -0.1,
-        1e-6
-    ));
+    assert!(close(step(0, 9)[after + ac::after_time::TIME_S], -0.1, 1e-6));
     assert_eq!(step(0, 9)[ac::TIME_ONE_HOT + 9], 1.0);
-    assert_eq!(
-        step(0, 9)[after + ac::after_time::AX],
-        0.0,
-        "constant speed, no acceleration"
-    );
+    assert_eq!(step(0, 9)[after + ac::after_time::AX], 0.0, "constant speed, no acceleration");
     // Track 2 (slot 2, the SDC) is observed from step 3 on.
-    assert_eq!(
-        &v0.agents_valid[2 * h..3 * h],
-        &[false, false, false, true, true, true, true, true, true, true, true]
-    );
+    assert_eq!(&v0.agents_valid[2 * h..3 * h], &[false, false, false, true, true, true, true, true, true, true, true]);
     assert_eq!(step(2, 5)[ac::IS_SDC], 1.0);
-    assert!(
-        step(2, 2).iter().all(|&v| v == 0.0),
-        "unobserved steps are zero"
-    );
+    assert!(step(2, 2).iter().all(|&v| v == 0.0), "unobserved steps are zero");
     // The pedestrian's type one-hot.
     assert_eq!(step(4, 10)[ac::TYPE_ONE_HOT + 1], 1.0);
 
     // View 1: frame at (1.75, -36) heading pi/2. Track 0 at (-32, -1.75): local (34.25, 33.75),
     // velocity (8, 0) -> (0, -8), relative heading -pi/2.
     let row = &v1.agents[(h + 10) * c..][..c];
-    assert!(
-        close(row[ac::X], 34.25, 1e-4) && close(row[ac::Y], 33.75, 1e-4),
-        "{row:?}"
-    );
-    assert!(
-        close(row[after + ac::after_time::VX], 0.0, 1e-5)
-            && close(row[after + ac::after_time::VY], -8.0, 1e-5)
-    );
+    assert!(close(row[ac::X], 34.25, 1e-4) && close(row[ac::Y], 33.75, 1e-4), "{row:?}");
+    assert!(close(row[after + ac::after_time::VX], 0.0, 1e-5) && close(row[after + ac::after_time::VY], -8.0, 1e-5));
     assert!(close(row[after + ac::after_time::SIN_HEADING], -1.0, 1e-6));
 
     // Futures: step 11 of the target is 0.8 m ahead; the other target's is in this frame too.
     assert!(close(v0.future[0], 0.8, 1e-5) && close(v0.future[1], 0.0, 1e-5));
     let other_first = &v0.future[cfg.n_future * FUTURE_CHANNELS..][..FUTURE_CHANNELS];
-    assert!(
-        close(other_first[0], 33.75, 1e-4) && close(other_first[1], -34.25 + 0.9, 1e-4),
-        "{other_first:?}"
-    );
+    assert!(close(other_first[0], 33.75, 1e-4) && close(other_first[1], -34.25 + 0.9, 1e-4), "{other_first:?}");
     assert!(v0.future_valid.iter().all(|&v| v));
 }
 
@@ -188,14 +134,7 @@ fn map_segments_follow_the_break_and_chunk_rules() {
     }
     assert_eq!(MapSegments::build(&gapped, &cfg).len(), 74 - 13 + 12);
 
-    let tokens = tokenize(
-        &scene,
-        &TokenizerConfig {
-            max_map_segments: 10,
-            ..cfg
-        },
-    )
-    .unwrap();
+    let tokens = tokenize(&scene, &TokenizerConfig { max_map_segments: 10, ..cfg }).unwrap();
     let v0 = &tokens.views[0];
     assert_eq!(v0.n_segments, 10);
     // The point 30 m ahead of (-32, -1.75) is (-2, -1.75). Lane 103 runs south along
@@ -205,74 +144,37 @@ fn map_segments_follow_the_break_and_chunk_rules() {
     let p = cfg.points_per_segment;
     let first = &v0.map[..mc::MAP_CHANNELS];
     assert_eq!(first[mc::TYPE_ID], 3.0, "surface-street lane");
-    assert!(
-        close(first[mc::X], -1.75 + 32.0, 1e-5) && close(first[mc::Y], 0.0 + 1.75, 1e-5),
-        "{first:?}"
-    );
+    assert!(close(first[mc::X], -1.75 + 32.0, 1e-5) && close(first[mc::Y], 0.0 + 1.75, 1e-5), "{first:?}");
     assert!(close(first[mc::TY], -1.0, 1e-6) && close(first[mc::NX], 1.0, 1e-6));
     assert!(v0.map_valid[..p].iter().all(|&v| v));
 }
 
 #[test]
 fn padding_and_masks_in_batches() {
-    let cfg = TokenizerConfig {
-        max_agents: 8,
-        max_map_segments: 100,
-        ..Default::default()
-    };
+    let cfg = TokenizerConfig { max_agents: 8, max_map_segments: 100, ..Default::default() };
     let full = tokenize(&synthetic_crossing(0), &cfg).unwrap();
     let mut small_scene = synthetic_crossing(1);
     small_scene.tracks.truncate(3);
     small_scene.map_features.truncate(1);
     let small = tokenize(&small_scene, &cfg).unwrap();
     assert_eq!((full.views[0].n_agents, full.views[0].n_segments), (5, 74));
-    assert_eq!(
-        (small.views[0].n_agents, small.views[0].n_segments),
-        (3, 13)
-    );
+    assert_eq!((small.views[0].n_agents, small.views[0].n_segments), (3, 13));
 
     let batch = collate(&[full.clone(), small.clone()], &cfg, Padding::BatchMax).unwrap();
-    assert_eq!(
-        (batch.batch_size, batch.n_agents, batch.n_segments),
-        (2, 5, 74)
-    );
-    let (a, s, h, ca) = (
-        batch.n_agents,
-        batch.n_segments,
-        batch.n_history,
-        batch.agent_channels,
-    );
+    assert_eq!((batch.batch_size, batch.n_agents, batch.n_segments), (2, 5, 74));
+    let (a, s, h, ca) = (batch.n_agents, batch.n_segments, batch.n_history, batch.agent_channels);
     // Scene 1 view 0 holds 3 agents of 5 slots and 13 segments of 74.
     assert_eq!(&batch.agents_present[2 * a..3 * a], &[1, 1, 1, 0, 0]);
-    assert_eq!(
-        batch.map_present[2 * s..3 * s]
-            .iter()
-            .filter(|&&m| m == 1)
-            .count(),
-        13
-    );
-    assert!(
-        batch.agents[(2 * a + 3) * h * ca..3 * a * h * ca]
-            .iter()
-            .all(|&v| v == 0.0),
-        "padding is zero"
-    );
-    assert!(batch.agents_valid[(2 * a + 3) * h..3 * a * h]
-        .iter()
-        .all(|&v| v == 0));
+    assert_eq!(batch.map_present[2 * s..3 * s].iter().filter(|&&m| m == 1).count(), 13);
+    assert!(batch.agents[(2 * a + 3) * h * ca..3 * a * h * ca].iter().all(|&v| v == 0.0), "padding is zero");
+    assert!(batch.agents_valid[(2 * a + 3) * h..3 * a * h].iter().all(|&v| v == 0));
     // Real data is copied unchanged.
-    assert_eq!(
-        &batch.agents[2 * a * h * ca..][..small.views[0].agents.len()],
-        &small.views[0].agents[..]
-    );
+    assert_eq!(&batch.agents[2 * a * h * ca..][..small.views[0].agents.len()], &small.views[0].agents[..]);
 
     let fixed = collate(&[small], &cfg, Padding::ConfigMax).unwrap();
     assert_eq!((fixed.n_agents, fixed.n_segments), (8, 100));
     assert_eq!(fixed.agents.len(), 2 * 8 * h * ca);
-    assert_eq!(
-        fixed.map.len(),
-        2 * 100 * cfg.points_per_segment * mc::MAP_CHANNELS
-    );
+    assert_eq!(fixed.map.len(), 2 * 100 * cfg.points_per_segment * mc::MAP_CHANNELS);
     assert_eq!(&fixed.agents_present[..8], &[1, 1, 1, 0, 0, 0, 0, 0]);
 }
 
@@ -280,10 +182,7 @@ fn padding_and_masks_in_batches() {
 fn tokens_do_not_change_when_the_scene_moves() {
     let cfg = TokenizerConfig::default();
     let mut scenes = vec![synthetic_crossing(0), synthetic_crossing(3)];
-    if let Some(path) = shared_file(
-        "tokens_invariance",
-        "womd/motion_data_one_scenario.tfrecord",
-    ) {
+    if let Some(path) = shared_file("tokens_invariance", "womd/motion_data_one_scenario.tfrecord") {
         scenes.extend(read_scenarios(&path).unwrap());
     }
     if let Some(path) = shared_file("tokens_invariance", "womd/real_extra.tfrecord") {

@@ -12,11 +12,7 @@ fn history_start(scenario: &Scenario, cfg: &TokenizerConfig) -> isize {
 /// Track indices of the view's agents: `targets[0]`, `targets[1]`, then the others with
 /// any observed history step, nearest (at their last observed history step) first, ties
 /// by track index; at most `max_agents`.
-pub(crate) fn choose_agents(
-    scenario: &Scenario,
-    targets: [usize; 2],
-    cfg: &TokenizerConfig,
-) -> Vec<usize> {
+pub(crate) fn choose_agents(scenario: &Scenario, targets: [usize; 2], cfg: &TokenizerConfig) -> Vec<usize> {
     let now = scenario.current_time_index;
     let start = history_start(scenario, cfg).max(0) as usize;
     let me = scenario.tracks[targets[0]].states[now];
@@ -37,10 +33,7 @@ pub(crate) fn choose_agents(
         others.truncate(keep);
     }
     others.sort_unstable_by(by_distance);
-    targets
-        .into_iter()
-        .chain(others.into_iter().map(|(_, i)| i))
-        .collect()
+    targets.into_iter().chain(others.into_iter().map(|(_, i)| i)).collect()
 }
 
 /// Writes `agents [n, H, C_a]` and `valid [n, H]` for the chosen tracks.
@@ -89,10 +82,9 @@ pub(crate) fn write_histories(
             let heading = f64::from(s.heading) - frame.heading;
             let t = scenario.timestamps[step];
             let (ax, ay) = match prev_velocity {
-                Some((pvx, pvy, pt)) if t > pt => (
-                    ((vx - pvx) as f64 / (t - pt)) as f32,
-                    ((vy - pvy) as f64 / (t - pt)) as f32,
-                ),
+                Some((pvx, pvy, pt)) if t > pt => {
+                    (((vx - pvx) as f64 / (t - pt)) as f32, ((vy - pvy) as f64 / (t - pt)) as f32)
+                }
                 _ => (0.0, 0.0),
             };
             prev_velocity = Some((vx, vy, t));

@@ -84,7 +84,10 @@ impl TokenizerConfig {
             return Err(Error::Config {
                 field: "polygon_spacing",
                 value: self.polygon_spacing.to_string(),
-                reason: format!("must not exceed break_distance ({}), or polygons would be broken into single points", self.break_distance),
+                reason: format!(
+                    "must not exceed break_distance ({}), or polygons would be broken into single points",
+                    self.break_distance
+                ),
             });
         }
         Ok(())

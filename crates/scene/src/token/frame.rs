@@ -53,14 +53,7 @@ pub(crate) struct FastFrame {
 impl From<Frame> for FastFrame {
     fn from(f: Frame) -> Self {
         let (sin, cos) = f.heading.sin_cos();
-        Self {
-            x: f.x,
-            y: f.y,
-            z: f.z,
-            sin,
-            cos,
-            heading: f.heading,
-        }
+        Self { x: f.x, y: f.y, z: f.z, sin, cos, heading: f.heading }
     }
 }
 
@@ -68,17 +61,11 @@ impl FastFrame {
     #[inline]
     pub fn point(&self, x: f64, y: f64) -> (f32, f32) {
         let (dx, dy) = (x - self.x, y - self.y);
-        (
-            (self.cos * dx + self.sin * dy) as f32,
-            (-self.sin * dx + self.cos * dy) as f32,
-        )
+        ((self.cos * dx + self.sin * dy) as f32, (-self.sin * dx + self.cos * dy) as f32)
     }
 
     #[inline]
     pub fn vector(&self, x: f64, y: f64) -> (f32, f32) {
-        (
-            (self.cos * x + self.sin * y) as f32,
-            (-self.sin * x + self.cos * y) as f32,
-        )
+        ((self.cos * x + self.sin * y) as f32, (-self.sin * x + self.cos * y) as f32)
     }
 }

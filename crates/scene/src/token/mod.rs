@@ -68,25 +68,15 @@ pub fn tokenize(scenario: &Scenario, cfg: &TokenizerConfig) -> Result<SceneToken
 }
 
 /// Tokenizes a scenario around a given pair of track indices.
-pub fn tokenize_pair(
-    scenario: &Scenario,
-    pair: [usize; 2],
-    cfg: &TokenizerConfig,
-) -> Result<SceneTokens> {
+pub fn tokenize_pair(scenario: &Scenario, pair: [usize; 2], cfg: &TokenizerConfig) -> Result<SceneTokens> {
     cfg.check()?;
     let now = scenario.current_time_index;
     for &t in &pair {
-        let valid = scenario
-            .tracks
-            .get(t)
-            .and_then(|tr| tr.states.get(now))
-            .is_some_and(|s| s.valid);
+        let valid = scenario.tracks.get(t).and_then(|tr| tr.states.get(now)).is_some_and(|s| s.valid);
         if !valid {
             return Err(Error::NoTargetPair {
                 scenario_id: scenario.id.clone(),
-                reason: format!(
-                    "track index {t} is missing or not valid at the current step {now}"
-                ),
+                reason: format!("track index {t} is missing or not valid at the current step {now}"),
             });
         }
     }
@@ -99,12 +89,7 @@ pub fn tokenize_pair(
     let segments = MapSegments::build(scenario, cfg);
     let view = |me: usize, other: usize| {
         let s = scenario.tracks[me].states[now];
-        let frame = Frame {
-            x: s.x,
-            y: s.y,
-            z: s.z,
-            heading: f64::from(s.heading),
-        };
+        let frame = Frame { x: s.x, y: s.y, z: s.z, heading: f64::from(s.heading) };
         let fast = FastFrame::from(frame);
         let mut v = TargetView {
             frame,
@@ -121,30 +106,10 @@ pub fn tokenize_pair(
         };
         v.agent_track_indices = agents::choose_agents(scenario, [me, other], cfg);
         v.n_agents = v.agent_track_indices.len();
-        agents::write_histories(
-            scenario,
-            &v.agent_track_indices,
-            pair,
-            &fast,
-            cfg,
-            &mut v.agents,
-            &mut v.agents_valid,
-        );
-        v.n_segments = segments.write_view(
-            &fast,
-            cfg,
-            &mut v.map,
-            &mut v.map_valid,
-            &mut v.map_feature_indices,
-        );
-        agents::write_futures(
-            scenario,
-            [me, other],
-            &fast,
-            cfg,
-            &mut v.future,
-            &mut v.future_valid,
-        );
+        agents::write_histories(scenario, &v.agent_track_indices, pair, &fast, cfg, &mut v.agents, &mut v.agents_valid);
+        v.n_segments =
+            segments.write_view(scenario, &fast, cfg, &mut v.map, &mut v.map_valid, &mut v.map_feature_indices);
+        agents::write_futures(scenario, [me, other], &fast, cfg, &mut v.future, &mut v.future_valid);
         v
     };
     Ok(SceneTokens {
