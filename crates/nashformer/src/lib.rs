@@ -1,1 +1,15 @@
-//! placeholder
+//! NashFormer: game-theoretic, semantically diverse joint trajectory prediction.
+//!
+//! This facade re-exports the workspace's crates; the `nashformer` command lives beside it.
+//!
+//! - [`scene`]: the Scenario model, native WOMD TFRecord IO, tokenization and batching.
+//!
+//! ```
+//! use nashformer::scene::testdata::synthetic_crossing;
+//!
+//! let scenario = synthetic_crossing(0);
+//! let tokens = nashformer::scene::tokenize(&scenario, &Default::default()).unwrap();
+//! assert_eq!(tokens.target_track_indices, [0, 1]);
+//! ```
+
+pub use nashformer_scene as scene;

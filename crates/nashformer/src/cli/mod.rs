@@ -1,0 +1,32 @@
+//! Command-line arguments and dispatch.
+
+mod inspect;
+mod plot;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// NashFormer: game-theoretic joint trajectory prediction for the Waymo Open Motion Dataset.
+#[derive(Debug, Parser)]
+#[command(name = "nashformer", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Summarize the scenarios of WOMD Scenario TFRecord files.
+    Inspect(inspect::InspectArgs),
+    /// Draw a bird's-eye picture of one scenario to a PNG file.
+    Plot(plot::PlotArgs),
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Inspect(args) => inspect::run(args),
+        Command::Plot(args) => plot::run(args),
+    }
+}

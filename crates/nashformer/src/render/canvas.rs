@@ -1,0 +1,110 @@
+//! A supersampled drawing surface: plotters draws at `SUPERSAMPLE` times the size, and
+//! the picture is box-filtered down when saved, which anti-aliases every line.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use anyhow::Context;
+use plotters::prelude::*;
+
+/// Linear supersampling factor.
+pub const SUPERSAMPLE: u32 = 3;
+
+/// Font family name registered with plotters when a font file is found.
+pub const FONT: &str = "sans-serif";
+
+/// Registers a TrueType font with plotters once; returns whether text can be drawn.
+///
+/// `NASHFORMER_FONT` names a `.ttf` file; otherwise common system locations are tried.
+pub fn fonts_available() -> bool {
+    static FOUND: OnceLock<bool> = OnceLock::new();
+    *FOUND.get_or_init(|| {
+        let candidates = std::env::var_os("NASHFORMER_FONT").map(std::path::PathBuf::from).into_iter().chain(
+            [
+                "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+                "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+                "/usr/share/fonts/TTF/DejaVuSans.ttf",
+                "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+                "/usr/share/fonts/liberation-sans/LiberationSans-Regular.ttf",
+                "/Library/Fonts/Arial.ttf",
+                "/System/Library/Fonts/Supplemental/Arial.ttf",
+                "C:\\Windows\\Fonts\\arial.ttf",
+            ]
+            .into_iter()
+            .map(std::path::PathBuf::from),
+        );
+        for path in candidates {
+            let Ok(bytes) = std::fs::read(&path) else { continue };
+            // plotters keeps fonts for the whole process; the leak is one file, once.
+            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+            if plotters::style::register_font(FONT, FontStyle::Normal, bytes).is_ok() {
+                return true;
+            }
+        }
+        false
+    })
+}
+
+/// An RGB picture being drawn at supersampled resolution.
+pub struct Canvas {
+    /// Final width in pixels.
+    pub width: u32,
+    /// Final height in pixels.
+    pub height: u32,
+    buffer: Vec<u8>,
+}
+
+impl Canvas {
+    /// A white canvas of the final size `width x height`.
+    pub fn new(width: u32, height: u32) -> Self {
+        let n = (width * SUPERSAMPLE) as usize * (height * SUPERSAMPLE) as usize * 3;
+        Self { width, height, buffer: vec![255; n] }
+    }
+
+    /// Draws with plotters on the supersampled surface (coordinates in supersampled pixels).
+    pub fn draw(
+        &mut self,
+        paint: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        let size = (self.width * SUPERSAMPLE, self.height * SUPERSAMPLE);
+        let root = BitMapBackend::with_buffer(&mut self.buffer, size).into_drawing_area();
+        paint(&root)?;
+        root.present().map_err(|e| anyhow::anyhow!("drawing: {e}"))?;
+        Ok(())
+    }
+
+    /// Box-filters down to the final size and writes a PNG atomically.
+    pub fn save_png(&self, path: &Path) -> anyhow::Result<()> {
+        let (w, h, s) = (self.width as usize, self.height as usize, SUPERSAMPLE as usize);
+        let big_w = w * s;
+        let mut small = vec![0u8; w * h * 3];
+        for y in 0..h {
+            for x in 0..w {
+                let mut sum = [0u32; 3];
+                for dy in 0..s {
+                    let row = (y * s + dy) * big_w;
+                    for dx in 0..s {
+                        let i = (row + x * s + dx) * 3;
+                        for c in 0..3 {
+                            sum[c] += u32::from(self.buffer[i + c]);
+                        }
+                    }
+                }
+                let n = (s * s) as u32;
+                for c in 0..3 {
+                    small[(y * w + x) * 3 + c] = ((sum[c] + n / 2) / n) as u8;
+                }
+            }
+        }
+        nashformer_scene::write_atomically(path, |file| {
+            let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
+            encoder.set_color(png::ColorType::Rgb);
+            encoder.set_depth(png::BitDepth::Eight);
+            let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
+            writer.write_image_data(&small).map_err(std::io::Error::other)?;
+            writer.finish().map_err(std::io::Error::other)?;
+            Ok(())
+        })
+        .with_context(|| format!("writing {}", path.display()))
+    }
+}

@@ -1,0 +1,131 @@
+//! The `nashformer` binary as a user runs it: `inspect` and `plot`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use nashformer_scene::testdata::shared_file;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_nashformer"))
+}
+
+fn fixture() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/fixtures/synthetic_crossing.tfrecord")
+}
+
+const KEYS: [&str; 11] = [
+    "scenario_id",
+    "n_steps",
+    "current_time_index",
+    "n_tracks",
+    "track_types",
+    "n_map_features",
+    "map_feature_kinds",
+    "sdc_track_index",
+    "tracks_to_predict",
+    "objects_of_interest",
+    "has_traffic_lights",
+];
+
+fn inspect_json(path: &Path) -> Vec<serde_json::Value> {
+    let out = bin().arg("inspect").arg("--json").arg(path).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+#[test]
+fn inspect_json_has_exactly_the_documented_keys() {
+    let lines = inspect_json(&fixture());
+    assert_eq!(lines.len(), 3);
+    for line in &lines {
+        let obj = line.as_object().unwrap();
+        let mut keys: Vec<&str> = obj.keys().map(String::as_str).collect();
+        keys.sort_unstable();
+        let mut want = KEYS.to_vec();
+        want.sort_unstable();
+        assert_eq!(keys, want);
+        let types: Vec<&str> = obj["track_types"].as_object().unwrap().keys().map(String::as_str).collect();
+        assert_eq!(types.len(), 5);
+        for k in ["vehicle", "pedestrian", "cyclist", "other", "unset"] {
+            assert!(types.contains(&k));
+        }
+        for k in ["lane", "road_line", "road_edge", "stop_sign", "crosswalk", "speed_bump", "driveway"] {
+            assert!(obj["map_feature_kinds"].get(k).is_some(), "{k}");
+        }
+    }
+    // synthetic_crossing: 5 tracks (4 vehicles, 1 pedestrian), 9 map features, pair ids 1 and 2.
+    let first = &lines[0];
+    assert_eq!(first["scenario_id"], "synthetic_crossing_0");
+    assert_eq!(first["n_tracks"], 5);
+    assert_eq!(first["track_types"]["vehicle"], 4);
+    assert_eq!(first["track_types"]["pedestrian"], 1);
+    assert_eq!(first["n_map_features"], 9);
+    assert_eq!(first["map_feature_kinds"]["lane"], 4);
+    assert_eq!(first["sdc_track_index"], 2);
+    assert_eq!(first["tracks_to_predict"], serde_json::json!([0, 1]));
+    assert_eq!(first["objects_of_interest"], serde_json::json!([1, 2]));
+    assert_eq!(first["has_traffic_lights"], false);
+}
+
+#[test]
+fn inspect_json_on_the_official_womd_file() {
+    let Some(path) = shared_file("cli inspect", "womd/motion_data_one_scenario.tfrecord") else { return };
+    let lines = inspect_json(&path);
+    assert_eq!(lines.len(), 1);
+    let s = &lines[0];
+    assert_eq!(s["scenario_id"], "637f20cafde22ff8");
+    assert_eq!((s["n_tracks"].as_u64(), s["track_types"]["vehicle"].as_u64()), (Some(83), Some(70)));
+    assert_eq!(s["n_map_features"], 301);
+    assert_eq!(s["tracks_to_predict"], serde_json::json!([72, 43, 42]));
+    assert_eq!(s["has_traffic_lights"], true);
+}
+
+#[test]
+fn inspect_fails_clearly_on_a_corrupt_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = std::fs::read(fixture()).unwrap();
+    let second = 16 + u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    bytes[second + 12 + 10] ^= 0x20;
+    let path = dir.path().join("bad.tfrecord");
+    std::fs::write(&path, &bytes).unwrap();
+    let out = bin().arg("inspect").arg("--json").arg(&path).output().unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains(&format!("record 1 at byte offset {second}")), "{stderr}");
+    assert!(stderr.contains("payload CRC mismatch"), "{stderr}");
+    assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 1, "the good first record is still reported");
+
+    let out = bin().arg("inspect").arg("--skip-corrupt").arg("--json").arg(&path).output().unwrap();
+    assert!(out.status.success());
+    assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 2);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("skipped 1 corrupt record"));
+}
+
+#[test]
+fn plot_draws_a_picture_of_the_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_path = dir.path().join("scene.png");
+    let out = bin()
+        .args(["plot", fixture().to_str().unwrap(), "--scenario", "synthetic_crossing_1", "--out"])
+        .arg(&out_path)
+        .args(["--width", "800"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let decoder = png::Decoder::new(std::fs::File::open(&out_path).unwrap());
+    let mut reader = decoder.read_info().unwrap();
+    let mut pixels = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut pixels).unwrap();
+    assert_eq!(info.width, 800);
+    let rgb = &pixels[..info.buffer_size()];
+    let count = |pred: &dyn Fn(&[u8]) -> bool| rgb.chunks_exact(3).filter(|p| pred(p)).count();
+    // Both targets' colours (red 214,39,40 and blue 31,119,180) are drawn, and dark road edges.
+    let red = count(&|p| p[0] > 180 && p[1] < 80 && p[2] < 80);
+    let blue = count(&|p| p[0] < 70 && p[1] > 90 && p[1] < 150 && p[2] > 150);
+    let dark = count(&|p| p[0] < 90 && p[1] < 90 && p[2] < 90);
+    assert!(red > 50 && blue > 50 && dark > 200, "red {red}, blue {blue}, dark {dark}");
+
+    let out = bin().args(["plot", fixture().to_str().unwrap(), "--scenario", "nope", "--out"]).arg(&out_path).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no scenario with id \"nope\" among its 3"));
+}
