@@ -2,6 +2,9 @@
 //!
 //! `cargo bench -p nashformer-bench --bench scene_io`
 
+// criterion's macros define undocumented functions.
+#![allow(missing_docs)]
+
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 use nashformer_bench::{payloads, scenario_bench_file};
 use nashformer_scene::{

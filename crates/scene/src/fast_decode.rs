@@ -133,7 +133,7 @@ fn decode_state_general(bytes: &[u8]) -> WireResult<ObjectState> {
             Ok(f32::from_bits(w.fixed32()?))
         };
         match field {
-            2 | 3 | 4 => {
+            2..=4 => {
                 expect(wt, FIXED64)?;
                 let v = f64::from_bits(w.fixed64()?);
                 match field {

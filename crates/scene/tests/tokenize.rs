@@ -201,3 +201,28 @@ fn tokens_do_not_change_when_the_scene_moves() {
     }
     assert!(n >= 2);
 }
+
+#[test]
+fn every_real_scenario_tokenizes_to_finite_values() {
+    let cfg = TokenizerConfig::default();
+    let mut n_ok = 0;
+    for file in nashformer_scene::testdata::REAL_SCENARIO_FILES {
+        let Some(path) = shared_file("tokenize_all", file) else { return };
+        for scene in read_scenarios(&path).unwrap() {
+            match tokenize(&scene, &cfg) {
+                Ok(tokens) => {
+                    for v in &tokens.views {
+                        assert!(v.agents.iter().chain(&v.map).chain(&v.future).all(|x| x.is_finite()), "{}", scene.id);
+                        assert!(v.n_agents >= 2 && v.n_agents <= cfg.max_agents);
+                        assert!(v.n_segments > 0 && v.n_segments <= cfg.max_map_segments, "{}", scene.id);
+                    }
+                    n_ok += 1;
+                }
+                Err(nashformer_scene::Error::NoTargetPair { .. }) => {}
+                Err(e) => panic!("{}: {e}", scene.id),
+            }
+        }
+    }
+    // Every real scenario here has at least two tracks to predict valid at the current step.
+    assert!(n_ok >= 70, "{n_ok}");
+}

@@ -85,14 +85,14 @@ impl Canvas {
                     let row = (y * s + dy) * big_w;
                     for dx in 0..s {
                         let i = (row + x * s + dx) * 3;
-                        for c in 0..3 {
-                            sum[c] += u32::from(self.buffer[i + c]);
+                        for (acc, &v) in sum.iter_mut().zip(&self.buffer[i..i + 3]) {
+                            *acc += u32::from(v);
                         }
                     }
                 }
                 let n = (s * s) as u32;
-                for c in 0..3 {
-                    small[(y * w + x) * 3 + c] = ((sum[c] + n / 2) / n) as u8;
+                for (out, acc) in small[(y * w + x) * 3..][..3].iter_mut().zip(sum) {
+                    *out = ((acc + n / 2) / n) as u8;
                 }
             }
         }
