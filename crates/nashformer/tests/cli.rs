@@ -125,7 +125,11 @@ fn plot_draws_a_picture_of_the_scene() {
     let dark = count(&|p| p[0] < 90 && p[1] < 90 && p[2] < 90);
     assert!(red > 50 && blue > 50 && dark > 200, "red {red}, blue {blue}, dark {dark}");
 
-    let out = bin().args(["plot", fixture().to_str().unwrap(), "--scenario", "nope", "--out"]).arg(&out_path).output().unwrap();
+    let out = bin()
+        .args(["plot", fixture().to_str().unwrap(), "--scenario", "nope", "--out"])
+        .arg(&out_path)
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no scenario with id \"nope\" among its 3"));
 }

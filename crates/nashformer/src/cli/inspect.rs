@@ -59,7 +59,12 @@ fn inspect(args: &InspectArgs) -> anyhow::Result<ExitCode> {
         }
         out.flush()?;
         if reader.n_skipped() > 0 {
-            eprintln!("{}: skipped {} corrupt record(s); first: {}", file.display(), reader.n_skipped(), reader.skip_errors()[0]);
+            eprintln!(
+                "{}: skipped {} corrupt record(s); first: {}",
+                file.display(),
+                reader.n_skipped(),
+                reader.skip_errors()[0]
+            );
         }
         if let Some(e) = error {
             eprintln!("error: {e}");

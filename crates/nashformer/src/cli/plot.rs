@@ -43,12 +43,18 @@ pub fn run(args: PlotArgs) -> anyhow::Result<ExitCode> {
             let drawn = render_scenario(&scenario, &options, &args.out)
                 .with_context(|| format!("drawing scenario {} to {}", scenario.id, args.out.display()))?;
             if !drawn.labels {
-                eprintln!("note: no TrueType font found, so the picture has no text; set NASHFORMER_FONT to a .ttf file");
+                eprintln!(
+                    "note: no TrueType font found, so the picture has no text; set NASHFORMER_FONT to a .ttf file"
+                );
             }
             println!("{}", args.out.display());
             return Ok(ExitCode::SUCCESS);
         }
         seen += 1;
     }
-    bail!("{}: no scenario with id {:?} among its {seen} scenario(s) (`nashformer inspect` lists them)", args.file.display(), args.scenario)
+    bail!(
+        "{}: no scenario with id {:?} among its {seen} scenario(s) (`nashformer inspect` lists them)",
+        args.file.display(),
+        args.scenario
+    )
 }

@@ -86,7 +86,10 @@ fn choose_view(scenario: &Scenario, pair: Option<[usize; 2]>, options: &PlotOpti
         None => scenario.tracks.iter().filter_map(|t| t.states.get(now)).filter(|s| s.valid).collect(),
     };
     if states.is_empty() {
-        return Err(anyhow!("scenario {} has no agent observed at the current step to centre the picture on", scenario.id));
+        return Err(anyhow!(
+            "scenario {} has no agent observed at the current step to centre the picture on",
+            scenario.id
+        ));
     }
     let (mut min_x, mut max_x, mut min_y, mut max_y) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for s in states {
@@ -278,13 +281,24 @@ fn draw_agents(
 }
 
 fn text_style(size_px: f64, color: RGBColor) -> TextStyle<'static> {
-    TextStyle { font: (FONT, size_px * f64::from(SUPERSAMPLE)).into_font(), color: color.to_backend_color(), pos: Pos::default() }
+    TextStyle {
+        font: (FONT, size_px * f64::from(SUPERSAMPLE)).into_font(),
+        color: color.to_backend_color(),
+        pos: Pos::default(),
+    }
 }
 
 /// Title, target labels and a legend.
-fn draw_annotations(root: &Area, scenario: &Scenario, pair: Option<[usize; 2]>, view: &View, s: f64) -> anyhow::Result<()> {
+fn draw_annotations(
+    root: &Area,
+    scenario: &Scenario,
+    pair: Option<[usize; 2]>,
+    view: &View,
+    s: f64,
+) -> anyhow::Result<()> {
     let now = scenario.current_time_index;
-    let t_now = scenario.timestamps.get(now).copied().unwrap_or(0.0) - scenario.timestamps.first().copied().unwrap_or(0.0);
+    let t_now =
+        scenario.timestamps.get(now).copied().unwrap_or(0.0) - scenario.timestamps.first().copied().unwrap_or(0.0);
     let title = format!("scenario {}   t = {:.1} s (step {} of {})", scenario.id, t_now, now, scenario.n_steps());
     let pad = (12.0 * s) as i32;
     root.draw(&Text::new(title, (pad, pad), text_style(17.0, TEXT))).map_err(plot_err)?;
@@ -293,8 +307,12 @@ fn draw_annotations(root: &Area, scenario: &Scenario, pair: Option<[usize; 2]>, 
             if let Some(st) = scenario.tracks[i].states.get(now).filter(|st| st.valid) {
                 let (x, y) = view.px(st.x, st.y);
                 let label = format!("{} (id {})", ["A", "B"][k], scenario.tracks[i].id);
-                root.draw(&Text::new(label, (x + (8.0 * s) as i32, y - (22.0 * s) as i32), text_style(15.0, TARGETS[k])))
-                    .map_err(plot_err)?;
+                root.draw(&Text::new(
+                    label,
+                    (x + (8.0 * s) as i32, y - (22.0 * s) as i32),
+                    text_style(15.0, TARGETS[k]),
+                ))
+                .map_err(plot_err)?;
             }
         }
     }
@@ -320,7 +338,8 @@ fn draw_annotations(root: &Area, scenario: &Scenario, pair: Option<[usize; 2]>, 
     for (label, color, dashed) in entries {
         let mid = y + line_h / 2;
         if dashed {
-            root.draw(&PathElement::new(vec![(x0, mid), (x0 + sample / 2 - 2, mid)], stroke(color, 2.0))).map_err(plot_err)?;
+            root.draw(&PathElement::new(vec![(x0, mid), (x0 + sample / 2 - 2, mid)], stroke(color, 2.0)))
+                .map_err(plot_err)?;
             root.draw(&DashedPathElement::new(
                 vec![(x0 + sample / 2 + 2, mid), (x0 + sample, mid)],
                 (4.0 * s) as i32,
@@ -329,8 +348,11 @@ fn draw_annotations(root: &Area, scenario: &Scenario, pair: Option<[usize; 2]>, 
             ))
             .map_err(plot_err)?;
         } else {
-            root.draw(&Rectangle::new([(x0, mid - (5.0 * s) as i32), (x0 + sample, mid + (5.0 * s) as i32)], color.filled()))
-                .map_err(plot_err)?;
+            root.draw(&Rectangle::new(
+                [(x0, mid - (5.0 * s) as i32), (x0 + sample, mid + (5.0 * s) as i32)],
+                color.filled(),
+            ))
+            .map_err(plot_err)?;
         }
         root.draw(&Text::new(label, (x0 + sample + (8.0 * s) as i32, mid - (8.0 * s) as i32), text_style(14.0, TEXT)))
             .map_err(plot_err)?;
