@@ -18,7 +18,8 @@ fn python_available() -> bool {
         if std::env::var("CI").is_ok_and(|v| v == "true") {
             panic!("{why}; CI machines have it");
         }
-        eprintln!("SKIPPED {why}");
+        use std::io::Write;
+        let _ = writeln!(std::io::stderr(), "SKIPPED {why}");
     }
     found
 }

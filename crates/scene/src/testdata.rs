@@ -32,7 +32,10 @@ pub fn shared_file(who: &str, relative: &str) -> Option<PathBuf> {
         if std::env::var("CI").is_ok_and(|v| v == "true") {
             panic!("{why}; under CI missing data is a failure");
         }
-        eprintln!("SKIPPED {why}");
+        // Straight to stderr: the test harness captures `eprintln!` of passing tests,
+        // and a skip must be seen.
+        use std::io::Write;
+        let _ = writeln!(std::io::stderr(), "SKIPPED {why}");
     }
     found
 }
