@@ -7,23 +7,23 @@
 
 use crate::convert::RawScenario;
 use crate::scenario::*;
-use crate::wire::{expect, repeated_double, repeated_varint, Wire, WireResult, FIXED32, FIXED64, LEN, VARINT};
+use crate::wire::{
+    expect, for_each_field, repeated_double, repeated_varint, Wire, WireResult, FIXED32, FIXED64, LEN, VARINT,
+};
 
 /// Decodes a Scenario payload into its raw form (indices and enum codes unchecked).
 pub(crate) fn decode_raw(payload: &[u8]) -> WireResult<RawScenario> {
     let mut raw = RawScenario::default();
-    let mut w = Wire::new(payload);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(payload, |w, field, wt| {
         match field {
-            1 => repeated_double(&mut w, wt, &mut raw.scenario.timestamps)?,
+            1 => repeated_double(w, wt, &mut raw.scenario.timestamps)?,
             2 => {
                 expect(wt, LEN)?;
                 let (track, object_type) = decode_track(w.bytes()?)?;
                 raw.scenario.tracks.push(track);
                 raw.object_types.push(object_type);
             }
-            4 => repeated_varint(&mut w, wt, &mut raw.scenario.objects_of_interest, |v| v as i32)?,
+            4 => repeated_varint(w, wt, &mut raw.scenario.objects_of_interest, |v| v as i32)?,
             5 => {
                 expect(wt, LEN)?;
                 let bytes = w.bytes()?;
@@ -51,18 +51,17 @@ pub(crate) fn decode_raw(payload: &[u8]) -> WireResult<RawScenario> {
                 expect(wt, LEN)?;
                 raw.tracks_to_predict.push(decode_required_prediction(w.bytes()?)?);
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(raw)
 }
 
 fn decode_track(bytes: &[u8]) -> WireResult<(Track, i32)> {
     let mut track = Track::default();
     let mut object_type = 0;
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
             1 => {
                 expect(wt, VARINT)?;
@@ -76,9 +75,10 @@ fn decode_track(bytes: &[u8]) -> WireResult<(Track, i32)> {
                 expect(wt, LEN)?;
                 track.states.push(decode_state(w.bytes()?)?);
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok((track, object_type))
 }
 
@@ -125,9 +125,7 @@ fn decode_state_canonical(b: &[u8]) -> Option<ObjectState> {
 
 fn decode_state_general(bytes: &[u8]) -> WireResult<ObjectState> {
     let mut s = ObjectState::default();
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         let f32_of = |w: &mut Wire| -> WireResult<f32> {
             expect(wt, FIXED32)?;
             Ok(f32::from_bits(w.fixed32()?))
@@ -142,27 +140,26 @@ fn decode_state_general(bytes: &[u8]) -> WireResult<ObjectState> {
                     _ => s.z = v,
                 }
             }
-            5 => s.length = f32_of(&mut w)?,
-            6 => s.width = f32_of(&mut w)?,
-            7 => s.height = f32_of(&mut w)?,
-            8 => s.heading = f32_of(&mut w)?,
-            9 => s.vx = f32_of(&mut w)?,
-            10 => s.vy = f32_of(&mut w)?,
+            5 => s.length = f32_of(w)?,
+            6 => s.width = f32_of(w)?,
+            7 => s.height = f32_of(w)?,
+            8 => s.heading = f32_of(w)?,
+            9 => s.vx = f32_of(w)?,
+            10 => s.vy = f32_of(w)?,
             11 => {
                 expect(wt, VARINT)?;
                 s.valid = w.varint()? != 0;
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(s)
 }
 
 fn decode_required_prediction(bytes: &[u8]) -> WireResult<(i32, i32)> {
     let (mut track_index, mut difficulty) = (0, 0);
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
             1 | 2 => {
                 expect(wt, VARINT)?;
@@ -173,9 +170,10 @@ fn decode_required_prediction(bytes: &[u8]) -> WireResult<(i32, i32)> {
                     difficulty = v;
                 }
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok((track_index, difficulty))
 }
 
@@ -188,9 +186,7 @@ fn merge_point(bytes: &[u8], p: &mut Point3) -> WireResult<()> {
         *p = Point3 { x: at(0), y: at(9), z: at(18) };
         return Ok(());
     }
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
             1..=3 => {
                 expect(wt, FIXED64)?;
@@ -201,9 +197,10 @@ fn merge_point(bytes: &[u8], p: &mut Point3) -> WireResult<()> {
                     _ => p.z = v,
                 }
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(())
 }
 
@@ -217,9 +214,7 @@ fn push_point(w: &mut Wire, wt: u8, out: &mut Vec<Point3>) -> WireResult<()> {
 
 fn decode_feature(bytes: &[u8]) -> WireResult<MapFeature> {
     let mut feature = MapFeature { id: 0, kind: MapFeatureKind::Unset };
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
             1 => {
                 expect(wt, VARINT)?;
@@ -229,9 +224,10 @@ fn decode_feature(bytes: &[u8]) -> WireResult<MapFeature> {
                 expect(wt, LEN)?;
                 merge_kind(field, w.bytes()?, &mut feature.kind)?;
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(feature)
 }
 
@@ -271,9 +267,7 @@ fn merge_kind(field: u32, bytes: &[u8], kind: &mut MapFeatureKind) -> WireResult
 }
 
 fn merge_lane(bytes: &[u8], lane: &mut Lane) -> WireResult<()> {
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
             1 => {
                 expect(wt, FIXED64)?;
@@ -287,9 +281,9 @@ fn merge_lane(bytes: &[u8], lane: &mut Lane) -> WireResult<()> {
                 expect(wt, VARINT)?;
                 lane.interpolating = w.varint()? != 0;
             }
-            8 => push_point(&mut w, wt, &mut lane.polyline)?,
-            9 => repeated_varint(&mut w, wt, &mut lane.entry_lanes, |v| v as i64)?,
-            10 => repeated_varint(&mut w, wt, &mut lane.exit_lanes, |v| v as i64)?,
+            8 => push_point(w, wt, &mut lane.polyline)?,
+            9 => repeated_varint(w, wt, &mut lane.entry_lanes, |v| v as i64)?,
+            10 => repeated_varint(w, wt, &mut lane.exit_lanes, |v| v as i64)?,
             11 | 12 => {
                 expect(wt, LEN)?;
                 let n = decode_neighbor(w.bytes()?)?;
@@ -300,17 +294,16 @@ fn merge_lane(bytes: &[u8], lane: &mut Lane) -> WireResult<()> {
                 let b = decode_boundary(w.bytes()?)?;
                 if field == 13 { &mut lane.left_boundaries } else { &mut lane.right_boundaries }.push(b);
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(())
 }
 
 fn decode_boundary(bytes: &[u8]) -> WireResult<BoundarySegment> {
     let mut b = BoundarySegment::default();
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
             1..=4 => {
                 expect(wt, VARINT)?;
@@ -322,17 +315,16 @@ fn decode_boundary(bytes: &[u8]) -> WireResult<BoundarySegment> {
                     _ => b.boundary_type = v as i32,
                 }
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(b)
 }
 
 fn decode_neighbor(bytes: &[u8]) -> WireResult<LaneNeighbor> {
     let mut n = LaneNeighbor::default();
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
             1..=5 => {
                 expect(wt, VARINT)?;
@@ -349,77 +341,72 @@ fn decode_neighbor(bytes: &[u8]) -> WireResult<LaneNeighbor> {
                 expect(wt, LEN)?;
                 n.boundaries.push(decode_boundary(w.bytes()?)?);
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(n)
 }
 
 fn merge_typed_polyline(bytes: &[u8], type_code: &mut i32, polyline: &mut Vec<Point3>) -> WireResult<()> {
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
             1 => {
                 expect(wt, VARINT)?;
                 *type_code = w.varint()? as i32;
             }
-            2 => push_point(&mut w, wt, polyline)?,
-            _ => w.skip(field, wt)?,
+            2 => push_point(w, wt, polyline)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(())
 }
 
 fn merge_stop_sign(bytes: &[u8], s: &mut StopSign) -> WireResult<()> {
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
-            1 => repeated_varint(&mut w, wt, &mut s.lanes, |v| v as i64)?,
+            1 => repeated_varint(w, wt, &mut s.lanes, |v| v as i64)?,
             2 => {
                 expect(wt, LEN)?;
                 merge_point(w.bytes()?, &mut s.position)?;
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(())
 }
 
 fn merge_polygon(bytes: &[u8], polygon: &mut Vec<Point3>) -> WireResult<()> {
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
-            1 => push_point(&mut w, wt, polygon)?,
-            _ => w.skip(field, wt)?,
+            1 => push_point(w, wt, polygon)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(())
 }
 
 fn decode_dynamic_state(bytes: &[u8]) -> WireResult<DynamicMapState> {
     let mut d = DynamicMapState::default();
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
             1 => {
                 expect(wt, LEN)?;
                 d.lane_states.push(decode_signal(w.bytes()?)?);
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(d)
 }
 
 fn decode_signal(bytes: &[u8]) -> WireResult<SignalLaneState> {
     let mut s = SignalLaneState::default();
-    let mut w = Wire::new(bytes);
-    while !w.is_empty() {
-        let (field, wt) = w.key()?;
+    for_each_field(bytes, |w, field, wt| {
         match field {
             1 => {
                 expect(wt, VARINT)?;
@@ -433,8 +420,9 @@ fn decode_signal(bytes: &[u8]) -> WireResult<SignalLaneState> {
                 expect(wt, LEN)?;
                 merge_point(w.bytes()?, &mut s.stop_point)?;
             }
-            _ => w.skip(field, wt)?,
+            _ => return Ok(false),
         }
-    }
+        Ok(true)
+    })?;
     Ok(s)
 }

@@ -188,3 +188,20 @@ pub(crate) fn repeated_double(w: &mut Wire, wire_type: u8, out: &mut Vec<f64>) -
     }
     Ok(())
 }
+
+/// Walks one message's fields: `visit(w, field, wire_type)` reads a field it knows and
+/// returns `Ok(true)`, or returns `Ok(false)` and the field is skipped.
+#[inline]
+pub(crate) fn for_each_field<'a>(
+    bytes: &'a [u8],
+    mut visit: impl FnMut(&mut Wire<'a>, u32, u8) -> WireResult<bool>,
+) -> WireResult<()> {
+    let mut w = Wire::new(bytes);
+    while !w.is_empty() {
+        let (field, wt) = w.key()?;
+        if !visit(&mut w, field, wt)? {
+            w.skip(field, wt)?;
+        }
+    }
+    Ok(())
+}
