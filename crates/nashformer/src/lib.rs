@@ -3,6 +3,7 @@
 //! This facade re-exports the workspace's crates; the `nashformer` command lives beside it.
 //!
 //! - [`scene`]: the Scenario model, native WOMD TFRecord IO, tokenization and batching.
+//! - [`sampling`]: choosing S joint samples from K: FPS, NMS, NES.
 //!
 //! ```
 //! use nashformer::scene::testdata::synthetic_crossing;
@@ -12,4 +13,5 @@
 //! assert_eq!(tokens.target_track_indices, [0, 1]);
 //! ```
 
+pub use nashformer_sampling as sampling;
 pub use nashformer_scene as scene;
