@@ -1,0 +1,200 @@
+//! Post-hoc interaction labelers on a joint pair of trajectories (never used in training).
+//!
+//! Each labeler reads two agents' positions over time (`[T, 2]` each, at `dt` seconds a
+//! step, all steps valid) and returns a category:
+//! - [`yield_label`]: do the two paths cross, and if so who reaches the crossing first
+//!   (the other yields);
+//! - [`follow_label`]: does one drive behind the other along the other's path;
+//! - [`ttc_bin`]: how close to a collision the pair comes, by minimum time-to-collision.
+
+use serde::{Deserialize, Serialize};
+
+/// Thresholds of the labelers.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InteractionConfig {
+    /// Paths closer than this (m) at some pair of points share a conflict point. By default, this is 2.0.
+    pub conflict_radius: f32,
+    /// At the conflict point, paths whose directions differ by less than this (degrees)
+    /// run along each other (a follow, not a crossing). By default, this is 30.
+    pub crossing_angle_deg: f32,
+    /// A follower is within this distance (m) of the leader's earlier path. By default, this is 1.5.
+    pub follow_radius: f32,
+    /// Following must last at least this long (s). By default, this is 2.0.
+    pub min_follow_time: f32,
+    /// Agents are discs of this radius (m) for time-to-collision. By default, this is 1.0.
+    pub agent_radius: f32,
+    /// Upper edges (s) of the TTC bins; one bin more holds "no collision course within the
+    /// last edge". By default, this is [1.5, 3.0, 6.0].
+    pub ttc_edges: [f32; 3],
+    /// Agents slower than this (m/s) count as stopped when finding directions. By default, this is 0.5.
+    pub min_speed: f32,
+}
+
+impl Default for InteractionConfig {
+    fn default() -> Self {
+        Self {
+            conflict_radius: 2.0,
+            crossing_angle_deg: 30.0,
+            follow_radius: 1.5,
+            min_follow_time: 2.0,
+            agent_radius: 1.0,
+            ttc_edges: [1.5, 3.0, 6.0],
+            min_speed: 0.5,
+        }
+    }
+}
+
+/// Outcome of the yield labeler.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum YieldLabel {
+    /// The paths do not cross.
+    NoConflict,
+    /// Agent 1 reaches the conflict point first: agent 0 yields to agent 1.
+    FirstYields,
+    /// Agent 0 reaches the conflict point first: agent 1 yields to agent 0.
+    SecondYields,
+}
+
+/// Outcome of the follow labeler.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FollowLabel {
+    /// Neither follows the other.
+    None,
+    /// Agent 0 drives behind agent 1.
+    FirstFollows,
+    /// Agent 1 drives behind agent 0.
+    SecondFollows,
+}
+
+fn point(traj: &[f32], t: usize) -> [f32; 2] {
+    [traj[2 * t], traj[2 * t + 1]]
+}
+
+fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// Unit direction of travel at step `t` (from neighbouring steps), if moving.
+fn direction(traj: &[f32], t: usize, dt: f32, min_speed: f32) -> Option<[f32; 2]> {
+    let n = traj.len() / 2;
+    let (a, b) = if t + 1 < n { (t, t + 1) } else { (t.saturating_sub(1), t) };
+    if a == b {
+        return None;
+    }
+    let (p, q) = (point(traj, a), point(traj, b));
+    let d = dist(p, q);
+    (d / (dt * (b - a) as f32) >= min_speed).then(|| [(q[0] - p[0]) / d, (q[1] - p[1]) / d])
+}
+
+/// Angle between two unit vectors in degrees.
+fn angle_deg(u: [f32; 2], v: [f32; 2]) -> f32 {
+    (u[0] * v[0] + u[1] * v[1]).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+/// Who passes the two paths' conflict point first.
+///
+/// The conflict point is the closest pair of points of the two paths (any times); the
+/// paths cross when that pair is within `conflict_radius` and their directions there
+/// differ by at least `crossing_angle_deg`. The agent that reaches its point of the pair
+/// at the earlier step passes first (ties: agent 0).
+pub fn yield_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> YieldLabel {
+    let n = a.len().min(b.len()) / 2;
+    let mut best = (f32::INFINITY, 0, 0);
+    for s in 0..n {
+        for t in 0..n {
+            let d = dist(point(a, s), point(b, t));
+            if d < best.0 {
+                best = (d, s, t);
+            }
+        }
+    }
+    let (d, s, t) = best;
+    if d >= cfg.conflict_radius {
+        return YieldLabel::NoConflict;
+    }
+    if let (Some(u), Some(v)) = (direction(a, s, dt, cfg.min_speed), direction(b, t, dt, cfg.min_speed)) {
+        if angle_deg(u, v) < cfg.crossing_angle_deg {
+            return YieldLabel::NoConflict;
+        }
+    }
+    if s <= t {
+        YieldLabel::SecondYields
+    } else {
+        YieldLabel::FirstYields
+    }
+}
+
+/// Whether one agent drives behind the other along the other's path.
+///
+/// Agent F follows leader L when, for at least `min_follow_time` worth of steps, F is
+/// within `follow_radius` of a point L occupied at an earlier step, moving in a direction
+/// within `crossing_angle_deg` of L's there. The agent with more such steps is the
+/// follower (ties: none).
+pub fn follow_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> FollowLabel {
+    let steps_behind = |follower: &[f32], leader: &[f32]| -> usize {
+        let n = follower.len().min(leader.len()) / 2;
+        (1..n)
+            .filter(|&t| {
+                let Some(u) = direction(follower, t, dt, cfg.min_speed) else { return false };
+                (0..t).any(|s| {
+                    dist(point(follower, t), point(leader, s)) < cfg.follow_radius
+                        && direction(leader, s, dt, cfg.min_speed)
+                            .is_some_and(|v| angle_deg(u, v) < cfg.crossing_angle_deg)
+                })
+            })
+            .count()
+    };
+    let need = (cfg.min_follow_time / dt).ceil() as usize;
+    let (a_behind, b_behind) = (steps_behind(a, b), steps_behind(b, a));
+    match (a_behind >= need, b_behind >= need) {
+        (true, false) => FollowLabel::FirstFollows,
+        (false, true) => FollowLabel::SecondFollows,
+        (true, true) if a_behind > b_behind => FollowLabel::FirstFollows,
+        (true, true) if b_behind > a_behind => FollowLabel::SecondFollows,
+        _ => FollowLabel::None,
+    }
+}
+
+/// The minimum time-to-collision (s) over the horizon, `None` when never on a collision course.
+///
+/// At every step both agents are extrapolated at constant velocity (finite differences);
+/// the TTC is the first time their centres come within `2 * agent_radius`, and 0 when
+/// they already are.
+pub fn min_ttc(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> Option<f32> {
+    let n = a.len().min(b.len()) / 2;
+    let reach = 2.0 * cfg.agent_radius;
+    let mut best: Option<f32> = None;
+    for t in 0..n {
+        let (pa, pb) = (point(a, t), point(b, t));
+        let rel = [pb[0] - pa[0], pb[1] - pa[1]];
+        let ttc = if rel[0].hypot(rel[1]) < reach {
+            Some(0.0)
+        } else if t + 1 < n {
+            let (qa, qb) = (point(a, t + 1), point(b, t + 1));
+            let vel = [((qb[0] - pb[0]) - (qa[0] - pa[0])) / dt, ((qb[1] - pb[1]) - (qa[1] - pa[1])) / dt];
+            // |rel + vel * s| = reach: a s^2 + 2 h s + c = 0 with a = |vel|^2, h = rel.vel, c = |rel|^2 - reach^2 > 0.
+            let qa2 = vel[0] * vel[0] + vel[1] * vel[1];
+            let h = rel[0] * vel[0] + rel[1] * vel[1];
+            let c = rel[0] * rel[0] + rel[1] * rel[1] - reach * reach;
+            let disc = h * h - qa2 * c;
+            (qa2 > 0.0 && h < 0.0 && disc >= 0.0).then(|| (-h - disc.sqrt()) / qa2)
+        } else {
+            None
+        };
+        if let Some(v) = ttc {
+            best = Some(best.map_or(v, |b: f32| b.min(v)));
+        }
+    }
+    best
+}
+
+/// The TTC bin: index of the first edge the minimum TTC is below, else the last bin.
+pub fn ttc_bin(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> usize {
+    match min_ttc(a, b, dt, cfg) {
+        Some(v) => cfg.ttc_edges.iter().position(|&e| v < e).unwrap_or(cfg.ttc_edges.len()),
+        None => cfg.ttc_edges.len(),
+    }
+}
