@@ -4,6 +4,7 @@
 //!
 //! - [`scene`]: the Scenario model, native WOMD TFRecord IO, tokenization and batching.
 //! - [`sampling`]: choosing S joint samples from K: FPS, NMS, NES.
+//! - [`metrics`]: official WOMD joint metrics and the paper's coverage metrics.
 //!
 //! ```
 //! use nashformer::scene::testdata::synthetic_crossing;
@@ -13,5 +14,6 @@
 //! assert_eq!(tokens.target_track_indices, [0, 1]);
 //! ```
 
+pub use nashformer_metrics as metrics;
 pub use nashformer_sampling as sampling;
 pub use nashformer_scene as scene;

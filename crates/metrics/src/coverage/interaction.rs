@@ -130,19 +130,24 @@ pub fn yield_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> Yi
 /// Whether one agent drives behind the other along the other's path.
 ///
 /// Agent F follows leader L when, for at least `min_follow_time` worth of steps, F is
-/// within `follow_radius` of a point L occupied at an earlier step, moving in a direction
-/// within `crossing_angle_deg` of L's there. The agent with more such steps is the
-/// follower (ties: none).
+/// within `follow_radius` of the path L drove earlier (its segments up to that step),
+/// moving in a direction within `crossing_angle_deg` of L's on that segment. The agent
+/// with more such steps is the follower (ties: none).
 pub fn follow_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> FollowLabel {
     let steps_behind = |follower: &[f32], leader: &[f32]| -> usize {
         let n = follower.len().min(leader.len()) / 2;
         (1..n)
             .filter(|&t| {
                 let Some(u) = direction(follower, t, dt, cfg.min_speed) else { return false };
+                let p = point(follower, t);
                 (0..t).any(|s| {
-                    dist(point(follower, t), point(leader, s)) < cfg.follow_radius
-                        && direction(leader, s, dt, cfg.min_speed)
-                            .is_some_and(|v| angle_deg(u, v) < cfg.crossing_angle_deg)
+                    let (q0, q1) = (point(leader, s), point(leader, s + 1));
+                    let length = dist(q0, q1);
+                    if length / dt < cfg.min_speed {
+                        return false;
+                    }
+                    let v = [(q1[0] - q0[0]) / length, (q1[1] - q0[1]) / length];
+                    segment_distance(p, q0, q1) < cfg.follow_radius && angle_deg(u, v) < cfg.crossing_angle_deg
                 })
             })
             .count()
@@ -156,6 +161,14 @@ pub fn follow_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> F
         (true, true) if b_behind > a_behind => FollowLabel::SecondFollows,
         _ => FollowLabel::None,
     }
+}
+
+/// Distance from `p` to the segment `q0..q1`.
+fn segment_distance(p: [f32; 2], q0: [f32; 2], q1: [f32; 2]) -> f32 {
+    let d = [q1[0] - q0[0], q1[1] - q0[1]];
+    let len2 = d[0] * d[0] + d[1] * d[1];
+    let f = if len2 > 0.0 { (((p[0] - q0[0]) * d[0] + (p[1] - q0[1]) * d[1]) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    dist(p, [q0[0] + f * d[0], q0[1] + f * d[1]])
 }
 
 /// The minimum time-to-collision (s) over the horizon, `None` when never on a collision course.

@@ -82,7 +82,8 @@ pub struct Breakdown {
     pub object_type: ObjectType,
     /// The prediction step measured at.
     pub measurement_step: usize,
-    /// Groups scored in this row.
+    /// Groups scored in this row (not in the JSON, whose keys are the challenge's).
+    #[serde(skip)]
     pub n_groups: usize,
     /// The values.
     #[serde(flatten)]

@@ -1,6 +1,7 @@
 //! Command-line arguments and dispatch.
 
 mod inspect;
+mod metrics;
 mod plot;
 
 use std::process::ExitCode;
@@ -21,6 +22,8 @@ enum Command {
     Inspect(inspect::InspectArgs),
     /// Draw a bird's-eye picture of one scenario to a PNG file.
     Plot(plot::PlotArgs),
+    /// Score joint predictions of any model with the official WOMD metrics (JSON in, JSON out).
+    Metrics(metrics::MetricsArgs),
 }
 
 /// Runs a parsed command line.
@@ -28,5 +31,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Inspect(args) => inspect::run(args),
         Command::Plot(args) => plot::run(args),
+        Command::Metrics(args) => metrics::run(args),
     }
 }
