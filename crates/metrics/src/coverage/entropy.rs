@@ -5,7 +5,7 @@
 /// of zero total weight count equally.
 pub fn label_entropy<L: PartialEq + Copy>(labels: &[L], weights: &[f32]) -> f32 {
     let total: f32 = weights.iter().sum();
-    let uniform = !(total > 0.0);
+    let uniform = total.is_nan() || total <= 0.0;
     let mut groups: Vec<(L, f32)> = Vec::new();
     for (&label, &w) in labels.iter().zip(weights) {
         let w = if uniform { 1.0 } else { w };

@@ -146,9 +146,8 @@ impl MotionMetricsConfig {
                     ),
                 );
             }
-            if !(s.lateral_miss_threshold > 0.0 && s.longitudinal_miss_threshold > 0.0)
-                || !(s.lateral_miss_threshold.is_finite() && s.longitudinal_miss_threshold.is_finite())
-            {
+            let positive = |v: f32| v.is_finite() && v > 0.0;
+            if !(positive(s.lateral_miss_threshold) && positive(s.longitudinal_miss_threshold)) {
                 return bad(&format!("step_configurations[{i}]"), "miss thresholds must be positive and finite".into());
             }
         }
