@@ -3,6 +3,7 @@
 //! This facade re-exports the workspace's crates; the `nashformer` command lives beside it.
 //!
 //! - [`scene`]: the Scenario model, native WOMD TFRecord IO, tokenization and batching.
+//! - [`sim`]: the built-in interactive benchmark generator.
 //! - [`sampling`]: choosing S joint samples from K: FPS, NMS, NES.
 //! - [`metrics`]: official WOMD joint metrics and the paper's coverage metrics.
 //!
@@ -17,3 +18,4 @@
 pub use nashformer_metrics as metrics;
 pub use nashformer_sampling as sampling;
 pub use nashformer_scene as scene;
+pub use nashformer_sim as sim;

@@ -1,5 +1,6 @@
 //! Command-line arguments and dispatch.
 
+mod generate;
 mod inspect;
 mod metrics;
 mod plot;
@@ -18,6 +19,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Generate the built-in interactive benchmark (WOMD Scenario files + labels).
+    Generate(generate::GenerateArgs),
     /// Summarize the scenarios of WOMD Scenario TFRecord files.
     Inspect(inspect::InspectArgs),
     /// Draw a bird's-eye picture of one scenario to a PNG file.
@@ -29,6 +32,7 @@ enum Command {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Generate(args) => generate::run(args),
         Command::Inspect(args) => inspect::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Metrics(args) => metrics::run(args),
