@@ -88,6 +88,20 @@ pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> R
     let labels_path = opts.out.join("labels.jsonl");
     let mut labels_lines: Vec<u8> = Vec::new();
     let mut shard_paths = Vec::new();
+    // Shards are written on their own thread while the next one is generated.
+    let (sender, receiver) = std::sync::mpsc::sync_channel::<(PathBuf, Vec<Vec<u8>>)>(1);
+    let writer = std::thread::spawn(move || -> Result<(), String> {
+        for (path, payloads) in receiver {
+            nashformer_scene::write_atomically(&path, |file| {
+                let sink = std::io::BufWriter::with_capacity(1 << 20, file);
+                let sink = nashformer_scene::write_payloads(sink, &payloads)?;
+                sink.into_inner().map_err(|e| e.into_error())?.sync_all()
+            })
+            .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    });
+    let mut failure: Option<String> = None;
     for shard in 0..n_shards {
         let first = shard * opts.shard_size;
         let last = (first + opts.shard_size).min(opts.n_scenes);
@@ -104,7 +118,13 @@ pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> R
         let path = opts.out.join(&name);
         let mut payloads = Vec::with_capacity(made.len());
         for item in made {
-            let (payload, line, labels) = item?;
+            let (payload, line, labels) = match item {
+                Ok(v) => v,
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            };
             payloads.push(payload);
             labels_lines.extend_from_slice(line.as_bytes());
             labels_lines.push(b'\n');
@@ -112,21 +132,21 @@ pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> R
             *manifest.outcomes.entry(labels.outcome.clone()).or_default() += 1;
             let max_p = labels.outcomes.iter().map(|o| o.probability).fold(0.0, f64::max);
             let tenth = ((max_p * 10.0).floor() as u64).min(9);
-            *manifest
-                .max_probability_histogram
-                .entry(format!("{:.1}-{:.1}", tenth as f64 / 10.0, (tenth + 1) as f64 / 10.0))
-                .or_default() += 1;
+            *manifest.max_probability_histogram.entry(format!("{:.1}-{:.1}", tenth as f64 / 10.0, (tenth + 1) as f64 / 10.0)).or_default() += 1;
         }
-        nashformer_scene::write_atomically(&path, |file| {
-            let sink = std::io::BufWriter::new(file);
-            let sink = nashformer_scene::write_payloads(sink, &payloads)?;
-            sink.into_inner().map_err(|e| e.into_error())?.sync_all()
-        })
-        .map_err(|e| e.to_string())?;
+        if failure.is_some() || sender.send((path.clone(), payloads)).is_err() {
+            break;
+        }
         manifest.shards.push(name);
         shard_paths.push(path);
         progress(last, opts.n_scenes);
     }
+    drop(sender);
+    let written = writer.join().map_err(|_| "the shard writer thread panicked".to_string())?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    written?;
     nashformer_scene::write_atomically(&labels_path, |mut file| file.write_all(&labels_lines))
         .map_err(|e| e.to_string())?;
     let manifest_path = opts.out.join("manifest.json");

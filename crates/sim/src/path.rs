@@ -9,19 +9,39 @@ pub struct Path {
     points: Vec<P2>,
     /// Arc length at each point, `[points.len()]`.
     s: Vec<f64>,
+    /// Heading of each segment, `[points.len() - 1]`.
+    headings: Vec<f64>,
+    /// The spacing when the points are evenly spaced (every path built by [`Path::new`]):
+    /// then a segment is found by division instead of a search.
+    step: Option<f64>,
 }
 
 impl Path {
     /// A path through `points` (at least two, not all equal), resampled every `spacing` m.
     pub fn new(points: &[P2], spacing: f64) -> Self {
-        let raw = Self::from_points(points.to_vec());
+        let raw = Self::from_points(points.to_vec(), false);
         let n = ((raw.length() / spacing).ceil() as usize).max(1);
         let step = raw.length() / n as f64;
-        let resampled = (0..=n).map(|i| raw.position(i as f64 * step)).collect();
-        Self::from_points(resampled)
+        // Sample positions only grow, so one walk over the raw segments finds them all.
+        let mut resampled = Vec::with_capacity(n + 1);
+        let mut seg = 0;
+        for i in 0..=n {
+            let target = (i as f64 * step).min(raw.length());
+            while seg + 2 < raw.points.len() && raw.s[seg + 1] < target {
+                seg += 1;
+            }
+            let len = raw.s[seg + 1] - raw.s[seg];
+            let f = if len > 0.0 { ((target - raw.s[seg]) / len).clamp(0.0, 1.0) } else { 0.0 };
+            let (a, b) = (raw.points[seg], raw.points[seg + 1]);
+            resampled.push([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]);
+        }
+        let mut path = Self::from_points(resampled, true);
+        path.step = Some(step);
+        path
     }
 
-    fn from_points(points: Vec<P2>) -> Self {
+    /// `with_headings`: the raw polyline a path is resampled from needs none.
+    fn from_points(points: Vec<P2>, with_headings: bool) -> Self {
         let mut s = Vec::with_capacity(points.len());
         let mut total = 0.0;
         for (i, p) in points.iter().enumerate() {
@@ -30,7 +50,12 @@ impl Path {
             }
             s.push(total);
         }
-        Self { points, s }
+        let headings = if with_headings {
+            points.windows(2).map(|w| (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0])).collect()
+        } else {
+            Vec::new()
+        };
+        Self { points, s, headings, step: None }
     }
 
     /// Joins paths end to start (each must start where the previous ends), resampled.
@@ -58,9 +83,13 @@ impl Path {
 
     fn segment(&self, s: f64) -> (usize, f64) {
         let s = s.clamp(0.0, self.length());
-        let i = match self.s.binary_search_by(|v| v.total_cmp(&s)) {
-            Ok(i) => i.min(self.points.len() - 2),
-            Err(i) => i.saturating_sub(1).min(self.points.len() - 2),
+        let last = self.points.len() - 2;
+        let i = match self.step {
+            Some(step) if step > 0.0 => ((s / step) as usize).min(last),
+            _ => match self.s.binary_search_by(|v| v.total_cmp(&s)) {
+                Ok(i) => i.min(last),
+                Err(i) => i.saturating_sub(1).min(last),
+            },
         };
         let len = self.s[i + 1] - self.s[i];
         (i, if len > 0.0 { (s - self.s[i]) / len } else { 0.0 })
@@ -69,10 +98,12 @@ impl Path {
     /// Position at arc length `s`; beyond the ends the path is extended straight.
     pub fn position(&self, s: f64) -> P2 {
         if s > self.length() || s < 0.0 {
+            let n = self.points.len();
+            let angle = |a: P2, b: P2| (b[1] - a[1]).atan2(b[0] - a[0]);
             let (edge, h) = if s < 0.0 {
-                (self.points[0], self.heading(0.0))
+                (self.points[0], angle(self.points[0], self.points[1]))
             } else {
-                (*self.points.last().expect("points"), self.heading(self.length()))
+                (self.points[n - 1], angle(self.points[n - 2], self.points[n - 1]))
             };
             let d = if s < 0.0 { s } else { s - self.length() };
             return [edge[0] + d * h.cos(), edge[1] + d * h.sin()];
@@ -84,9 +115,7 @@ impl Path {
 
     /// Heading (rad) at arc length `s`.
     pub fn heading(&self, s: f64) -> f64 {
-        let (i, _) = self.segment(s);
-        let (a, b) = (self.points[i], self.points[i + 1]);
-        (b[1] - a[1]).atan2(b[0] - a[0])
+        self.headings[self.segment(s).0]
     }
 
     /// Signed curvature (1/m, left positive) at arc length `s`, from headings 2 m apart.
@@ -119,9 +148,10 @@ impl Path {
     }
 }
 
-/// Euclidean distance.
+/// Euclidean distance (plain `sqrt`: coordinates here are metres, never near overflow).
 pub fn dist(a: P2, b: P2) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
+    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
+    (dx * dx + dy * dy).sqrt()
 }
 
 /// Wraps an angle to [-pi, pi).
@@ -168,7 +198,8 @@ pub fn bezier(p0: P2, h0: f64, p3: P2, h3: f64, reach: f64) -> Vec<P2> {
 pub fn conflict_point(a: &Path, b: &Path, radius: f64) -> Option<(f64, f64)> {
     use std::collections::HashMap;
     let cell = |p: &P2| ((p[0] / radius).floor() as i64, (p[1] / radius).floor() as i64);
-    let mut grid: HashMap<(i64, i64), Vec<usize>> = HashMap::with_capacity(b.points.len());
+    let mut grid: HashMap<(i64, i64), Vec<usize>, std::hash::BuildHasherDefault<CellHasher>> =
+        HashMap::with_capacity_and_hasher(b.points.len(), Default::default());
     for (j, p) in b.points.iter().enumerate() {
         grid.entry(cell(p)).or_default().push(j);
     }
@@ -192,6 +223,30 @@ pub fn conflict_point(a: &Path, b: &Path, radius: f64) -> Option<(f64, f64)> {
         }
     }
     None
+}
+
+/// A fast hasher for grid cells (keys are small integer pairs we make ourselves).
+#[derive(Default)]
+struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7cc1_b727_220a_95);
+    }
 }
 
 #[cfg(test)]

@@ -134,20 +134,24 @@ pub fn yield_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> Yi
 /// moving in a direction within `crossing_angle_deg` of L's on that segment. The agent
 /// with more such steps is the follower (ties: none).
 pub fn follow_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> FollowLabel {
+    let cos_limit = cfg.crossing_angle_deg.to_radians().cos();
+    let r2 = cfg.follow_radius * cfg.follow_radius;
     let steps_behind = |follower: &[f32], leader: &[f32]| -> usize {
         let n = follower.len().min(leader.len()) / 2;
+        // The leader's moving segments: start, end, unit direction.
+        let segments: Vec<Option<([f32; 2], [f32; 2], [f32; 2])>> = (0..n.saturating_sub(1))
+            .map(|s| {
+                let (q0, q1) = (point(leader, s), point(leader, s + 1));
+                let length = dist(q0, q1);
+                (length / dt >= cfg.min_speed).then(|| (q0, q1, [(q1[0] - q0[0]) / length, (q1[1] - q0[1]) / length]))
+            })
+            .collect();
         (1..n)
             .filter(|&t| {
                 let Some(u) = direction(follower, t, dt, cfg.min_speed) else { return false };
                 let p = point(follower, t);
-                (0..t).any(|s| {
-                    let (q0, q1) = (point(leader, s), point(leader, s + 1));
-                    let length = dist(q0, q1);
-                    if length / dt < cfg.min_speed {
-                        return false;
-                    }
-                    let v = [(q1[0] - q0[0]) / length, (q1[1] - q0[1]) / length];
-                    segment_distance(p, q0, q1) < cfg.follow_radius && angle_deg(u, v) < cfg.crossing_angle_deg
+                segments[..t.min(segments.len())].iter().flatten().any(|&(q0, q1, v)| {
+                    u[0] * v[0] + u[1] * v[1] > cos_limit && segment_distance2(p, q0, q1) < r2
                 })
             })
             .count()
@@ -163,12 +167,13 @@ pub fn follow_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> F
     }
 }
 
-/// Distance from `p` to the segment `q0..q1`.
-fn segment_distance(p: [f32; 2], q0: [f32; 2], q1: [f32; 2]) -> f32 {
+/// Squared distance from `p` to the segment `q0..q1`.
+fn segment_distance2(p: [f32; 2], q0: [f32; 2], q1: [f32; 2]) -> f32 {
     let d = [q1[0] - q0[0], q1[1] - q0[1]];
     let len2 = d[0] * d[0] + d[1] * d[1];
     let f = if len2 > 0.0 { (((p[0] - q0[0]) * d[0] + (p[1] - q0[1]) * d[1]) / len2).clamp(0.0, 1.0) } else { 0.0 };
-    dist(p, [q0[0] + f * d[0], q0[1] + f * d[1]])
+    let (x, y) = (p[0] - q0[0] - f * d[0], p[1] - q0[1] - f * d[1]);
+    x * x + y * y
 }
 
 /// The minimum time-to-collision (s) over the horizon, `None` when never on a collision course.
