@@ -2,7 +2,7 @@
 //! trajectories, their payoffs, and the Boltzmann choice among them.
 
 use crate::layout::{Maneuver, Route};
-use crate::motion::{simulate, LeaderTrack, Limits, MotionState, SpeedProfile, StopLine};
+use crate::motion::{drivable, simulate, LeaderTrack, Limits, MotionState, SpeedProfile, StopLine};
 use crate::path::{conflict_point, dist};
 
 /// Future steps simulated after the current one.
@@ -182,6 +182,10 @@ pub fn outcomes(players: [&Player; 2], temperature: f64, right_of_way_weight: f6
                 free_motion(players[1], rb, &profiles[1][ib], limits),
             ];
             let prior = prior_a * prior_b;
+            if !(drivable(&ra.path, &free[0]) && drivable(&rb.path, &free[1])) {
+                // A route the history cannot take at its speed (a turn from too fast).
+                continue;
+            }
             let Some(conflict) = find_conflict(ra, rb) else {
                 if !boxes_clash((ra, &free[0], players[0]), (rb, &free[1], players[1]), 0.3) {
                     let payoff = agent_payoff(&free[0], ra.speed_limit) + agent_payoff(&free[1], rb.speed_limit);
@@ -258,7 +262,9 @@ pub fn outcomes(players: [&Player; 2], temperature: f64, right_of_way_weight: f6
                     let line = if conflict.merges { conflict.s[follower] - 0.6 } else { line };
                     // The follower must not have entered the zone before the leader cleared it.
                     let entered = follower_motion.iter().position(|m| m.s + pf.half_length > line + 0.6);
-                    if entered.is_some_and(|i| (i as f64 * crate::motion::DT) < clear) {
+                    if entered.is_some_and(|i| (i as f64 * crate::motion::DT) < clear)
+                        || !drivable(&route[follower].path, &follower_motion)
+                    {
                         continue;
                     }
                     let motion = if leader == 0 {

@@ -132,7 +132,10 @@ pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> R
             *manifest.outcomes.entry(labels.outcome.clone()).or_default() += 1;
             let max_p = labels.outcomes.iter().map(|o| o.probability).fold(0.0, f64::max);
             let tenth = ((max_p * 10.0).floor() as u64).min(9);
-            *manifest.max_probability_histogram.entry(format!("{:.1}-{:.1}", tenth as f64 / 10.0, (tenth + 1) as f64 / 10.0)).or_default() += 1;
+            *manifest
+                .max_probability_histogram
+                .entry(format!("{:.1}-{:.1}", tenth as f64 / 10.0, (tenth + 1) as f64 / 10.0))
+                .or_default() += 1;
         }
         if failure.is_some() || sender.send((path.clone(), payloads)).is_err() {
             break;

@@ -31,4 +31,7 @@ mod scene;
 pub use config::SimConfig;
 pub use generate::{generate, GenerateOptions, GenerateSummary, Manifest};
 pub use layout::LayoutKind;
-pub use scene::{generate_scene, GeneratedScene, InteractionLabels, OutcomeRecord, SceneLabels, N_HISTORY, N_STEPS};
+pub use scene::{
+    generate_scene, generate_scene_with_draw, GeneratedScene, InteractionLabels, OutcomeRecord, SceneLabels, N_HISTORY,
+    N_STEPS,
+};

@@ -53,9 +53,11 @@ impl SpeedProfile {
     /// The profile of `path` for an agent wanting `desired` m/s.
     pub fn new(path: &Path, desired: f64, limits: &Limits) -> Self {
         let n = (path.length() / PROFILE_STEP) as usize + 1;
+        let curvature: Vec<f64> = (0..n).map(|i| path.curvature(i as f64 * PROFILE_STEP).abs()).collect();
         let mut v: Vec<f64> = (0..n)
             .map(|i| {
-                let k = path.curvature(i as f64 * PROFILE_STEP).abs();
+                // The largest curvature within 1.5 m either side: the estimate averages over 2 m.
+                let k = curvature[i.saturating_sub(3)..(i + 4).min(n)].iter().copied().fold(0.0, f64::max);
                 if k > 1e-4 {
                     desired.min((limits.lateral_accel / k).sqrt())
                 } else {
@@ -69,11 +71,28 @@ impl SpeedProfile {
         Self { v }
     }
 
+    /// The lower of two profiles of paths that share their start (an agent that may take
+    /// either route drives to both until they part).
+    pub fn min(&self, other: &SpeedProfile) -> SpeedProfile {
+        let n = self.v.len().max(other.v.len());
+        let at = |p: &SpeedProfile, i: usize| p.v[i.min(p.v.len() - 1)];
+        SpeedProfile { v: (0..n).map(|i| at(self, i).min(at(other, i))).collect() }
+    }
+
     /// The speed cap at arc length `s` (the last value beyond the end).
     pub fn at(&self, s: f64) -> f64 {
         let i = ((s.max(0.0) / PROFILE_STEP) as usize).min(self.v.len() - 1);
         self.v[i]
     }
+}
+
+/// Largest lateral acceleration (m/s^2) a realised motion may reach; beyond it an
+/// outcome is not physically drivable.
+pub const MAX_LATERAL_ACCEL: f64 = 4.0;
+
+/// Whether `motion` along `path` keeps its lateral acceleration within [`MAX_LATERAL_ACCEL`].
+pub fn drivable(path: &Path, motion: &[MotionState]) -> bool {
+    motion.iter().all(|m| m.v * m.v * path.curvature(m.s).abs() <= MAX_LATERAL_ACCEL)
 }
 
 /// A point the agent must not pass while a condition holds.
@@ -133,7 +152,8 @@ pub fn simulate(
     for step in 0..n_steps {
         let t = step as f64 * DT;
         let front = state.s + half_length;
-        let v0 = profile.at(state.s + half_length).max(0.1);
+        // Look a second ahead so that IDM's lag does not carry the agent into a curve too fast.
+        let v0 = profile.at(front).min(profile.at(front + state.v)).max(0.1);
         let mut interaction: f64 = 0.0;
         let sqrt_ab = (limits.accel * limits.comfort_decel).sqrt();
         // IDM's interaction term; stop lines use a short headway (no car to keep time behind).

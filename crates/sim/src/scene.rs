@@ -79,6 +79,23 @@ struct Agent {
     size: [f64; 3],
     /// Per step: position, heading, speed.
     states: Vec<([f64; 2], f64, f64)>,
+    /// Per step: whether the agent is on the map (it is not once it drives past the end
+    /// of its route, as WOMD agents leave the sensors' range).
+    valid: Vec<bool>,
+}
+
+impl Agent {
+    fn new(id: i32, object_type: ns::ObjectType, size: [f64; 3], states: Vec<([f64; 2], f64, f64)>) -> Self {
+        let valid = vec![true; states.len()];
+        Self { id, object_type, size, states, valid }
+    }
+
+    /// An agent driving `motion` along `path`, invalid where its front is past the path's end.
+    fn on_path(id: i32, size: [f64; 3], path: &Path, motion: &[MotionState], rng: &mut Rng) -> Self {
+        let mut agent = Self::new(id, ns::ObjectType::Vehicle, size, along(path, motion, rng));
+        agent.valid = motion.iter().map(|m| m.s + size[0] / 2.0 <= path.length()).collect();
+        agent
+    }
 }
 
 fn vehicle_size(rng: &mut Rng) -> [f64; 3] {
@@ -100,7 +117,7 @@ fn along(path: &Path, motion: &[MotionState], rng: &mut Rng) -> Vec<([f64; 2], f
 /// Places a player so that, driving freely, it reaches arc length `target_s` about
 /// `eta` s after the current step; returns its history and current state.
 fn place(
-    route: &Route,
+    routes: &[&Route],
     target_s: f64,
     eta: f64,
     v0: f64,
@@ -113,7 +130,13 @@ fn place(
     if start_s < 2.0 {
         return None;
     }
-    let profile = SpeedProfile::new(&route.path, desired, limits);
+    // Until the routes part, the agent drives to the strictest of them.
+    let profile = routes
+        .iter()
+        .map(|r| SpeedProfile::new(&r.path, desired, limits))
+        .reduce(|a, b| a.min(&b))
+        .expect("at least one route");
+    let route = routes[0];
     let stops: Vec<StopLine> =
         route.stop_line.map(|s| StopLine { s, until: 0.0, hold_stopped: 1.0 }).into_iter().collect();
     let start = MotionState { s: start_s, v: v0.min(profile.at(start_s + half)), a: 0.0 };
@@ -121,19 +144,42 @@ fn place(
     Some(history)
 }
 
+/// Salt of the stream that draws outcomes (separate from the one that builds the scene).
+const DRAW_STREAM: u64 = 0x6472_6177;
+
 /// Makes scene `index` of a run with `seed`. Deterministic in `(cfg, seed, index)`.
 pub fn generate_scene(cfg: &SimConfig, seed: u64, index: u64) -> Result<GeneratedScene, String> {
+    generate_scene_with_draw(cfg, seed, index, seed ^ DRAW_STREAM)
+}
+
+/// Like [`generate_scene`], but the outcome is drawn with its own `draw_seed`: the same
+/// `(seed, index)` with different draw seeds gives the same layout, history and feasible
+/// outcomes, and only the drawn outcome (and so the future) differs.
+pub fn generate_scene_with_draw(
+    cfg: &SimConfig,
+    seed: u64,
+    index: u64,
+    draw_seed: u64,
+) -> Result<GeneratedScene, String> {
     let kind = cfg.layouts[index as usize % cfg.layouts.len()];
     let mut rng = Rng::new(seed, index);
+    let mut draw_rng = Rng::new(draw_seed, index);
     for _attempt in 0..50 {
-        if let Some(scene) = try_scene(cfg, kind, seed, index, &mut rng) {
+        if let Some(scene) = try_scene(cfg, kind, seed, index, &mut rng, &mut draw_rng) {
             return Ok(scene);
         }
     }
     Err(format!("scene {index} ({}) found no feasible interaction in 50 attempts", kind.name()))
 }
 
-fn try_scene(cfg: &SimConfig, kind: LayoutKind, seed: u64, index: u64, rng: &mut Rng) -> Option<GeneratedScene> {
+fn try_scene(
+    cfg: &SimConfig,
+    kind: LayoutKind,
+    seed: u64,
+    index: u64,
+    rng: &mut Rng,
+    draw_rng: &mut Rng,
+) -> Option<GeneratedScene> {
     let limits = Limits::default();
     let layout = kind.build(rng);
     let &(mut app_a, mut app_b) = &layout.conflicting_approaches[rng.below(layout.conflicting_approaches.len())];
@@ -170,16 +216,10 @@ fn try_scene(cfg: &SimConfig, kind: LayoutKind, seed: u64, index: u64, rng: &mut
     let mut histories = Vec::new();
     for (k, (route, conflict_s)) in [(ra0, sa), (rb0, sb)].into_iter().enumerate() {
         let v0 = desired[k] * rng.range(0.75, 1.0);
-        histories.push(place(
-            &layout.routes[route],
-            conflict_s,
-            etas[k],
-            v0,
-            desired[k],
-            sizes[k][0] / 2.0,
-            &limits,
-            rng,
-        )?);
+        let options = [&routes_a, &routes_b][k];
+        let mut candidates: Vec<&Route> = vec![&layout.routes[route]];
+        candidates.extend(options.iter().filter(|&&(r, _)| r != route).map(|&(r, _)| &layout.routes[r]));
+        histories.push(place(&candidates, conflict_s, etas[k], v0, desired[k], sizes[k][0] / 2.0, &limits, rng)?);
     }
     let players: Vec<Player> = [&routes_a, &routes_b]
         .iter()
@@ -204,7 +244,11 @@ fn try_scene(cfg: &SimConfig, kind: LayoutKind, seed: u64, index: u64, rng: &mut
     if all.len() < 2 || conflict_mass < 0.25 {
         return None;
     }
-    let drawn = &all[rng.weighted(&all.iter().map(|o| o.probability).collect::<Vec<_>>())];
+    let drawn = &all[draw_rng.weighted(&all.iter().map(|o| o.probability).collect::<Vec<_>>())];
+    // Everything after the draw uses a stream of its own, so that the context traffic is
+    // the same whichever outcome was drawn.
+    let mut context_rng = rng.clone();
+    let rng = &mut context_rng;
     let route_of = |k: usize, o: &Outcome| players[k].routes[o.routes[k]].0;
 
     let ids = distinct_ids(rng, 2 + cfg.max_other_vehicles + cfg.max_pedestrians + 2);
@@ -214,12 +258,12 @@ fn try_scene(cfg: &SimConfig, kind: LayoutKind, seed: u64, index: u64, rng: &mut
         let mut motion = histories[k].clone();
         motion.extend_from_slice(&drawn.motion[k][1..]);
         let route = route_of(k, drawn);
-        agents.push(Agent {
-            id: ids[k],
-            object_type: ns::ObjectType::Vehicle,
-            size: sizes[k],
-            states: along(&route.path, &motion, rng),
-        });
+        let agent = Agent::on_path(ids[k], sizes[k], &route.path, &motion, rng);
+        if agent.valid.iter().any(|v| !v) {
+            // A target must stay on the map for the whole scene.
+            return None;
+        }
+        agents.push(agent);
         motions.push((k, motion));
     }
     // Followers behind the targets, in their lanes.
@@ -254,13 +298,12 @@ fn try_scene(cfg: &SimConfig, kind: LayoutKind, seed: u64, index: u64, rng: &mut
             &limits,
             &mut || 0.0,
         );
-        agents.push(Agent {
-            id: ids[next_id],
-            object_type: ns::ObjectType::Vehicle,
-            size,
-            states: along(&route.path, &motion, rng),
-        });
+        agents.push(Agent::on_path(ids[next_id], size, &route.path, &motion, rng));
         next_id += 1;
+    }
+    // The clash test of the game is on lane centres; the realised boxes must not touch either.
+    if (0..N_STEPS).any(|t| overlaps(&agents[0], &agents[1], t)) {
+        return None;
     }
     add_other_traffic(&layout, cfg, rng, &ids, &mut next_id, &mut agents, [app_a, app_b]);
     drop_colliding_context(&mut agents);
@@ -337,12 +380,8 @@ fn add_other_traffic(
             let s = rng.range(10.0, lane.path.length() - 20.0);
             let p = lane.path.offset_position(s, -layout.parking_offset);
             let h = lane.path.heading(s);
-            agents.push(Agent {
-                id: ids[*next_id],
-                object_type: ns::ObjectType::Vehicle,
-                size: [size[0], size[1] * 0.95, size[2]],
-                states: vec![(p, h, 0.0); N_STEPS],
-            });
+            let parked = vec![(p, h, 0.0); N_STEPS];
+            agents.push(Agent::new(ids[*next_id], ns::ObjectType::Vehicle, [size[0], size[1] * 0.95, size[2]], parked));
         } else {
             let candidates: Vec<&Route> =
                 layout.routes.iter().filter(|r| !target_approaches.contains(&r.approach)).collect();
@@ -369,12 +408,7 @@ fn add_other_traffic(
                 &limits,
                 &mut || 0.0,
             );
-            agents.push(Agent {
-                id: ids[*next_id],
-                object_type: ns::ObjectType::Vehicle,
-                size,
-                states: along(&route.path, &motion, rng),
-            });
+            agents.push(Agent::on_path(ids[*next_id], size, &route.path, &motion, rng));
         }
         *next_id += 1;
     }
@@ -399,18 +433,16 @@ fn add_other_traffic(
                 (lane.path.offset_position(s, offset), wrap(h), speed.abs())
             })
             .collect();
-        agents.push(Agent {
-            id: ids[*next_id],
-            object_type: ns::ObjectType::Pedestrian,
-            size: [0.6, 0.6, 1.7],
-            states,
-        });
+        agents.push(Agent::new(ids[*next_id], ns::ObjectType::Pedestrian, [0.6, 0.6, 1.7], states));
         *next_id += 1;
     }
 }
 
 fn overlaps(a: &Agent, b: &Agent, t: usize) -> bool {
     use nashformer_metrics::womd::{boxes_overlap, OrientedBox};
+    if !(a.valid[t] && b.valid[t]) {
+        return false;
+    }
     let bx = |g: &Agent| {
         let (p, h, _) = g.states[t];
         OrientedBox {
@@ -428,9 +460,8 @@ fn overlaps(a: &Agent, b: &Agent, t: usize) -> bool {
 fn drop_colliding_context(agents: &mut Vec<Agent>) {
     let mut k = 2;
     while k < agents.len() {
-        let clash = (0..agents.len())
-            .filter(|&j| j != k)
-            .any(|j| (0..N_STEPS).step_by(2).any(|t| overlaps(&agents[k], &agents[j], t)));
+        let clash =
+            (0..agents.len()).filter(|&j| j != k).any(|j| (0..N_STEPS).any(|t| overlaps(&agents[k], &agents[j], t)));
         if clash {
             agents.remove(k);
         } else {
@@ -510,7 +541,11 @@ fn assemble(id: &str, layout: &Layout, agents: &[Agent], world: &WorldFrame, rng
             let states = g
                 .states
                 .iter()
-                .map(|&(p, h, v)| {
+                .zip(&g.valid)
+                .map(|(&(p, h, v), &valid)| {
+                    if !valid {
+                        return ns::ObjectState::default();
+                    }
                     let w = world.point(p);
                     let heading = wrap(h + world.rotation);
                     ns::ObjectState {
@@ -523,7 +558,7 @@ fn assemble(id: &str, layout: &Layout, agents: &[Agent], world: &WorldFrame, rng
                         heading: ns::normalize_angle(heading as f32),
                         vx: (v * heading.cos()) as f32,
                         vy: (v * heading.sin()) as f32,
-                        valid: true,
+                        valid,
                     }
                 })
                 .collect();

@@ -150,9 +150,10 @@ pub fn follow_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> F
             .filter(|&t| {
                 let Some(u) = direction(follower, t, dt, cfg.min_speed) else { return false };
                 let p = point(follower, t);
-                segments[..t.min(segments.len())].iter().flatten().any(|&(q0, q1, v)| {
-                    u[0] * v[0] + u[1] * v[1] > cos_limit && segment_distance2(p, q0, q1) < r2
-                })
+                segments[..t.min(segments.len())]
+                    .iter()
+                    .flatten()
+                    .any(|&(q0, q1, v)| u[0] * v[0] + u[1] * v[1] > cos_limit && segment_distance2(p, q0, q1) < r2)
             })
             .count()
     };

@@ -17,8 +17,8 @@ pub fn t_junction(rng: &mut Rng) -> Layout {
         headings,
         lane_width,
         shoulder: 2.5,
-        length: rng.range(90.0, 120.0),
-        inner: lane_width / min_angle.sin() + rng.range(3.0, 5.0),
+        length: rng.range(140.0, 170.0),
+        inner: lane_width / min_angle.sin() + rng.range(6.0, 9.0),
     };
     let (major, minor) = (mph(rng.range(30.0, 45.0)), mph(rng.range(20.0, 30.0)));
     let speed_limit = move |k: usize| if k == 2 { minor } else { major };
