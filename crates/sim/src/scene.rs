@@ -630,10 +630,11 @@ fn assemble(id: &str, layout: &Layout, agents: &[Agent], world: &WorldFrame, rng
     }
 }
 
-/// A polyline resampled at 0.5 m, as WOMD's map points are.
+/// A painted line or kerb resampled at 0.9 m: dense enough for tokenizers that break
+/// polylines at 1 m gaps, half the points of the lanes' 0.5 m.
 fn dense(points: &[P2]) -> Vec<P2> {
     if points.len() < 2 {
         return points.to_vec();
     }
-    Path::new(points, 0.5).points().to_vec()
+    Path::new(points, 0.9).points().to_vec()
 }

@@ -151,7 +151,7 @@ impl Arms {
 }
 
 /// A random four-way intersection: the roads cross at 70–110 degrees, lanes 3.2–3.8 m,
-/// 25–40 mph, arms 140–170 m, crosswalks on every arm half of the time.
+/// 25–40 mph, arms 110–140 m, crosswalks on every arm half of the time.
 pub fn four_way(rng: &mut Rng) -> Layout {
     let crossing = rng.range(70.0, 110.0).to_radians();
     let headings = vec![0.0, crossing, std::f64::consts::PI, std::f64::consts::PI + crossing];
@@ -161,7 +161,7 @@ pub fn four_way(rng: &mut Rng) -> Layout {
         headings,
         lane_width,
         shoulder: 2.5,
-        length: rng.range(140.0, 170.0),
+        length: rng.range(110.0, 140.0),
         inner: lane_width / min_angle.sin() + rng.range(6.0, 10.0),
     };
     let limits = [mph(rng.range(25.0, 40.0)), mph(rng.range(25.0, 40.0))];

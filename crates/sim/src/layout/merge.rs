@@ -12,7 +12,7 @@ pub fn merge(rng: &mut Rng) -> Layout {
     let alpha = rng.range(6.0, 14.0).to_radians();
     let taper = rng.range(50.0, 90.0);
     let x_merge = rng.range(10.0, 30.0);
-    let (x_start, x_end) = (-rng.range(160.0, 200.0), rng.range(230.0, 270.0));
+    let (x_start, x_end) = (-rng.range(160.0, 200.0), rng.range(200.0, 240.0));
     let ramp_length = rng.range(70.0, 100.0);
     let highway = mph(rng.range(55.0, 65.0));
     let ramp_limit = mph(rng.range(35.0, 45.0));

@@ -17,7 +17,7 @@ pub fn t_junction(rng: &mut Rng) -> Layout {
         headings,
         lane_width,
         shoulder: 2.5,
-        length: rng.range(140.0, 170.0),
+        length: rng.range(110.0, 140.0),
         inner: lane_width / min_angle.sin() + rng.range(6.0, 9.0),
     };
     let (major, minor) = (mph(rng.range(30.0, 45.0)), mph(rng.range(20.0, 30.0)));
