@@ -22,9 +22,14 @@ fn yield_at_a_crossing() {
     // Parallel lanes 3.5 m apart never conflict.
     let c = line([-40.0, 3.5], [10.0, 0.0], 9);
     assert_eq!(yield_label(&a, &c, 1.0, &cfg), YieldLabel::NoConflict);
-    // Same lane, same direction: a follow, not a crossing.
+    // Same lane, same direction from the start: a follow, not a conflict.
     let d = line([-55.0, 0.0], [10.0, 0.0], 9);
     assert_eq!(yield_label(&a, &d, 1.0, &cfg), YieldLabel::NoConflict);
+    // A merge: E comes in at an angle and joins A's lane at x = 0 at t = 6, after A
+    // (there at t = 4): E yields.
+    let mut e = line([-30.0, -15.0], [5.0, 2.5], 7);
+    e.extend(line([10.0, 0.0], [10.0, 0.0], 2));
+    assert_eq!(yield_label(&a, &e, 1.0, &cfg), YieldLabel::SecondYields);
 }
 
 #[test]

@@ -320,7 +320,7 @@ fn try_scene(
             routes: labels_routes(o),
         })
         .collect();
-    let interaction = interaction_labels(&agents, ids[0], ids[1], labels_routes(drawn), &motions);
+    let interaction = interaction_labels(&agents, ids[0], ids[1], drawn.first, labels_routes(drawn));
     let world = WorldFrame {
         rotation: rng.range(-std::f64::consts::PI, std::f64::consts::PI),
         offset: [rng.range(-3000.0, 3000.0), rng.range(-3000.0, 3000.0)],
@@ -470,28 +470,29 @@ fn drop_colliding_context(agents: &mut Vec<Agent>) {
     }
 }
 
+/// Labels of what happened. The targets' yield comes from the drawn outcome (who passes
+/// the conflict point of their routes first), which holds even when the second reaches
+/// it after the 8 s horizon; follows and the TTC come from the post-hoc labelers of the
+/// metrics crate on the realised futures.
 fn interaction_labels(
     agents: &[Agent],
     id_a: i32,
     id_b: i32,
+    first: Option<usize>,
     routes: BTreeMap<String, String>,
-    _motions: &[(usize, Vec<MotionState>)],
 ) -> InteractionLabels {
-    use nashformer_metrics::coverage::{
-        follow_label, min_ttc, yield_label, FollowLabel, InteractionConfig, YieldLabel,
-    };
+    use nashformer_metrics::coverage::{follow_label, min_ttc, FollowLabel, InteractionConfig};
     let cfg = InteractionConfig::default();
     let future = |g: &Agent| -> Vec<f32> {
         g.states[N_HISTORY..].iter().flat_map(|(p, _, _)| [p[0] as f32, p[1] as f32]).collect()
     };
     let (fa, fb) = (future(&agents[0]), future(&agents[1]));
     let dt = DT as f32;
-    let mut yields = Vec::new();
-    match yield_label(&fa, &fb, dt, &cfg) {
-        YieldLabel::FirstYields => yields.push([id_a, id_b]),
-        YieldLabel::SecondYields => yields.push([id_b, id_a]),
-        YieldLabel::NoConflict => {}
-    }
+    let yields = match first {
+        Some(0) => vec![[id_b, id_a]],
+        Some(_) => vec![[id_a, id_b]],
+        None => vec![],
+    };
     let mut follows = Vec::new();
     for i in 0..agents.len() {
         for j in (i + 1)..agents.len() {

@@ -15,8 +15,7 @@ use serde::{Deserialize, Serialize};
 pub struct InteractionConfig {
     /// Paths closer than this (m) at some pair of points share a conflict point. By default, this is 2.0.
     pub conflict_radius: f32,
-    /// At the conflict point, paths whose directions differ by less than this (degrees)
-    /// run along each other (a follow, not a crossing). By default, this is 30.
+    /// A follower heads within this angle (degrees) of the leader's earlier path. By default, this is 30.
     pub crossing_angle_deg: f32,
     /// A follower is within this distance (m) of the leader's earlier path. By default, this is 1.5.
     pub follow_radius: f32,
@@ -89,42 +88,33 @@ fn direction(traj: &[f32], t: usize, dt: f32, min_speed: f32) -> Option<[f32; 2]
     (d / (dt * (b - a) as f32) >= min_speed).then(|| [(q[0] - p[0]) / d, (q[1] - p[1]) / d])
 }
 
-/// Angle between two unit vectors in degrees.
-fn angle_deg(u: [f32; 2], v: [f32; 2]) -> f32 {
-    (u[0] * v[0] + u[1] * v[1]).clamp(-1.0, 1.0).acos().to_degrees()
-}
-
 /// Who passes the two paths' conflict point first.
 ///
-/// The conflict point is the closest pair of points of the two paths (any times); the
-/// paths cross when that pair is within `conflict_radius` and their directions there
-/// differ by at least `crossing_angle_deg`. The agent that reaches its point of the pair
-/// at the earlier step passes first (ties: agent 0).
-pub fn yield_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> YieldLabel {
+/// The conflict point is where agent 0's path first comes within `conflict_radius` of
+/// agent 1's path (the closest point of 1's path there): a crossing or a merge. Agents
+/// that start in the same lane, one already on the other's path, only follow each other:
+/// no conflict. The agent that reaches its point of the pair at the earlier step passes
+/// first (ties: agent 0), and the other yields.
+pub fn yield_label(a: &[f32], b: &[f32], _dt: f32, cfg: &InteractionConfig) -> YieldLabel {
     let n = a.len().min(b.len()) / 2;
-    let mut best = (f32::INFINITY, 0, 0);
-    for s in 0..n {
-        for t in 0..n {
-            let d = dist(point(a, s), point(b, t));
-            if d < best.0 {
-                best = (d, s, t);
-            }
-        }
-    }
-    let (d, s, t) = best;
-    if d >= cfg.conflict_radius {
+    if n == 0 {
         return YieldLabel::NoConflict;
     }
-    if let (Some(u), Some(v)) = (direction(a, s, dt, cfg.min_speed), direction(b, t, dt, cfg.min_speed)) {
-        if angle_deg(u, v) < cfg.crossing_angle_deg {
-            return YieldLabel::NoConflict;
+    let near_path = |p: [f32; 2], path: &[f32]| (0..n).any(|t| dist(p, point(path, t)) < cfg.conflict_radius);
+    if near_path(point(a, 0), b) || near_path(point(b, 0), a) {
+        return YieldLabel::NoConflict;
+    }
+    for s in 0..n {
+        let pa = point(a, s);
+        let closest = (0..n)
+            .map(|t| (dist(pa, point(b, t)), t))
+            .filter(|&(d, _)| d < cfg.conflict_radius)
+            .min_by(|x, y| x.0.total_cmp(&y.0));
+        if let Some((_, t)) = closest {
+            return if s <= t { YieldLabel::SecondYields } else { YieldLabel::FirstYields };
         }
     }
-    if s <= t {
-        YieldLabel::SecondYields
-    } else {
-        YieldLabel::FirstYields
-    }
+    YieldLabel::NoConflict
 }
 
 /// Whether one agent drives behind the other along the other's path.
