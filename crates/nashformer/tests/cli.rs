@@ -133,3 +133,33 @@ fn plot_draws_a_picture_of_the_scene() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no scenario with id \"nope\" among its 3"));
 }
+
+#[test]
+fn generate_then_inspect() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = bin()
+        .args(["generate", "--scenes", "7", "--seed", "4", "--shard-size", "4", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let shards: Vec<PathBuf> = (0..2).map(|k| dir.path().join(format!("sim-{k:05}-of-00002.tfrecord"))).collect();
+    let mut n = 0;
+    for shard in &shards {
+        for s in inspect_json(shard) {
+            assert_eq!(s["n_steps"], 91);
+            assert_eq!(s["current_time_index"], 10);
+            assert_eq!(s["objects_of_interest"].as_array().unwrap().len(), 2);
+            assert_eq!(s["tracks_to_predict"].as_array().unwrap().len(), 2);
+            assert!(s["map_feature_kinds"]["lane"].as_u64().unwrap() >= 4);
+            n += 1;
+        }
+    }
+    assert_eq!(n, 7);
+    let labels = std::fs::read_to_string(dir.path().join("labels.jsonl")).unwrap();
+    assert_eq!(labels.lines().count(), 7);
+    let bad =
+        bin().args(["generate", "--scenes", "3", "--layouts", "roundabout", "--out"]).arg(dir.path()).output().unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown layout \"roundabout\""));
+}

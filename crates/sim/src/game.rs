@@ -2,7 +2,7 @@
 //! trajectories, their payoffs, and the Boltzmann choice among them.
 
 use crate::layout::{Maneuver, Route};
-use crate::motion::{drivable, simulate, LeaderTrack, Limits, MotionState, SpeedProfile, StopLine};
+use crate::motion::{drivable, simulate, Driver, LeaderTrack, Limits, MotionState, SpeedProfile, StopLine};
 use crate::path::{conflict_point, dist};
 
 /// Future steps simulated after the current one.
@@ -108,7 +108,12 @@ fn base_stops(route: &Route) -> Vec<StopLine> {
 }
 
 fn free_motion(p: &Player, route: &Route, profile: &SpeedProfile, limits: &Limits) -> Vec<MotionState> {
-    simulate(p.now, N_FUTURE, profile, p.half_length, &base_stops(route), None, limits, &mut || 0.0)
+    simulate(
+        p.now,
+        N_FUTURE,
+        &Driver { profile, half_length: p.half_length, stops: &base_stops(route), leader: None, limits },
+        &mut || 0.0,
+    )
 }
 
 /// The first step at which the player's rear has passed the conflict zone.
@@ -244,11 +249,13 @@ pub fn outcomes(players: [&Player; 2], temperature: f64, right_of_way_weight: f6
                     let follower_motion = simulate(
                         pf.now,
                         N_FUTURE,
-                        profile,
-                        pf.half_length,
-                        &stops,
-                        leader_track.as_ref(),
-                        &follower_limits,
+                        &Driver {
+                            profile,
+                            half_length: pf.half_length,
+                            stops: &stops,
+                            leader: leader_track.as_ref(),
+                            limits: &follower_limits,
+                        },
                         &mut || 0.0,
                     );
                     let clear = if conflict.merges {

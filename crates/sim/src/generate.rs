@@ -10,6 +10,9 @@ use serde::Serialize;
 use crate::config::SimConfig;
 use crate::scene::generate_scene;
 
+/// One scene's encoded record, its labels line and its labels, or why it failed.
+type Made = Result<(Vec<u8>, String, crate::scene::SceneLabels), String>;
+
 /// What to generate and where.
 #[derive(Debug, Clone)]
 pub struct GenerateOptions {
@@ -105,7 +108,7 @@ pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> R
     for shard in 0..n_shards {
         let first = shard * opts.shard_size;
         let last = (first + opts.shard_size).min(opts.n_scenes);
-        let made: Vec<Result<(Vec<u8>, String, crate::scene::SceneLabels), String>> = (first..last)
+        let made: Vec<Made> = (first..last)
             .into_par_iter()
             .map(|index| {
                 let scene = generate_scene(&opts.config, opts.seed, index)?;

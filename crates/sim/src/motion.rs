@@ -130,20 +130,30 @@ pub struct MotionState {
     pub a: f64,
 }
 
-/// Simulates `n_steps` steps after `start` (which is step 0 of the result).
-///
-/// `half_length` is half the agent's length (stop lines and gaps are measured from its
-/// front); `accel_noise` (m/s^2) is added to the command with the given normal draws.
+/// What an agent drives to.
+#[derive(Debug, Clone, Copy)]
+pub struct Driver<'a> {
+    /// Its speed profile.
+    pub profile: &'a SpeedProfile,
+    /// Half its length: stop lines and gaps are measured from its front.
+    pub half_length: f64,
+    /// Lines it must not pass while they hold.
+    pub stops: &'a [StopLine],
+    /// The vehicle it follows, if any.
+    pub leader: Option<&'a LeaderTrack>,
+    /// Its controller's bounds.
+    pub limits: &'a Limits,
+}
+
+/// Simulates `n_steps` steps after `start` (which is step 0 of the result); `noise()`
+/// (m/s^2) is added to every acceleration command.
 pub fn simulate(
     start: MotionState,
     n_steps: usize,
-    profile: &SpeedProfile,
-    half_length: f64,
-    stops: &[StopLine],
-    leader: Option<&LeaderTrack>,
-    limits: &Limits,
+    driver: &Driver,
     noise: &mut dyn FnMut() -> f64,
 ) -> Vec<MotionState> {
+    let Driver { profile, half_length, stops, leader, limits } = *driver;
     let mut out = Vec::with_capacity(n_steps + 1);
     out.push(start);
     let mut state = start;
@@ -212,7 +222,12 @@ mod tests {
     fn cruises_to_the_desired_speed_within_bounds() {
         let limits = Limits::default();
         let profile = SpeedProfile::new(&straight(), 15.0, &limits);
-        let run = simulate(MotionState { s: 0.0, v: 5.0, a: 0.0 }, 150, &profile, 2.3, &[], None, &limits, &mut || 0.0);
+        let run = simulate(
+            MotionState { s: 0.0, v: 5.0, a: 0.0 },
+            150,
+            &Driver { profile: &profile, half_length: 2.3, stops: &[], leader: None, limits: &limits },
+            &mut || 0.0,
+        );
         assert!((run.last().unwrap().v - 15.0).abs() < 0.5, "{:?}", run.last());
         for w in run.windows(2) {
             assert!(w[1].a <= limits.accel + 1e-9 && w[1].a >= -limits.max_decel - 1e-9);
@@ -226,8 +241,12 @@ mod tests {
         let profile = SpeedProfile::new(&straight(), 12.0, &limits);
         // 12 m/s with the line 40 m ahead: a smooth stop takes about 2 * 40 / 12 = 6.7 s.
         let line = StopLine { s: 40.0, until: 8.0, hold_stopped: 0.0 };
-        let run =
-            simulate(MotionState { s: 0.0, v: 12.0, a: 0.0 }, 120, &profile, 2.3, &[line], None, &limits, &mut || 0.0);
+        let run = simulate(
+            MotionState { s: 0.0, v: 12.0, a: 0.0 },
+            120,
+            &Driver { profile: &profile, half_length: 2.3, stops: &[line], leader: None, limits: &limits },
+            &mut || 0.0,
+        );
         let at_8s = run[80];
         assert!(at_8s.s + 2.3 <= 40.0 && at_8s.v < 1.0, "{at_8s:?}");
         assert!(run.iter().all(|m| m.s + 2.3 <= 40.5 || m.v > 0.0), "never past the line while held");

@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::config::SimConfig;
 use crate::game::{outcomes, Outcome, Player, N_FUTURE};
 use crate::layout::{Layout, LayoutKind, Route};
-use crate::motion::{simulate, LeaderTrack, Limits, MotionState, SpeedProfile, StopLine, DT};
+use crate::motion::{simulate, Driver, LeaderTrack, Limits, MotionState, SpeedProfile, StopLine, DT};
 use crate::path::{wrap, Path, P2};
 use crate::rng::Rng;
 
@@ -116,16 +116,17 @@ fn along(path: &Path, motion: &[MotionState], rng: &mut Rng) -> Vec<([f64; 2], f
 
 /// Places a player so that, driving freely, it reaches arc length `target_s` about
 /// `eta` s after the current step; returns its history and current state.
-fn place(
-    routes: &[&Route],
-    target_s: f64,
+/// How a target enters the scene: arrival time (s after the current step) at its conflict
+/// point if it drove freely, starting speed, desired speed, half its length.
+struct Entry {
     eta: f64,
     v0: f64,
     desired: f64,
     half: f64,
-    limits: &Limits,
-    rng: &mut Rng,
-) -> Option<Vec<MotionState>> {
+}
+
+fn place(routes: &[&Route], target_s: f64, entry: Entry, limits: &Limits, rng: &mut Rng) -> Option<Vec<MotionState>> {
+    let Entry { eta, v0, desired, half } = entry;
     let start_s = target_s - half - v0 * (eta + N_HISTORY as f64 * DT);
     if start_s < 2.0 {
         return None;
@@ -140,7 +141,12 @@ fn place(
     let stops: Vec<StopLine> =
         route.stop_line.map(|s| StopLine { s, until: 0.0, hold_stopped: 1.0 }).into_iter().collect();
     let start = MotionState { s: start_s, v: v0.min(profile.at(start_s + half)), a: 0.0 };
-    let history = simulate(start, N_HISTORY, &profile, half, &stops, None, limits, &mut || 0.1 * rng.normal());
+    let history = simulate(
+        start,
+        N_HISTORY,
+        &Driver { profile: &profile, half_length: half, stops: &stops, leader: None, limits },
+        &mut || 0.1 * rng.normal(),
+    );
     Some(history)
 }
 
@@ -219,7 +225,8 @@ fn try_scene(
         let options = [&routes_a, &routes_b][k];
         let mut candidates: Vec<&Route> = vec![&layout.routes[route]];
         candidates.extend(options.iter().filter(|&&(r, _)| r != route).map(|&(r, _)| &layout.routes[r]));
-        histories.push(place(&candidates, conflict_s, etas[k], v0, desired[k], sizes[k][0] / 2.0, &limits, rng)?);
+        let entry = Entry { eta: etas[k], v0, desired: desired[k], half: sizes[k][0] / 2.0 };
+        histories.push(place(&candidates, conflict_s, entry, &limits, rng)?);
     }
     let players: Vec<Player> = [&routes_a, &routes_b]
         .iter()
@@ -291,11 +298,13 @@ fn try_scene(
         let motion = simulate(
             MotionState { s: start_s, v: lead[0].v, a: 0.0 },
             N_STEPS - 1,
-            &profile,
-            size[0] / 2.0,
-            &stops,
-            Some(&leader),
-            &limits,
+            &Driver {
+                profile: &profile,
+                half_length: size[0] / 2.0,
+                stops: &stops,
+                leader: Some(&leader),
+                limits: &limits,
+            },
             &mut || 0.0,
         );
         agents.push(Agent::on_path(ids[next_id], size, &route.path, &motion, rng));
@@ -401,11 +410,7 @@ fn add_other_traffic(
             let motion = simulate(
                 MotionState { s: s0, v: desired * 0.9, a: 0.0 },
                 N_STEPS - 1,
-                &profile,
-                size[0] / 2.0,
-                &[],
-                None,
-                &limits,
+                &Driver { profile: &profile, half_length: size[0] / 2.0, stops: &[], leader: None, limits: &limits },
                 &mut || 0.0,
             );
             agents.push(Agent::on_path(ids[*next_id], size, &route.path, &motion, rng));

@@ -129,7 +129,7 @@ pub fn follow_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> F
     let steps_behind = |follower: &[f32], leader: &[f32]| -> usize {
         let n = follower.len().min(leader.len()) / 2;
         // The leader's moving segments: start, end, unit direction.
-        let segments: Vec<Option<([f32; 2], [f32; 2], [f32; 2])>> = (0..n.saturating_sub(1))
+        let segments: Vec<Option<Segment>> = (0..n.saturating_sub(1))
             .map(|s| {
                 let (q0, q1) = (point(leader, s), point(leader, s + 1));
                 let length = dist(q0, q1);
@@ -157,6 +157,9 @@ pub fn follow_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> F
         _ => FollowLabel::None,
     }
 }
+
+/// A moving leader segment: start, end, unit direction.
+type Segment = ([f32; 2], [f32; 2], [f32; 2]);
 
 /// Squared distance from `p` to the segment `q0..q1`.
 fn segment_distance2(p: [f32; 2], q0: [f32; 2], q1: [f32; 2]) -> f32 {
