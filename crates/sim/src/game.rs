@@ -66,7 +66,7 @@ pub struct Player<'a> {
 
 impl Player<'_> {
     fn profiles(&self, limits: &Limits) -> Vec<SpeedProfile> {
-        self.routes.iter().map(|(r, _)| SpeedProfile::new(&r.path, self.desired_speed, limits)).collect()
+        self.routes.iter().map(|(r, _)| SpeedProfile::new(r.path(), self.desired_speed, limits)).collect()
     }
 }
 
@@ -96,9 +96,9 @@ struct Conflict {
 }
 
 fn find_conflict(a: &Route, b: &Route) -> Option<Conflict> {
-    let (sa, sb) = conflict_point(&a.path, &b.path, 1.0)?;
+    let (sa, sb) = conflict_point(a.path(), b.path(), 1.0)?;
     let ahead = 10.0;
-    let merges = dist(a.path.position(sa + ahead), b.path.position(sb + ahead)) < 1.0;
+    let merges = dist(a.path().position(sa + ahead), b.path().position(sb + ahead)) < 1.0;
     Some(Conflict { s: [sa, sb], merges })
 }
 
@@ -125,8 +125,8 @@ fn clear_step(motion: &[MotionState], conflict_s: f64, half_length: f64, zone: f
 /// circle-pair test along each box's length).
 fn boxes_clash(a: (&Route, &[MotionState], &Player), b: (&Route, &[MotionState], &Player), margin: f64) -> bool {
     let discs = |route: &Route, m: &MotionState, p: &Player| {
-        let h = route.path.heading(m.s);
-        let c = route.path.position(m.s);
+        let h = route.path().heading(m.s);
+        let c = route.path().position(m.s);
         let offset = (p.half_length - p.half_width).max(0.0);
         [-offset, 0.0, offset].map(|d| [c[0] + d * h.cos(), c[1] + d * h.sin()])
     };
@@ -187,7 +187,7 @@ pub fn outcomes(players: [&Player; 2], temperature: f64, right_of_way_weight: f6
                 free_motion(players[1], rb, &profiles[1][ib], limits),
             ];
             let prior = prior_a * prior_b;
-            if !(drivable(&ra.path, &free[0]) && drivable(&rb.path, &free[1])) {
+            if !(drivable(ra.path(), &free[0]) && drivable(rb.path(), &free[1])) {
                 // A route the history cannot take at its speed (a turn from too fast).
                 continue;
             }
@@ -270,7 +270,7 @@ pub fn outcomes(players: [&Player; 2], temperature: f64, right_of_way_weight: f6
                     // The follower must not have entered the zone before the leader cleared it.
                     let entered = follower_motion.iter().position(|m| m.s + pf.half_length > line + 0.6);
                     if entered.is_some_and(|i| (i as f64 * crate::motion::DT) < clear)
-                        || !drivable(&route[follower].path, &follower_motion)
+                        || !drivable(route[follower].path(), &follower_motion)
                     {
                         continue;
                     }

@@ -9,8 +9,9 @@ pub struct Path {
     points: Vec<P2>,
     /// Arc length at each point, `[points.len()]`.
     s: Vec<f64>,
-    /// Heading of each segment, `[points.len() - 1]`.
-    headings: Vec<f64>,
+    /// Heading of each segment, `[points.len() - 1]`, computed when first asked for
+    /// (most paths only ever give their points to the map).
+    headings: std::cell::OnceCell<Vec<f64>>,
     /// The spacing when the points are evenly spaced (every path built by [`Path::new`]):
     /// then a segment is found by division instead of a search.
     step: Option<f64>,
@@ -19,7 +20,7 @@ pub struct Path {
 impl Path {
     /// A path through `points` (at least two, not all equal), resampled every `spacing` m.
     pub fn new(points: &[P2], spacing: f64) -> Self {
-        let raw = Self::from_points(points.to_vec(), false);
+        let raw = Self::from_points(points.to_vec());
         let n = ((raw.length() / spacing).ceil() as usize).max(1);
         let step = raw.length() / n as f64;
         // Sample positions only grow, so one walk over the raw segments finds them all.
@@ -35,13 +36,12 @@ impl Path {
             let (a, b) = (raw.points[seg], raw.points[seg + 1]);
             resampled.push([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]);
         }
-        let mut path = Self::from_points(resampled, true);
+        let mut path = Self::from_points(resampled);
         path.step = Some(step);
         path
     }
 
-    /// `with_headings`: the raw polyline a path is resampled from needs none.
-    fn from_points(points: Vec<P2>, with_headings: bool) -> Self {
+    fn from_points(points: Vec<P2>) -> Self {
         let mut s = Vec::with_capacity(points.len());
         let mut total = 0.0;
         for (i, p) in points.iter().enumerate() {
@@ -50,12 +50,7 @@ impl Path {
             }
             s.push(total);
         }
-        let headings = if with_headings {
-            points.windows(2).map(|w| (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0])).collect()
-        } else {
-            Vec::new()
-        };
-        Self { points, s, headings, step: None }
+        Self { points, s, headings: std::cell::OnceCell::new(), step: None }
     }
 
     /// Joins paths end to start (each must start where the previous ends), resampled.
@@ -115,7 +110,10 @@ impl Path {
 
     /// Heading (rad) at arc length `s`.
     pub fn heading(&self, s: f64) -> f64 {
-        self.headings[self.segment(s).0]
+        let headings = self
+            .headings
+            .get_or_init(|| self.points.windows(2).map(|w| (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0])).collect());
+        headings[self.segment(s).0]
     }
 
     /// Signed curvature (1/m, left positive) at arc length `s`, from headings 2 m apart.

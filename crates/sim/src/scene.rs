@@ -134,7 +134,7 @@ fn place(routes: &[&Route], target_s: f64, entry: Entry, limits: &Limits, rng: &
     // Until the routes part, the agent drives to the strictest of them.
     let profile = routes
         .iter()
-        .map(|r| SpeedProfile::new(&r.path, desired, limits))
+        .map(|r| SpeedProfile::new(r.path(), desired, limits))
         .reduce(|a, b| a.min(&b))
         .expect("at least one route");
     let route = routes[0];
@@ -208,7 +208,7 @@ fn try_scene(
     // Place both by the first route pair that conflicts.
     let (ra0, rb0, (sa, sb)) =
         routes_a.iter().flat_map(|&(ra, _)| routes_b.iter().map(move |&(rb, _)| (ra, rb))).find_map(|(ra, rb)| {
-            crate::path::conflict_point(&layout.routes[ra].path, &layout.routes[rb].path, 1.0).map(|c| (ra, rb, c))
+            crate::path::conflict_point(layout.routes[ra].path(), layout.routes[rb].path(), 1.0).map(|c| (ra, rb, c))
         })?;
     let sizes = [vehicle_size(rng), vehicle_size(rng)];
     let desired = [
@@ -265,7 +265,7 @@ fn try_scene(
         let mut motion = histories[k].clone();
         motion.extend_from_slice(&drawn.motion[k][1..]);
         let route = route_of(k, drawn);
-        let agent = Agent::on_path(ids[k], sizes[k], &route.path, &motion, rng);
+        let agent = Agent::on_path(ids[k], sizes[k], route.path(), &motion, rng);
         if agent.valid.iter().any(|v| !v) {
             // A target must stay on the map for the whole scene.
             return None;
@@ -292,7 +292,7 @@ fn try_scene(
             v: lead.iter().map(|m| m.v).collect(),
             virtual_leader: false,
         };
-        let profile = SpeedProfile::new(&route.path, desired[k] * rng.range(0.95, 1.1), &limits);
+        let profile = SpeedProfile::new(route.path(), desired[k] * rng.range(0.95, 1.1), &limits);
         let stops: Vec<StopLine> =
             route.stop_line.map(|s| StopLine { s, until: 0.0, hold_stopped: 1.0 }).into_iter().collect();
         let motion = simulate(
@@ -307,7 +307,7 @@ fn try_scene(
             },
             &mut || 0.0,
         );
-        agents.push(Agent::on_path(ids[next_id], size, &route.path, &motion, rng));
+        agents.push(Agent::on_path(ids[next_id], size, route.path(), &motion, rng));
         next_id += 1;
     }
     // The clash test of the game is on lane centres; the realised boxes must not touch either.
@@ -400,20 +400,20 @@ fn add_other_traffic(
             let route = candidates[rng.below(candidates.len())];
             // Already past the junction (or, on a highway lane, anywhere along it).
             let s0 = if route.maneuver == crate::layout::Maneuver::Through {
-                rng.range(5.0, route.path.length() * 0.5)
+                rng.range(5.0, route.path().length() * 0.5)
             } else {
-                route.path.length()
-                    - rng.range(60.0, 80.0).min(route.path.length() - route.junction_entry - 5.0).max(5.0)
+                route.path().length()
+                    - rng.range(60.0, 80.0).min(route.path().length() - route.junction_entry - 5.0).max(5.0)
             };
             let desired = route.speed_limit * rng.range(0.85, 1.05);
-            let profile = SpeedProfile::new(&route.path, desired, &limits);
+            let profile = SpeedProfile::new(route.path(), desired, &limits);
             let motion = simulate(
                 MotionState { s: s0, v: desired * 0.9, a: 0.0 },
                 N_STEPS - 1,
                 &Driver { profile: &profile, half_length: size[0] / 2.0, stops: &[], leader: None, limits: &limits },
                 &mut || 0.0,
             );
-            agents.push(Agent::on_path(ids[*next_id], size, &route.path, &motion, rng));
+            agents.push(Agent::on_path(ids[*next_id], size, route.path(), &motion, rng));
         }
         *next_id += 1;
     }

@@ -124,6 +124,17 @@ pub fn yield_label(a: &[f32], b: &[f32], _dt: f32, cfg: &InteractionConfig) -> Y
 /// moving in a direction within `crossing_angle_deg` of L's on that segment. The agent
 /// with more such steps is the follower (ties: none).
 pub fn follow_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> FollowLabel {
+    // Paths whose bounding boxes are farther apart than the radius never meet.
+    let bounds = |t: &[f32]| {
+        t.chunks_exact(2).fold([f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY], |b, p| {
+            [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])]
+        })
+    };
+    let (ba, bb) = (bounds(a), bounds(b));
+    let r = cfg.follow_radius;
+    if ba[0] > bb[2] + r || bb[0] > ba[2] + r || ba[1] > bb[3] + r || bb[1] > ba[3] + r {
+        return FollowLabel::None;
+    }
     let cos_limit = cfg.crossing_angle_deg.to_radians().cos();
     let r2 = cfg.follow_radius * cfg.follow_radius;
     let steps_behind = |follower: &[f32], leader: &[f32]| -> usize {

@@ -132,18 +132,16 @@ impl Arms {
                 });
                 let approach = Path::new(&self.incoming(a), SPACING);
                 let exit = Path::new(&self.outgoing(b), SPACING);
-                let path = Path::join(&[&approach, &connector, &exit], SPACING);
-                routes.push(Route {
-                    lanes: vec![in_id(a), conn_id(a, b), out_id(b)],
-                    path,
-                    maneuver: self.maneuver(a, b),
-                    approach: a,
-                    has_priority: false,
-                    stop_line: None,
-                    junction_entry: approach.length(),
-                    speed_limit: speed_limit(a),
-                    lane_width: self.lane_width,
-                });
+                routes.push(Route::new(
+                    vec![in_id(a), conn_id(a, b), out_id(b)],
+                    vec![approach, connector, exit],
+                    self.maneuver(a, b),
+                    a,
+                    false,
+                    None,
+                    speed_limit(a),
+                    self.lane_width,
+                ));
             }
         }
         (lanes, routes)

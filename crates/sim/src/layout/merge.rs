@@ -42,16 +42,17 @@ pub fn merge(rng: &mut Rng) -> Layout {
         lane(after_id, &right_after, highway, vec![ramp_id, before_id], vec![]),
         lane(left_id, &left, highway, vec![], vec![]),
     ];
-    let route = |lanes: Vec<i64>, parts: &[&Path], maneuver, approach, has_priority, entry: f64| Route {
-        lanes,
-        path: Path::join(parts, SPACING),
-        maneuver,
-        approach,
-        has_priority,
-        stop_line: None,
-        junction_entry: entry,
-        speed_limit: highway,
-        lane_width: w,
+    let route = |lanes: Vec<i64>, parts: &[&Path], maneuver, approach, has_priority, _entry: f64| {
+        Route::new(
+            lanes,
+            parts.iter().map(|&p| p.clone()).collect(),
+            maneuver,
+            approach,
+            has_priority,
+            None,
+            highway,
+            w,
+        )
     };
     let routes = vec![
         route(

@@ -111,8 +111,10 @@ pub struct LaneGeom {
 pub struct Route {
     /// The lanes driven, in order.
     pub lanes: Vec<i64>,
-    /// The joined centreline.
-    pub path: Path,
+    /// The lanes' centrelines, joined into [`Route::path`] when first needed (a layout
+    /// has many routes and a scene drives few).
+    pub parts: Vec<Path>,
+    joined: std::cell::OnceCell<Path>,
     /// What it does at the junction.
     pub maneuver: Maneuver,
     /// Which approach (arm) it enters from.
@@ -152,6 +154,40 @@ pub struct Layout {
     pub conflicting_approaches: Vec<(usize, usize)>,
     /// Offset (m, to the right of a lane centre, positive) where parked cars stand.
     pub parking_offset: f64,
+}
+
+impl Route {
+    /// A route over the given lanes.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        lanes: Vec<i64>,
+        parts: Vec<Path>,
+        maneuver: Maneuver,
+        approach: usize,
+        has_priority: bool,
+        stop_line: Option<f64>,
+        speed_limit: f64,
+        lane_width: f64,
+    ) -> Self {
+        let junction_entry = parts[0].length();
+        Self {
+            lanes,
+            parts,
+            joined: std::cell::OnceCell::new(),
+            maneuver,
+            approach,
+            has_priority,
+            stop_line,
+            junction_entry,
+            speed_limit,
+            lane_width,
+        }
+    }
+
+    /// The joined centreline.
+    pub fn path(&self) -> &Path {
+        self.joined.get_or_init(|| Path::join(&self.parts.iter().collect::<Vec<_>>(), SPACING))
+    }
 }
 
 impl Layout {
