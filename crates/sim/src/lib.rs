@@ -7,6 +7,8 @@
 //!   passes the conflict point first, how the other yields, route choice) realised as
 //!   trajectories, their payoffs (progress, comfort, safety margin, right of way), and a
 //!   Boltzmann draw; context traffic around.
+//! - [`realised_classes`]: which ground-truth outcomes (routes and order) a predicted
+//!   joint sample realises, for outcome recall.
 //! - [`generate`]: many scenes in parallel into WOMD TFRecord shards, `labels.jsonl` and
 //!   `manifest.json`.
 //!
@@ -25,12 +27,14 @@ mod generate;
 pub mod layout;
 pub mod motion;
 pub mod path;
+mod recall;
 pub mod rng;
 mod scene;
 
 pub use config::SimConfig;
 pub use generate::{generate, GenerateOptions, GenerateSummary, Manifest};
 pub use layout::LayoutKind;
+pub use recall::{outcome_classes, realised_classes, OutcomeClass, ROUTE_TOLERANCE_M};
 pub use scene::{
     generate_scene, generate_scene_with_draw, GeneratedScene, InteractionLabels, OutcomeRecord, SceneLabels, N_HISTORY,
     N_STEPS,

@@ -29,6 +29,8 @@ pub struct OutcomeRecord {
     pub first: Option<i32>,
     /// Each target's route in this outcome: track id -> maneuver.
     pub routes: BTreeMap<String, String>,
+    /// Each target's route as map lane ids, in driving order: track id -> lanes.
+    pub lanes: BTreeMap<String, Vec<i64>>,
 }
 
 /// Interaction labels computed from the realised trajectories.
@@ -327,6 +329,7 @@ fn try_scene(
             probability: o.probability,
             first: o.first.map(|f| ids[f]),
             routes: labels_routes(o),
+            lanes: (0..2).map(|k| (ids[k].to_string(), route_of(k, o).lanes.clone())).collect(),
         })
         .collect();
     let interaction = interaction_labels(&agents, ids[0], ids[1], drawn.first, labels_routes(drawn));

@@ -13,8 +13,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InteractionConfig {
-    /// Paths closer than this (m) at some pair of points share a conflict point. By default, this is 2.0.
+    /// Paths closer than this (m, segment to segment) share a conflict point. By default, this is 1.0.
     pub conflict_radius: f32,
+    /// Paths are extended straight ahead this far (m) to find where a waiting agent would
+    /// cross. By default, this is 20.
+    pub extension: f32,
     /// A follower heads within this angle (degrees) of the leader's earlier path. By default, this is 30.
     pub crossing_angle_deg: f32,
     /// A follower is within this distance (m) of the leader's earlier path. By default, this is 1.5.
@@ -33,7 +36,8 @@ pub struct InteractionConfig {
 impl Default for InteractionConfig {
     fn default() -> Self {
         Self {
-            conflict_radius: 2.0,
+            conflict_radius: 1.0,
+            extension: 20.0,
             crossing_angle_deg: 30.0,
             follow_radius: 1.5,
             min_follow_time: 2.0,
@@ -90,31 +94,71 @@ fn direction(traj: &[f32], t: usize, dt: f32, min_speed: f32) -> Option<[f32; 2]
 
 /// Who passes the two paths' conflict point first.
 ///
-/// The conflict point is where agent 0's path first comes within `conflict_radius` of
-/// agent 1's path (the closest point of 1's path there): a crossing or a merge. Agents
-/// that start in the same lane, one already on the other's path, only follow each other:
-/// no conflict. The agent that reaches its point of the pair at the earlier step passes
-/// first (ties: agent 0), and the other yields.
-pub fn yield_label(a: &[f32], b: &[f32], _dt: f32, cfg: &InteractionConfig) -> YieldLabel {
+/// Each path is extended straight ahead by `extension` metres (where an agent that waits
+/// would go next). The conflict point is where agent 0's path (in order) first comes
+/// within `conflict_radius` of agent 1's (segment to segment): a crossing or a merge.
+/// Agents that start in the same lane, one on the other's path, only follow each other:
+/// no conflict. The agent that reaches the conflict point at the earlier step passes
+/// first (an extension counts as after the horizon; ties: agent 0); the other yields.
+pub fn yield_label(a: &[f32], b: &[f32], dt: f32, cfg: &InteractionConfig) -> YieldLabel {
     let n = a.len().min(b.len()) / 2;
-    if n == 0 {
+    if n < 2 {
         return YieldLabel::NoConflict;
     }
-    let near_path = |p: [f32; 2], path: &[f32]| (0..n).any(|t| dist(p, point(path, t)) < cfg.conflict_radius);
+    let near_path = |p: [f32; 2], path: &[f32]| {
+        (0..n - 1).any(|t| {
+            segment_distance2(p, point(path, t), point(path, t + 1)) < cfg.conflict_radius * cfg.conflict_radius
+        })
+    };
     if near_path(point(a, 0), b) || near_path(point(b, 0), a) {
         return YieldLabel::NoConflict;
     }
-    for s in 0..n {
-        let pa = point(a, s);
-        let closest = (0..n)
-            .map(|t| (dist(pa, point(b, t)), t))
-            .filter(|&(d, _)| d < cfg.conflict_radius)
+    let (ea, eb) = (extended(a, n, dt, cfg), extended(b, n, dt, cfg));
+    let r2 = cfg.conflict_radius * cfg.conflict_radius;
+    for s in 0..ea.len() - 1 {
+        let closest = (0..eb.len() - 1)
+            .map(|t| (segments_distance2(ea[s], ea[s + 1], eb[t], eb[t + 1]), t))
+            .filter(|&(d, _)| d < r2)
             .min_by(|x, y| x.0.total_cmp(&y.0));
         if let Some((_, t)) = closest {
+            if s >= n - 1 && t >= n - 1 {
+                // Both only on their extensions: neither got there in the horizon.
+                return YieldLabel::NoConflict;
+            }
             return if s <= t { YieldLabel::SecondYields } else { YieldLabel::FirstYields };
         }
     }
     YieldLabel::NoConflict
+}
+
+/// The path's points, then points every metre along its last direction for
+/// `extension` metres (none when it ends standing still).
+fn extended(path: &[f32], n: usize, dt: f32, cfg: &InteractionConfig) -> Vec<[f32; 2]> {
+    let mut out: Vec<[f32; 2]> = (0..n).map(|t| point(path, t)).collect();
+    let last = out[n - 1];
+    // The direction of the last metre or more of travel.
+    if let Some(back) = out.iter().rev().find(|p| dist(**p, last) >= 1.0).copied() {
+        let d = dist(back, last);
+        let u = [(last[0] - back[0]) / d, (last[1] - back[1]) / d];
+        let steps = cfg.extension.max(0.0).ceil() as usize;
+        out.extend((1..=steps).map(|k| [last[0] + u[0] * k as f32, last[1] + u[1] * k as f32]));
+    }
+    let _ = dt;
+    out
+}
+
+/// Squared distance between segments `p0..p1` and `q0..q1` (0 when they cross).
+fn segments_distance2(p0: [f32; 2], p1: [f32; 2], q0: [f32; 2], q1: [f32; 2]) -> f32 {
+    let cross = |o: [f32; 2], a: [f32; 2], b: [f32; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let (d1, d2) = (cross(q0, q1, p0), cross(q0, q1, p1));
+    let (d3, d4) = (cross(p0, p1, q0), cross(p0, p1, q1));
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0)) && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0)) {
+        return 0.0;
+    }
+    segment_distance2(p0, q0, q1)
+        .min(segment_distance2(p1, q0, q1))
+        .min(segment_distance2(q0, p0, p1))
+        .min(segment_distance2(q1, p0, p1))
 }
 
 /// Whether one agent drives behind the other along the other's path.
