@@ -1,0 +1,156 @@
+//! Model configuration and presets (DESIGN 4).
+
+use nashformer_scene::TokenizerConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// How encoder tokens attend to each other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Attention {
+    /// Every token attends to every valid token.
+    Dense,
+    /// Each token attends to its `k` nearest valid tokens (by position).
+    Local {
+        /// Neighbours per token (16 in MTR).
+        k: usize,
+    },
+}
+
+/// Sizes and choices of the predictor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// How scenes are cut into tokens (agent and map counts, history and future lengths).
+    pub tokenizer: TokenizerConfig,
+    /// Width of agent tokens, encoder and queries.
+    pub hidden: usize,
+    /// Width of the map polyline encoder (projected to `hidden` for the encoder).
+    pub map_hidden: usize,
+    /// Attention heads (must divide `hidden`).
+    pub n_heads: usize,
+    /// Transformer encoder layers.
+    pub encoder_layers: usize,
+    /// Dense or k-nearest-neighbour local attention in the encoder.
+    pub attention: Attention,
+    /// Hidden width of the cross-agent fusion MLP.
+    pub fusion_hidden: usize,
+    /// Decoder layers before the final one (their outputs feed the game module).
+    pub decoder_layers: usize,
+    /// Joint motion queries K.
+    pub n_queries: usize,
+    /// Predict every agent's future from the encoder too (MTR's dense future prediction).
+    pub dense_future: bool,
+    /// Joint intention points, `[n_queries][4]`: both targets' endpoints, each in its
+    /// own frame (see `intention_points`). Empty until computed.
+    #[serde(default)]
+    pub intention_points: Vec<[f32; 4]>,
+}
+
+impl ModelConfig {
+    /// A named preset: `tiny` (trains on 2 CPU cores in minutes), `small`, `paper` (the
+    /// paper's sizes).
+    pub fn preset(name: &str) -> Result<Self> {
+        let tok = |max_agents, max_map_segments| TokenizerConfig {
+            max_agents,
+            max_map_segments,
+            ..TokenizerConfig::default()
+        };
+        Ok(match name {
+            "tiny" => ModelConfig {
+                tokenizer: tok(16, 48),
+                hidden: 64,
+                map_hidden: 64,
+                n_heads: 4,
+                encoder_layers: 2,
+                attention: Attention::Dense,
+                fusion_hidden: 128,
+                decoder_layers: 1,
+                n_queries: 16,
+                dense_future: false,
+                intention_points: Vec::new(),
+            },
+            "small" => ModelConfig {
+                tokenizer: tok(32, 128),
+                hidden: 128,
+                map_hidden: 128,
+                n_heads: 4,
+                encoder_layers: 4,
+                attention: Attention::Local { k: 16 },
+                fusion_hidden: 256,
+                decoder_layers: 2,
+                n_queries: 32,
+                dense_future: true,
+                intention_points: Vec::new(),
+            },
+            "paper" => ModelConfig {
+                tokenizer: tok(128, 768),
+                hidden: 512,
+                map_hidden: 256,
+                n_heads: 8,
+                encoder_layers: 6,
+                attention: Attention::Local { k: 16 },
+                fusion_hidden: 1280,
+                decoder_layers: 3,
+                n_queries: 100,
+                dense_future: true,
+                intention_points: Vec::new(),
+            },
+            other => {
+                return Err(Error::Config {
+                    field: "preset".into(),
+                    value: other.into(),
+                    reason: "unknown preset; use tiny, small or paper".into(),
+                })
+            }
+        })
+    }
+
+    /// Checks every value, naming the first that is wrong.
+    pub fn check(&self) -> Result<()> {
+        self.tokenizer.check().map_err(|e| Error::Config {
+            field: "tokenizer".into(),
+            value: String::new(),
+            reason: e.to_string(),
+        })?;
+        let bad = |field: &str, value: String, reason: &str| {
+            Err(Error::Config { field: field.into(), value, reason: reason.into() })
+        };
+        for (field, v) in [
+            ("hidden", self.hidden),
+            ("map_hidden", self.map_hidden),
+            ("n_heads", self.n_heads),
+            ("n_queries", self.n_queries),
+            ("fusion_hidden", self.fusion_hidden),
+        ] {
+            if v == 0 {
+                return bad(field, v.to_string(), "must be at least 1");
+            }
+        }
+        if self.hidden % (2 * self.n_heads) != 0 || self.hidden % 4 != 0 {
+            return bad("hidden", self.hidden.to_string(), "must be a multiple of 4 and of 2 x n_heads");
+        }
+        if let Attention::Local { k } = self.attention {
+            if k == 0 {
+                return bad("attention.local.k", k.to_string(), "must be at least 1");
+            }
+        }
+        if !self.intention_points.is_empty() && self.intention_points.len() != self.n_queries {
+            return bad(
+                "intention_points",
+                format!("{} points", self.intention_points.len()),
+                "must hold exactly n_queries points (or none, before they are computed)",
+            );
+        }
+        if self.intention_points.iter().flatten().any(|v| !v.is_finite()) {
+            return bad("intention_points", "non-finite".into(), "must be finite");
+        }
+        Ok(())
+    }
+
+    /// Future steps predicted.
+    pub fn n_future(&self) -> usize {
+        self.tokenizer.n_future
+    }
+}

@@ -1,0 +1,194 @@
+//! Building blocks: MLPs, multi-head attention, pre-norm transformer layers, the
+//! PointNet-like polyline encoder and a sinusoidal position embedding.
+
+use candle_core::{DType, Device, Module, Tensor, D};
+use candle_nn::{layer_norm, linear, LayerNorm, Linear, VarBuilder};
+
+use crate::error::Result;
+
+/// Large negative bias that masks attention scores and max-pooling.
+pub(crate) const NEG: f64 = -1e9;
+
+/// `Linear -> ReLU -> ... -> Linear` over the last dimension.
+#[derive(Debug, Clone)]
+pub struct Mlp {
+    layers: Vec<Linear>,
+}
+
+impl Mlp {
+    /// An MLP through the given widths (`dims[0]` in, `dims.last()` out).
+    pub fn new(dims: &[usize], vb: VarBuilder) -> Result<Self> {
+        let layers = dims
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| linear(w[0], w[1], vb.pp(i)))
+            .collect::<candle_core::Result<_>>()?;
+        Ok(Self { layers })
+    }
+}
+
+impl Module for Mlp {
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let mut x = x.clone();
+        for (i, layer) in self.layers.iter().enumerate() {
+            x = layer.forward(&x)?;
+            if i + 1 < self.layers.len() {
+                x = x.relu()?;
+            }
+        }
+        Ok(x)
+    }
+}
+
+/// Multi-head attention with an additive bias (0 where allowed, a large negative where masked).
+#[derive(Debug, Clone)]
+pub struct MultiHeadAttention {
+    q: Linear,
+    k: Linear,
+    v: Linear,
+    out: Linear,
+    n_heads: usize,
+}
+
+impl MultiHeadAttention {
+    /// Attention of width `dim` with `n_heads` heads.
+    pub fn new(dim: usize, n_heads: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            q: linear(dim, dim, vb.pp("q"))?,
+            k: linear(dim, dim, vb.pp("k"))?,
+            v: linear(dim, dim, vb.pp("v"))?,
+            out: linear(dim, dim, vb.pp("out"))?,
+            n_heads,
+        })
+    }
+
+    /// # Shapes
+    /// - `query`: `[batch, n_query, dim]`; `memory`: `[batch, n_key, dim]`
+    /// - `bias`: broadcastable to `[batch, n_heads, n_query, n_key]` (e.g. `[batch, 1, 1, n_key]`)
+    /// - returns `[batch, n_query, dim]`
+    pub fn forward(&self, query: &Tensor, memory: &Tensor, bias: Option<&Tensor>) -> Result<Tensor> {
+        let (b, nq, d) = query.dims3()?;
+        let nk = memory.dim(1)?;
+        let h = self.n_heads;
+        let dh = d / h;
+        let split = |x: Tensor, n: usize| -> candle_core::Result<Tensor> {
+            x.reshape((b, n, h, dh))?.transpose(1, 2)?.contiguous()
+        };
+        let q = split(self.q.forward(query)?, nq)?;
+        let k = split(self.k.forward(memory)?, nk)?;
+        let v = split(self.v.forward(memory)?, nk)?;
+        let mut scores = (q.matmul(&k.t()?)? / (dh as f64).sqrt())?;
+        if let Some(bias) = bias {
+            scores = scores.broadcast_add(bias)?;
+        }
+        let attn = candle_nn::ops::softmax(&scores, D::Minus1)?;
+        let out = attn.matmul(&v)?.transpose(1, 2)?.reshape((b, nq, d))?;
+        Ok(self.out.forward(&out)?)
+    }
+}
+
+/// A pre-norm transformer layer: self-attention then a feed-forward MLP, both residual.
+#[derive(Debug, Clone)]
+pub struct TransformerLayer {
+    norm1: LayerNorm,
+    attn: MultiHeadAttention,
+    norm2: LayerNorm,
+    ffn: Mlp,
+}
+
+impl TransformerLayer {
+    /// A layer of width `dim`, `n_heads` heads and a `4 * dim` feed-forward.
+    pub fn new(dim: usize, n_heads: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            norm1: layer_norm(dim, 1e-5, vb.pp("norm1"))?,
+            attn: MultiHeadAttention::new(dim, n_heads, vb.pp("attn"))?,
+            norm2: layer_norm(dim, 1e-5, vb.pp("norm2"))?,
+            ffn: Mlp::new(&[dim, 4 * dim, dim], vb.pp("ffn"))?,
+        })
+    }
+
+    /// # Shapes
+    /// - `x`: `[batch, n, dim]`; `bias`: broadcastable to `[batch, n_heads, n, n]`
+    pub fn forward(&self, x: &Tensor, bias: Option<&Tensor>) -> Result<Tensor> {
+        let h = self.norm1.forward(x)?;
+        let x = (x + self.attn.forward(&h, &h, bias)?)?;
+        let h = self.norm2.forward(&x)?;
+        Ok((&x + self.ffn.forward(&h)?)?)
+    }
+}
+
+/// Max over `dim` of `x` where `mask` is 1; rows with no valid entry give 0.
+///
+/// # Shapes
+/// - `x`: `[..., n, c]`, `mask`: `[..., n]` (0/1 as `f32`); returns `[..., c]`
+pub(crate) fn masked_max(x: &Tensor, mask: &Tensor) -> Result<Tensor> {
+    let m = mask.unsqueeze(D::Minus1)?;
+    let penalty = ((1.0 - &m)? * NEG)?;
+    let pooled = x.broadcast_add(&penalty)?.max(D::Minus2)?;
+    let any = mask.max_keepdim(D::Minus1)?;
+    Ok(pooled.broadcast_mul(&any)?)
+}
+
+/// PointNet-like polyline encoder: a per-point MLP, max-pooling, the pooled feature
+/// concatenated back to every point, a second MLP, max-pooling, an output layer.
+#[derive(Debug, Clone)]
+pub struct PolylineEncoder {
+    pre: Mlp,
+    post: Mlp,
+    out: Linear,
+}
+
+impl PolylineEncoder {
+    /// Points of `in_dim` channels to polylines of `out_dim`, `hidden` wide inside.
+    pub fn new(in_dim: usize, hidden: usize, out_dim: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            pre: Mlp::new(&[in_dim, hidden, hidden], vb.pp("pre"))?,
+            post: Mlp::new(&[2 * hidden, hidden, hidden], vb.pp("post"))?,
+            out: linear(hidden, out_dim, vb.pp("out"))?,
+        })
+    }
+
+    /// # Shapes
+    /// - `points`: `[n_polylines, n_points, in_dim]`; `mask`: `[n_polylines, n_points]`
+    /// - returns `[n_polylines, out_dim]` (zero for polylines without valid points)
+    pub fn forward(&self, points: &Tensor, mask: &Tensor) -> Result<Tensor> {
+        let (_, p, _) = points.dims3()?;
+        let h = self.pre.forward(points)?;
+        let pooled = masked_max(&h, mask)?;
+        let h = Tensor::cat(&[&h, &pooled.unsqueeze(1)?.repeat((1, p, 1))?], D::Minus1)?;
+        let h = self.post.forward(&h)?;
+        let pooled = masked_max(&h, mask)?;
+        let any = mask.max_keepdim(D::Minus1)?;
+        Ok(self.out.forward(&pooled)?.broadcast_mul(&any)?)
+    }
+}
+
+/// Sinusoidal embedding of 2-D positions, `dim` wide (`dim / 4` frequencies per
+/// coordinate, each as sin and cos), wavelengths from 1 m to about 1 km.
+///
+/// # Shapes
+/// - `xy`: `[..., 2]`; returns `[..., dim]`
+pub fn position_embedding(xy: &Tensor, dim: usize) -> Result<Tensor> {
+    let n_freq = dim / 4;
+    let freqs: Vec<f32> =
+        (0..n_freq).map(|i| std::f32::consts::TAU / 1000f32.powf(i as f32 / n_freq.max(1) as f32)).collect();
+    let freqs = Tensor::new(freqs.as_slice(), xy.device())?.to_dtype(xy.dtype())?;
+    let mut parts = Vec::with_capacity(4);
+    for c in 0..2 {
+        let coord = xy.narrow(D::Minus1, c, 1)?.broadcast_mul(&freqs)?;
+        parts.push(coord.sin()?);
+        parts.push(coord.cos()?);
+    }
+    Ok(Tensor::cat(&parts, D::Minus1)?)
+}
+
+/// The additive key-padding bias of a 0/1 mask: `[batch, n]` -> `[batch, 1, 1, n]`.
+pub(crate) fn key_bias(mask: &Tensor) -> Result<Tensor> {
+    Ok(((1.0 - mask)? * NEG)?.unsqueeze(1)?.unsqueeze(1)?)
+}
+
+/// A 0/1 `f32` tensor from `u8` flags.
+pub(crate) fn mask_tensor(flags: &[u8], shape: &[usize], device: &Device) -> Result<Tensor> {
+    let values: Vec<f32> = flags.iter().map(|&f| f32::from(f)).collect();
+    Ok(Tensor::from_vec(values, shape, device)?.to_dtype(DType::F32)?)
+}

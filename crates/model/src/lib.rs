@@ -1,0 +1,22 @@
+//! The NashFormer joint predictor in candle (DESIGN 4).
+//!
+//! - [`ModelConfig`]: sizes and choices, with presets `tiny`, `small`, `paper`.
+//! - [`ModelInput`]: tensors from a tokenized [`nashformer_scene::Batch`].
+//! - [`NashFormer`]: polyline encoders, a transformer encoder per target view (dense or
+//!   k-nearest-neighbour attention), cross-agent fusion, and a decoder of K joint motion
+//!   queries anchored at joint intention points; [`ModelOutput`] holds every layer.
+//! - [`intention_points`]: k-means over the training set's joint endpoint pairs.
+
+mod config;
+mod error;
+mod input;
+mod intention;
+mod layers;
+mod model;
+
+pub use config::{Attention, ModelConfig};
+pub use error::{Error, Result};
+pub use input::ModelInput;
+pub use intention::{endpoint_pair, intention_points};
+pub use layers::{position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
+pub use model::{LayerOutput, ModelOutput, NashFormer, TRAJECTORY_CHANNELS};

@@ -1,0 +1,252 @@
+//! The NashFormer predictor (DESIGN 4): polyline encoders, a transformer encoder per
+//! target view, cross-agent fusion, and a decoder of joint motion queries whose every
+//! layer predicts both agents' futures for K joint modes.
+
+use candle_core::{Module, Tensor, D};
+use candle_nn::{layer_norm, linear, LayerNorm, Linear, VarBuilder};
+use nashformer_scene::token::map_channel::MAP_CHANNELS;
+
+use crate::config::ModelConfig;
+use crate::error::{Error, Result};
+use crate::input::ModelInput;
+use crate::layers::{key_bias, position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
+
+/// Values per agent and future step of a trajectory head: mu_x, mu_y, log sigma_x,
+/// log sigma_y, rho, vx, vy.
+pub const TRAJECTORY_CHANNELS: usize = 7;
+
+/// One decoder layer's prediction.
+#[derive(Debug, Clone)]
+pub struct LayerOutput {
+    /// Each view's own agent's future for every joint mode, in that agent's frame:
+    /// `[B, 2, K, F, TRAJECTORY_CHANNELS]`.
+    pub trajectories: Tensor,
+    /// One logit per joint mode, `[B, K]`.
+    pub logits: Tensor,
+}
+
+/// Everything a forward pass returns, in training and in evaluation.
+#[derive(Debug, Clone)]
+pub struct ModelOutput {
+    /// Every decoder layer's output; the last is the prediction, the earlier ones feed the
+    /// game module.
+    pub layers: Vec<LayerOutput>,
+    /// Every agent's future (x, y, vx, vy) in each view's frame from the encoder,
+    /// `[B, 2, A, F, 4]`, when the config asks for it.
+    pub dense_future: Option<Tensor>,
+}
+
+impl ModelOutput {
+    /// The final layer: the prediction.
+    pub fn prediction(&self) -> &LayerOutput {
+        self.layers.last().expect("the decoder has a final layer")
+    }
+}
+
+/// The scene encoder of one view: agent and map polylines, then transformer layers.
+#[derive(Debug, Clone)]
+struct SceneEncoder {
+    agent_encoder: PolylineEncoder,
+    map_encoder: PolylineEncoder,
+    map_projection: Linear,
+    position: Linear,
+    layers: Vec<TransformerLayer>,
+    norm: LayerNorm,
+}
+
+impl SceneEncoder {
+    fn new(cfg: &ModelConfig, vb: VarBuilder) -> Result<Self> {
+        let d = cfg.hidden;
+        Ok(Self {
+            agent_encoder: PolylineEncoder::new(cfg.tokenizer.agent_channels(), d, d, vb.pp("agent_encoder"))?,
+            map_encoder: PolylineEncoder::new(MAP_CHANNELS, cfg.map_hidden, cfg.map_hidden, vb.pp("map_encoder"))?,
+            map_projection: linear(cfg.map_hidden, d, vb.pp("map_projection"))?,
+            position: linear(d, d, vb.pp("position"))?,
+            layers: (0..cfg.encoder_layers)
+                .map(|i| TransformerLayer::new(d, cfg.n_heads, vb.pp(format!("layers.{i}"))))
+                .collect::<Result<_>>()?,
+            norm: layer_norm(d, 1e-5, vb.pp("norm"))?,
+        })
+    }
+
+    /// # Shapes
+    /// returns tokens `[V, N, d]` (agents first, then map segments)
+    fn forward(&self, input: &ModelInput, d: usize) -> Result<Tensor> {
+        let (v, a, h, ca) = input.agents.dims4()?;
+        let (_, s, p, cm) = input.map.dims4()?;
+        let agents = self
+            .agent_encoder
+            .forward(&input.agents.reshape((v * a, h, ca))?, &input.agents_valid.reshape((v * a, h))?)?;
+        let map =
+            self.map_encoder.forward(&input.map.reshape((v * s, p, cm))?, &input.map_valid.reshape((v * s, p))?)?;
+        let map = self.map_projection.forward(&map)?;
+        let tokens = Tensor::cat(&[agents.reshape((v, a, d))?, map.reshape((v, s, d))?], 1)?;
+        let mut x = (tokens + self.position.forward(&position_embedding(&input.token_xy, d)?)?)?;
+        let bias = match &input.local_bias {
+            Some(local) => local.broadcast_add(&key_bias(&input.token_mask)?)?,
+            None => key_bias(&input.token_mask)?,
+        };
+        for layer in &self.layers {
+            x = layer.forward(&x, Some(&bias))?;
+        }
+        Ok(self.norm.forward(&x)?)
+    }
+}
+
+/// One decoder layer: self-attention among the K queries, cross-attention to the scene
+/// tokens, attention between the two agents' queries of the same mode, a feed-forward,
+/// and the heads.
+#[derive(Debug, Clone)]
+struct DecoderLayer {
+    norm_self: LayerNorm,
+    self_attn: MultiHeadAttention,
+    norm_cross: LayerNorm,
+    cross_attn: MultiHeadAttention,
+    norm_pair: LayerNorm,
+    pair_attn: MultiHeadAttention,
+    norm_ffn: LayerNorm,
+    ffn: Mlp,
+    trajectory_head: Mlp,
+    logit_head: Mlp,
+}
+
+impl DecoderLayer {
+    fn new(cfg: &ModelConfig, vb: VarBuilder) -> Result<Self> {
+        let d = cfg.hidden;
+        let ln = |name: &str| layer_norm(d, 1e-5, vb.pp(name));
+        Ok(Self {
+            norm_self: ln("norm_self")?,
+            self_attn: MultiHeadAttention::new(d, cfg.n_heads, vb.pp("self_attn"))?,
+            norm_cross: ln("norm_cross")?,
+            cross_attn: MultiHeadAttention::new(d, cfg.n_heads, vb.pp("cross_attn"))?,
+            norm_pair: ln("norm_pair")?,
+            pair_attn: MultiHeadAttention::new(d, cfg.n_heads, vb.pp("pair_attn"))?,
+            norm_ffn: ln("norm_ffn")?,
+            ffn: Mlp::new(&[d, 4 * d, d], vb.pp("ffn"))?,
+            trajectory_head: Mlp::new(&[d, d, cfg.n_future() * TRAJECTORY_CHANNELS], vb.pp("trajectory_head"))?,
+            logit_head: Mlp::new(&[d, d, 1], vb.pp("logit_head"))?,
+        })
+    }
+
+    /// # Shapes
+    /// - `queries`: `[V, K, d]`; `tokens`: `[V, N, d]`; `token_bias`: `[V, 1, 1, N]`
+    /// - returns the updated queries `[V, K, d]`, trajectories `[V, K, F, 7]`, per-view logits `[V, K]`
+    fn forward(
+        &self,
+        queries: &Tensor,
+        tokens: &Tensor,
+        token_bias: &Tensor,
+        n_future: usize,
+    ) -> Result<(Tensor, Tensor, Tensor)> {
+        let (v, k, d) = queries.dims3()?;
+        let h = self.norm_self.forward(queries)?;
+        let q = (queries + self.self_attn.forward(&h, &h, None)?)?;
+        let h = self.norm_cross.forward(&q)?;
+        let q = (&q + self.cross_attn.forward(&h, tokens, Some(token_bias))?)?;
+        // Pair attention: for each scene and mode, the two agents' queries attend to each other.
+        let h = self.norm_pair.forward(&q)?;
+        let pairs = h.reshape((v / 2, 2, k, d))?.transpose(1, 2)?.reshape((v / 2 * k, 2, d))?;
+        let mixed = self.pair_attn.forward(&pairs, &pairs, None)?;
+        let mixed = mixed.reshape((v / 2, k, 2, d))?.transpose(1, 2)?.reshape((v, k, d))?;
+        let q = (&q + mixed)?;
+        let h = self.norm_ffn.forward(&q)?;
+        let q = (&q + self.ffn.forward(&h)?)?;
+        let trajectories = self.trajectory_head.forward(&q)?.reshape((v, k, n_future, 7))?;
+        let logits = self.logit_head.forward(&q)?.squeeze(D::Minus1)?;
+        Ok((q, trajectories, logits))
+    }
+}
+
+/// The joint predictor.
+#[derive(Debug, Clone)]
+pub struct NashFormer {
+    cfg: ModelConfig,
+    encoder: SceneEncoder,
+    fusion: Mlp,
+    query_embedding: Mlp,
+    decoder: Vec<DecoderLayer>,
+    dense_head: Option<Mlp>,
+    /// Each view's anchors: `[2, K, 2]` (agent slot, mode, endpoint x y).
+    anchors: Tensor,
+}
+
+impl NashFormer {
+    /// Builds the model; weights come from `vb` (fresh or a checkpoint). The config
+    /// must hold its intention points.
+    pub fn new(cfg: &ModelConfig, vb: VarBuilder) -> Result<Self> {
+        cfg.check()?;
+        if cfg.intention_points.len() != cfg.n_queries {
+            return Err(Error::Config {
+                field: "intention_points".into(),
+                value: format!("{} points", cfg.intention_points.len()),
+                reason: format!("the model needs {} (run `nashformer intention-points`)", cfg.n_queries),
+            });
+        }
+        let d = cfg.hidden;
+        let mut anchors = Vec::with_capacity(2 * cfg.n_queries * 2);
+        for slot in 0..2 {
+            for p in &cfg.intention_points {
+                anchors.extend_from_slice(&p[2 * slot..2 * slot + 2]);
+            }
+        }
+        let device = vb.device().clone();
+        Ok(Self {
+            encoder: SceneEncoder::new(cfg, vb.pp("encoder"))?,
+            fusion: Mlp::new(&[2 * d + 4, cfg.fusion_hidden, d], vb.pp("fusion"))?,
+            query_embedding: Mlp::new(&[d, d, d], vb.pp("query_embedding"))?,
+            decoder: (0..=cfg.decoder_layers)
+                .map(|i| DecoderLayer::new(cfg, vb.pp(format!("decoder.{i}"))))
+                .collect::<Result<_>>()?,
+            dense_head: cfg
+                .dense_future
+                .then(|| Mlp::new(&[d, d, cfg.n_future() * 4], vb.pp("dense_head")))
+                .transpose()?,
+            anchors: Tensor::from_vec(anchors, (2, cfg.n_queries, 2), &device)?,
+            cfg: cfg.clone(),
+        })
+    }
+
+    /// The config the model was built with.
+    pub fn config(&self) -> &ModelConfig {
+        &self.cfg
+    }
+
+    /// The forward pass (pure: the same in training and evaluation).
+    ///
+    /// # Shapes
+    /// See [`ModelInput`] (`V = 2B`); returns per layer trajectories `[B, 2, K, F, 7]` and
+    /// logits `[B, K]`, and optionally dense futures `[B, 2, A, F, 4]`.
+    pub fn forward(&self, input: &ModelInput) -> Result<ModelOutput> {
+        let d = self.cfg.hidden;
+        let (k, f) = (self.cfg.n_queries, self.cfg.n_future());
+        let b = input.batch_size;
+        let v = 2 * b;
+        let tokens = self.encoder.forward(input, d)?;
+        // Cross-agent fusion: each view's target token with the other view's and its pose.
+        let own = tokens.narrow(1, 0, 1)?.squeeze(1)?.contiguous()?;
+        let swap: Vec<u32> = (0..v as u32).map(|i| i ^ 1).collect();
+        let other = own.index_select(&Tensor::new(swap.as_slice(), own.device())?, 0)?;
+        let fused = self.fusion.forward(&Tensor::cat(&[&own, &other, &input.other_pose], D::Minus1)?)?;
+        // Queries: each view's own anchors, embedded, plus the fused context.
+        let anchors = self.anchors.unsqueeze(0)?.repeat((b, 1, 1, 1))?.reshape((v, k, 2))?;
+        let mut queries =
+            self.query_embedding.forward(&position_embedding(&anchors, d)?)?.broadcast_add(&fused.unsqueeze(1)?)?;
+        let token_bias = key_bias(&input.token_mask)?;
+        let mut layers = Vec::with_capacity(self.decoder.len());
+        for layer in &self.decoder {
+            let (q, trajectories, view_logits) = layer.forward(&queries, &tokens, &token_bias, f)?;
+            queries = q;
+            let logits = view_logits.reshape((b, 2, k))?.sum(1)?;
+            layers.push(LayerOutput { trajectories: trajectories.reshape((b, 2, k, f, 7))?, logits });
+        }
+        let dense_future = match &self.dense_head {
+            Some(head) => {
+                let a = input.agents.dim(1)?;
+                let agent_tokens = tokens.narrow(1, 0, a)?;
+                Some(head.forward(&agent_tokens)?.reshape((b, 2, a, f, 4))?)
+            }
+            None => None,
+        };
+        Ok(ModelOutput { layers, dense_future })
+    }
+}

@@ -1,0 +1,100 @@
+//! Shapes of every block and of the whole forward pass on CPU; save / load gives the
+//! same outputs.
+
+use candle_core::{DType, Device, Module, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use nashformer_model::*;
+use nashformer_scene::testdata::synthetic_crossing;
+use nashformer_scene::{collate, tokenize, Padding};
+
+fn tiny() -> ModelConfig {
+    let mut cfg = ModelConfig::preset("tiny").unwrap();
+    cfg.intention_points =
+        (0..cfg.n_queries).map(|i| [5.0 * i as f32, 0.5 * i as f32, 40.0 - 2.0 * i as f32, 1.0]).collect();
+    cfg
+}
+
+fn input(cfg: &ModelConfig, n: u32) -> ModelInput {
+    let scenes: Vec<_> = (0..n).map(|i| tokenize(&synthetic_crossing(i), &cfg.tokenizer).unwrap()).collect();
+    let batch = collate(&scenes, &cfg.tokenizer, Padding::BatchMax).unwrap();
+    ModelInput::from_batch(&batch, cfg, &Device::Cpu).unwrap()
+}
+
+#[test]
+fn blocks_have_the_documented_shapes() {
+    let dev = Device::Cpu;
+    let map = VarMap::new();
+    let vb = VarBuilder::from_varmap(&map, DType::F32, &dev);
+    let mlp = Mlp::new(&[3, 8, 5], vb.pp("mlp")).unwrap();
+    assert_eq!(mlp.forward(&Tensor::zeros((2, 7, 3), DType::F32, &dev).unwrap()).unwrap().dims(), &[2, 7, 5]);
+    let mha = MultiHeadAttention::new(16, 4, vb.pp("mha")).unwrap();
+    let q = Tensor::randn(0f32, 1.0, (2, 3, 16), &dev).unwrap();
+    let m = Tensor::randn(0f32, 1.0, (2, 9, 16), &dev).unwrap();
+    assert_eq!(mha.forward(&q, &m, None).unwrap().dims(), &[2, 3, 16]);
+    let layer = TransformerLayer::new(16, 4, vb.pp("layer")).unwrap();
+    assert_eq!(layer.forward(&m, None).unwrap().dims(), &[2, 9, 16]);
+    let poly = PolylineEncoder::new(6, 12, 10, vb.pp("poly")).unwrap();
+    let points = Tensor::randn(0f32, 1.0, (4, 20, 6), &dev).unwrap();
+    let mut mask = vec![1f32; 4 * 20];
+    mask[60..80].fill(0.0); // polyline 3 has no valid point
+    let mask = Tensor::from_vec(mask, (4, 20), &dev).unwrap();
+    let out = poly.forward(&points, &mask).unwrap();
+    assert_eq!(out.dims(), &[4, 10]);
+    assert_eq!(
+        out.get(3).unwrap().abs().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap(),
+        0.0,
+        "empty polylines encode to zero"
+    );
+    let xy = Tensor::zeros((2, 5, 2), DType::F32, &dev).unwrap();
+    assert_eq!(position_embedding(&xy, 16).unwrap().dims(), &[2, 5, 16]);
+}
+
+#[test]
+fn forward_shapes_for_dense_and_local_attention() {
+    for attention in [Attention::Dense, Attention::Local { k: 8 }] {
+        let mut cfg = tiny();
+        cfg.attention = attention;
+        cfg.dense_future = true;
+        let map = VarMap::new();
+        let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+        let inp = input(&cfg, 3);
+        let out = model.forward(&inp).unwrap();
+        assert_eq!(out.layers.len(), cfg.decoder_layers + 1);
+        for layer in &out.layers {
+            assert_eq!(layer.trajectories.dims(), &[3, 2, cfg.n_queries, 80, TRAJECTORY_CHANNELS]);
+            assert_eq!(layer.logits.dims(), &[3, cfg.n_queries]);
+            let s = layer.trajectories.sum_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(s.is_finite());
+        }
+        let a = inp.agents.dim(1).unwrap();
+        assert_eq!(out.dense_future.unwrap().dims(), &[3, 2, a, 80, 4]);
+    }
+}
+
+#[test]
+fn save_then_load_gives_identical_outputs() {
+    let cfg = tiny();
+    let map = VarMap::new();
+    let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+    let inp = input(&cfg, 2);
+    let before =
+        model.forward(&inp).unwrap().prediction().trajectories.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("w.safetensors");
+    map.save(&path).unwrap();
+    let mut loaded = VarMap::new();
+    let model2 = NashFormer::new(&cfg, VarBuilder::from_varmap(&loaded, DType::F32, &Device::Cpu)).unwrap();
+    loaded.load(&path).unwrap();
+    let after =
+        model2.forward(&inp).unwrap().prediction().trajectories.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert!(before == after, "bitwise equal after a save / load");
+}
+
+#[test]
+fn missing_intention_points_are_a_clear_error() {
+    let cfg = ModelConfig::preset("tiny").unwrap();
+    let map = VarMap::new();
+    let err = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap_err();
+    assert!(err.to_string().contains("intention-points"), "{err}");
+    assert!(ModelConfig::preset("huge").is_err());
+}
