@@ -2,6 +2,7 @@
 
 mod cli;
 mod render;
+mod train;
 
 use clap::Parser;
 

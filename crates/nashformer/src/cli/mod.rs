@@ -4,6 +4,7 @@ mod generate;
 mod inspect;
 mod metrics;
 mod plot;
+mod train;
 
 use std::process::ExitCode;
 
@@ -25,6 +26,8 @@ enum Command {
     Inspect(inspect::InspectArgs),
     /// Draw a bird's-eye picture of one scenario to a PNG file.
     Plot(plot::PlotArgs),
+    /// Train the joint predictor (checkpoints, metrics.jsonl and config in the run directory).
+    Train(train::TrainArgs),
     /// Score joint predictions of any model with the official WOMD metrics (JSON in, JSON out).
     Metrics(metrics::MetricsArgs),
 }
@@ -36,5 +39,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Inspect(args) => inspect::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Metrics(args) => metrics::run(args),
+        Command::Train(args) => train::run_cli(args),
     }
 }

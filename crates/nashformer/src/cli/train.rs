@@ -1,0 +1,66 @@
+//! `nashformer train`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context};
+
+use crate::train::config::TrainConfig;
+use crate::train::data::tfrecord_files;
+use crate::train::{run, TrainRun};
+
+/// Arguments of `train`.
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// A model preset: tiny, small or paper (ignored with --config or --resume).
+    #[arg(long, default_value = "tiny")]
+    preset: String,
+    /// A JSON training config (unknown keys are rejected).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Training data: Scenario TFRecord files or directories of them (e.g. from `generate`).
+    #[arg(long, required = true, num_args = 1..)]
+    data: Vec<PathBuf>,
+    /// Validation data, scored with the WOMD metrics.
+    #[arg(long, num_args = 1..)]
+    val: Vec<PathBuf>,
+    /// The run directory: config.json, metrics.jsonl, checkpoint/.
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed (overrides the config's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Continue the run in --out from its checkpoint, with its saved config.
+    #[arg(long)]
+    resume: bool,
+    /// Stop after this many optimiser steps in all (a checkpoint is written there).
+    #[arg(long)]
+    max_steps: Option<usize>,
+}
+
+pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
+    let mut cfg = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            serde_json::from_str::<TrainConfig>(&text).with_context(|| format!("{}: invalid training config", path.display()))?
+        }
+        None => TrainConfig::preset(&args.preset)?,
+    };
+    if let Some(seed) = args.seed {
+        cfg.seed = seed;
+    }
+    if args.max_steps == Some(0) {
+        bail!("--max-steps must be at least 1");
+    }
+    let job = TrainRun {
+        cfg,
+        train_files: tfrecord_files(&args.data)?,
+        val_files: tfrecord_files(&args.val)?,
+        out: args.out,
+        resume: args.resume,
+        max_steps: args.max_steps,
+    };
+    let out = run(job)?;
+    println!("{}", out.display());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,81 @@
+//! Checkpoints: `RUN_DIR/checkpoint/` holds `weights.safetensors`, `optimizer.safetensors`,
+//! `state.json` and `config.json`. A new one is written to a temporary directory and
+//! swapped in by renames, so a crash leaves either the old or the new one complete.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use candle_core::Device;
+use candle_nn::VarMap;
+use serde::{Deserialize, Serialize};
+
+use super::config::TrainConfig;
+use super::optimizer::AdamW;
+
+/// Where a run is in its schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RunState {
+    /// Optimiser steps done.
+    pub step: usize,
+}
+
+fn dir(run: &Path) -> PathBuf {
+    run.join("checkpoint")
+}
+
+/// Writes a checkpoint of the run.
+pub fn save(run: &Path, map: &VarMap, optimizer: &AdamW, cfg: &TrainConfig, state: RunState) -> anyhow::Result<()> {
+    let tmp = run.join(".checkpoint.tmp");
+    let old = run.join("checkpoint.old");
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let write = || -> anyhow::Result<()> {
+        map.save(tmp.join("weights.safetensors"))?;
+        candle_core::safetensors::save(&optimizer.state(), tmp.join("optimizer.safetensors"))?;
+        std::fs::write(tmp.join("state.json"), serde_json::to_string_pretty(&state)?)?;
+        std::fs::write(tmp.join("config.json"), serde_json::to_string_pretty(cfg)?)?;
+        for f in ["weights.safetensors", "optimizer.safetensors", "state.json", "config.json"] {
+            std::fs::File::open(tmp.join(f))?.sync_all()?;
+        }
+        Ok(())
+    };
+    if let Err(e) = write() {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e.context(format!("writing a checkpoint in {}", run.display())));
+    }
+    let current = dir(run);
+    let _ = std::fs::remove_dir_all(&old);
+    if current.exists() {
+        std::fs::rename(&current, &old).with_context(|| format!("moving {} aside", current.display()))?;
+    }
+    std::fs::rename(&tmp, &current).with_context(|| format!("installing {}", current.display()))?;
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// The newest complete checkpoint directory of a run, if any.
+pub fn latest(run: &Path) -> Option<PathBuf> {
+    [dir(run), run.join("checkpoint.old")].into_iter().find(|d| d.join("state.json").is_file() && d.join("weights.safetensors").is_file())
+}
+
+/// The config saved with a checkpoint.
+pub fn load_config(checkpoint: &Path) -> anyhow::Result<TrainConfig> {
+    let path = checkpoint.join("config.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not a training config", path.display()))
+}
+
+/// Loads weights (into an already-built model's `map`), optimizer state and run state.
+pub fn load(checkpoint: &Path, map: &mut VarMap, optimizer: Option<&mut AdamW>, device: &Device) -> anyhow::Result<RunState> {
+    map.load(checkpoint.join("weights.safetensors")).with_context(|| format!("loading weights from {}", checkpoint.display()))?;
+    let state: RunState = serde_json::from_str(&std::fs::read_to_string(checkpoint.join("state.json"))?)
+        .with_context(|| format!("{}: bad state.json", checkpoint.display()))?;
+    if let Some(opt) = optimizer {
+        let tensors = candle_core::safetensors::load(checkpoint.join("optimizer.safetensors"), device)
+            .with_context(|| format!("loading optimizer state from {}", checkpoint.display()))?;
+        if let Err(e) = opt.load_state(&tensors, state.step) {
+            bail!("{}: {e}", checkpoint.display());
+        }
+    }
+    Ok(state)
+}

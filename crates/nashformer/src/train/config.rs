@@ -1,0 +1,116 @@
+//! The training configuration, saved next to the weights.
+
+use anyhow::bail;
+use nashformer_losses::LossConfig;
+use nashformer_model::ModelConfig;
+use serde::{Deserialize, Serialize};
+
+/// Optimiser and schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimConfig {
+    /// Peak learning rate. By default, 1e-3.
+    pub learning_rate: f64,
+    /// AdamW weight decay. By default, 0.01.
+    pub weight_decay: f64,
+    /// Linear warm-up steps. By default, 50.
+    pub warmup_steps: usize,
+    /// Steps at which the learning rate is multiplied by `decay_factor`. By default, none.
+    pub decay_steps: Vec<usize>,
+    /// Step decay factor. By default, 0.5.
+    pub decay_factor: f64,
+    /// Global gradient-norm clip (0: none). By default, 1.0.
+    pub grad_clip: f64,
+    /// Scenes per batch. By default, 8.
+    pub batch_size: usize,
+    /// Optimiser steps in the run. By default, 500.
+    pub steps: usize,
+    /// Log every this many steps. By default, 10.
+    pub log_every: usize,
+    /// Validate every this many steps (0: only at the end). By default, 100.
+    pub validate_every: usize,
+    /// Checkpoint every this many steps (and at the end). By default, 100.
+    pub checkpoint_every: usize,
+}
+
+impl Default for OptimConfig {
+    fn default() -> Self {
+        Self {
+            learning_rate: 1e-3,
+            weight_decay: 0.01,
+            warmup_steps: 50,
+            decay_steps: Vec::new(),
+            decay_factor: 0.5,
+            grad_clip: 1.0,
+            batch_size: 8,
+            steps: 500,
+            log_every: 10,
+            validate_every: 100,
+            checkpoint_every: 100,
+        }
+    }
+}
+
+impl OptimConfig {
+    /// The learning rate of step `step` (1-based): linear warm-up, then step decay.
+    pub fn learning_rate_at(&self, step: usize) -> f64 {
+        let warm = if self.warmup_steps > 0 { (step as f64 / self.warmup_steps as f64).min(1.0) } else { 1.0 };
+        let decays = self.decay_steps.iter().filter(|&&s| step > s).count();
+        self.learning_rate * warm * self.decay_factor.powi(decays as i32)
+    }
+}
+
+/// Everything a run is made of.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// The model.
+    pub model: ModelConfig,
+    /// The losses.
+    #[serde(default)]
+    pub loss: LossConfig,
+    /// The optimiser and schedule.
+    #[serde(default)]
+    pub optim: OptimConfig,
+    /// Seed of the weights' initialisation and of the data order.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+impl TrainConfig {
+    /// A preset model with default training settings.
+    pub fn preset(name: &str) -> anyhow::Result<Self> {
+        Ok(Self { model: ModelConfig::preset(name)?, loss: LossConfig::default(), optim: OptimConfig::default(), seed: 0 })
+    }
+
+    /// Checks every value, naming the first that is wrong.
+    pub fn check(&self) -> anyhow::Result<()> {
+        self.model.check()?;
+        let o = &self.optim;
+        let positive = |name: &str, v: f64| -> anyhow::Result<()> {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("invalid train config optim.{name} = {v}: must be a positive number");
+            }
+            Ok(())
+        };
+        positive("learning_rate", o.learning_rate)?;
+        positive("decay_factor", o.decay_factor)?;
+        if !(o.weight_decay.is_finite() && o.weight_decay >= 0.0) {
+            bail!("invalid train config optim.weight_decay = {}: must be >= 0", o.weight_decay);
+        }
+        if !(o.grad_clip.is_finite() && o.grad_clip >= 0.0) {
+            bail!("invalid train config optim.grad_clip = {}: must be >= 0 (0 disables clipping)", o.grad_clip);
+        }
+        for (name, v) in [("batch_size", o.batch_size), ("steps", o.steps), ("log_every", o.log_every), ("checkpoint_every", o.checkpoint_every)] {
+            if v == 0 {
+                bail!("invalid train config optim.{name} = 0: must be at least 1");
+            }
+        }
+        for (name, v) in [("alpha", self.loss.alpha), ("beta", self.loss.beta), ("velocity", self.loss.velocity)] {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("invalid train config loss.{name} = {v}: must be a finite weight >= 0");
+            }
+        }
+        Ok(())
+    }
+}

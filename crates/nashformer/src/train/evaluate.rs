@@ -1,0 +1,125 @@
+//! Predictions of a batch in the world frame, scored with the WOMD metrics.
+
+use anyhow::Context;
+use candle_core::{Tensor, D};
+use nashformer_metrics::womd::{JointMode, JointPrediction, ObjectTrack, ObjectType, ScenarioPredictions, TrackState};
+use nashformer_scene::{Batch, Scenario};
+
+/// Joint modes scored per scene (the challenge's maximum).
+pub const N_PREDICTIONS: usize = 6;
+
+/// The WOMD object type of a track.
+fn object_type(t: nashformer_scene::ObjectType) -> ObjectType {
+    match t {
+        nashformer_scene::ObjectType::Vehicle => ObjectType::Vehicle,
+        nashformer_scene::ObjectType::Pedestrian => ObjectType::Pedestrian,
+        nashformer_scene::ObjectType::Cyclist => ObjectType::Cyclist,
+        nashformer_scene::ObjectType::Other => ObjectType::Other,
+        nashformer_scene::ObjectType::Unset => ObjectType::Unset,
+    }
+}
+
+/// Ground truth of every track of a scenario, as the metrics read it.
+pub fn ground_truth(scenario: &Scenario) -> Vec<ObjectTrack> {
+    scenario
+        .tracks
+        .iter()
+        .map(|t| ObjectTrack {
+            object_id: i64::from(t.id),
+            object_type: object_type(t.object_type),
+            states: t
+                .states
+                .iter()
+                .map(|s| TrackState {
+                    x: s.x as f32,
+                    y: s.y as f32,
+                    length: s.length,
+                    width: s.width,
+                    heading: s.heading,
+                    vx: s.vx,
+                    vy: s.vy,
+                    valid: s.valid,
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// Joint modes of a batch in world coordinates, at the 2 Hz prediction steps: per scene,
+/// `(trajectories [K][2][16] (x, y), probabilities [K])`, all K modes.
+pub fn world_modes(batch: &Batch, trajectories: &Tensor, logits: &Tensor) -> anyhow::Result<Vec<(Vec<[Vec<[f32; 2]>; 2]>, Vec<f32>)>> {
+    let (b, _, k, f, c) = trajectories.dims5()?;
+    let traj = trajectories.flatten_all()?.to_vec1::<f32>()?;
+    let probs = candle_nn::ops::softmax(logits, D::Minus1)?.flatten_all()?.to_vec1::<f32>()?;
+    let steps: Vec<usize> = (0..f / 5).map(|s| 5 * s + 4).collect();
+    let mut out = Vec::with_capacity(b);
+    for scene in 0..b {
+        let mut modes = Vec::with_capacity(k);
+        for m in 0..k {
+            let agent = |a: usize| -> Vec<[f32; 2]> {
+                let frame = batch.frames[scene * 2 + a];
+                steps
+                    .iter()
+                    .map(|&t| {
+                        let i = ((((scene * 2 + a) * k + m) * f) + t) * c;
+                        let (x, y) = frame.to_world(f64::from(traj[i]), f64::from(traj[i + 1]));
+                        [x as f32, y as f32]
+                    })
+                    .collect()
+            };
+            modes.push([agent(0), agent(1)]);
+        }
+        out.push((modes, probs[scene * k..(scene + 1) * k].to_vec()));
+    }
+    Ok(out)
+}
+
+/// The metrics input of one scene from its chosen modes.
+pub fn scenario_predictions(scenario: &Scenario, pair: [usize; 2], modes: &[[Vec<[f32; 2]>; 2]], weights: &[f32]) -> ScenarioPredictions {
+    ScenarioPredictions {
+        scenario_id: scenario.id.clone(),
+        objects: ground_truth(scenario),
+        predictions: vec![JointPrediction {
+            object_ids: pair.iter().map(|&i| i64::from(scenario.tracks[i].id)).collect(),
+            modes: modes
+                .iter()
+                .zip(weights)
+                .map(|(m, &w)| JointMode { confidence: w, trajectories: vec![m[0].clone(), m[1].clone()] })
+                .collect(),
+        }],
+    }
+}
+
+/// The indices of the `n` most probable modes, most probable first.
+pub fn top_modes(probabilities: &[f32], n: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..probabilities.len()).collect();
+    order.sort_by(|&a, &b| probabilities[b].total_cmp(&probabilities[a]).then(a.cmp(&b)));
+    order.truncate(n);
+    order
+}
+
+/// Context for errors while scoring.
+pub fn score_context(scenario: &Scenario) -> String {
+    format!("scoring scenario {}", scenario.id)
+}
+
+/// Mean minADE, minFDE and miss rate over the reported breakdowns.
+pub fn headline(report: &nashformer_metrics::womd::MetricsReport) -> serde_json::Value {
+    serde_json::json!({
+        "min_ade": report.mean.min_ade,
+        "min_fde": report.mean.min_fde,
+        "miss_rate": report.mean.miss_rate,
+        "map": report.mean.map,
+    })
+}
+
+/// Adds a scene's selection to the accumulator.
+pub fn add_scene(
+    acc: &mut nashformer_metrics::womd::MetricsAccumulator,
+    scenario: &Scenario,
+    pair: [usize; 2],
+    modes: &[[Vec<[f32; 2]>; 2]],
+    weights: &[f32],
+) -> anyhow::Result<()> {
+    acc.add(&scenario_predictions(scenario, pair, modes, weights)).with_context(|| score_context(scenario))
+}

@@ -1,0 +1,197 @@
+//! `nashformer train`: data, deterministic initialisation, the optimisation loop,
+//! logging, validation and checkpoints.
+
+pub mod checkpoint;
+pub mod config;
+pub mod data;
+pub mod evaluate;
+pub mod optimizer;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use nashformer_losses::total_loss;
+use nashformer_metrics::womd::{MetricsAccumulator, MotionMetricsConfig};
+use nashformer_model::{endpoint_pair, intention_points, NashFormer};
+
+use checkpoint::RunState;
+use config::TrainConfig;
+use data::{epoch_order, Dataset};
+use optimizer::AdamW;
+
+/// A small generator for the weights' initialisation (xorshift64*), seeded by the config.
+struct InitRng(u64);
+
+impl InitRng {
+    fn uniform(&mut self) -> f32 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+/// Sets every variable from `seed`, as candle's defaults would but reproducibly: linear
+/// weights and biases uniform in +-1/sqrt(fan_in), layer-norm scales 1 and shifts 0.
+pub fn deterministic_init(map: &VarMap, seed: u64) -> anyhow::Result<()> {
+    let data = map.data().lock().expect("var map lock");
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    let mut rng = InitRng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
+    for name in names {
+        let var = &data[name];
+        let dims = var.dims().to_vec();
+        let prefix = name.rsplit_once('.').map_or("", |(p, _)| p);
+        let sibling = data.get(&format!("{prefix}.weight")).map(|w| w.dims().to_vec());
+        let values: Vec<f32> = match (name.ends_with(".weight"), dims.len(), sibling.as_deref()) {
+            (true, 2, _) => {
+                let bound = 1.0 / (dims[1] as f32).sqrt();
+                (0..dims[0] * dims[1]).map(|_| (2.0 * rng.uniform() - 1.0) * bound).collect()
+            }
+            (true, 1, _) => vec![1.0; dims[0]],
+            (false, 1, Some([_, fan_in])) => {
+                let bound = 1.0 / (*fan_in as f32).sqrt();
+                (0..dims[0]).map(|_| (2.0 * rng.uniform() - 1.0) * bound).collect()
+            }
+            (false, 1, _) => vec![0.0; dims[0]],
+            _ => bail!("cannot initialise variable {name} of shape {dims:?}"),
+        };
+        var.set(&Tensor::from_vec(values, dims.as_slice(), var.device())?)?;
+    }
+    Ok(())
+}
+
+/// What `train` was asked to do, resolved.
+pub struct TrainRun {
+    /// The configuration (from the checkpoint when resuming).
+    pub cfg: TrainConfig,
+    /// Training files.
+    pub train_files: Vec<PathBuf>,
+    /// Validation files.
+    pub val_files: Vec<PathBuf>,
+    /// Run directory.
+    pub out: PathBuf,
+    /// Continue from the run directory's checkpoint.
+    pub resume: bool,
+    /// Stop once this many optimiser steps are done (the schedule still spans `optim.steps`).
+    pub max_steps: Option<usize>,
+}
+
+fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).with_context(|| format!("opening {}", path.display()))?;
+    writeln!(f, "{value}").with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Mean WOMD headline metrics of the 6 most probable modes on a dataset.
+pub fn validate(model: &NashFormer, data: &Dataset, batch_size: usize, device: &Device) -> anyhow::Result<serde_json::Value> {
+    let mut acc = MetricsAccumulator::new(MotionMetricsConfig::default())?;
+    let cfg = model.config();
+    for start in (0..data.len()).step_by(batch_size) {
+        let indices: Vec<usize> = (start..(start + batch_size).min(data.len())).collect();
+        let (input, _, batch) = data.batch(&indices, cfg, device)?;
+        let out = model.forward(&input)?;
+        let pred = out.prediction();
+        let modes = evaluate::world_modes(&batch, &pred.trajectories, &pred.logits)?;
+        for (j, (all, probs)) in modes.into_iter().enumerate() {
+            let top = evaluate::top_modes(&probs, evaluate::N_PREDICTIONS);
+            let total: f32 = top.iter().map(|&m| probs[m]).sum();
+            let chosen: Vec<_> = top.iter().map(|&m| all[m].clone()).collect();
+            let weights: Vec<f32> = top.iter().map(|&m| probs[m] / total.max(1e-12)).collect();
+            let i = indices[j];
+            evaluate::add_scene(&mut acc, &data.scenarios[i], data.tokens[i].target_track_indices, &chosen, &weights)?;
+        }
+    }
+    Ok(evaluate::headline(&acc.report()))
+}
+
+/// Runs (or resumes) training; returns the run directory.
+pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
+    let device = Device::Cpu;
+    std::fs::create_dir_all(&job.out).with_context(|| format!("creating {}", job.out.display()))?;
+    let resume_from = if job.resume {
+        let found = checkpoint::latest(&job.out).with_context(|| format!("--resume: {} has no checkpoint", job.out.display()))?;
+        job.cfg = checkpoint::load_config(&found)?;
+        Some(found)
+    } else {
+        None
+    };
+    job.cfg.check()?;
+    let train = Dataset::load(&job.train_files, &job.cfg.model)?;
+    let val = if job.val_files.is_empty() { None } else { Some(Dataset::load(&job.val_files, &job.cfg.model)?) };
+    eprintln!(
+        "training on {} scenes ({} without a target pair skipped){}",
+        train.len(),
+        train.skipped,
+        val.as_ref().map_or(String::new(), |v| format!(", validating on {}", v.len()))
+    );
+    if job.cfg.model.intention_points.is_empty() {
+        let pairs: Vec<[f32; 4]> = train.tokens.iter().filter_map(endpoint_pair).collect();
+        job.cfg.model.intention_points = intention_points(&pairs, job.cfg.model.n_queries, job.cfg.seed);
+        eprintln!("computed {} joint intention points from {} endpoint pairs", job.cfg.model.n_queries, pairs.len());
+    }
+    let cfg = job.cfg.clone();
+    std::fs::write(job.out.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
+    let mut map = VarMap::new();
+    let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, &device))?;
+    deterministic_init(&map, cfg.seed)?;
+    let mut optimizer = AdamW::new(&map, cfg.optim.weight_decay)?;
+    let mut state = RunState { step: 0 };
+    if let Some(found) = &resume_from {
+        state = checkpoint::load(found, &mut map, Some(&mut optimizer), &device)?;
+        eprintln!("resumed from {} at step {}", found.display(), state.step);
+    }
+    let metrics_path = job.out.join("metrics.jsonl");
+    let bs = cfg.optim.batch_size.min(train.len());
+    let per_epoch = (train.len() / bs).max(1);
+    let last_step = job.max_steps.map_or(cfg.optim.steps, |m| m.min(cfg.optim.steps));
+    let started = Instant::now();
+    let first_step = state.step;
+    while state.step < last_step {
+        let step = state.step + 1;
+        let epoch = ((step - 1) / per_epoch) as u64;
+        let pos = (step - 1) % per_epoch;
+        let order = epoch_order(train.len(), cfg.seed, epoch);
+        let indices = &order[pos * bs..(pos + 1) * bs];
+        let (input, targets, _) = train.batch(indices, &cfg.model, &device)?;
+        let out = model.forward(&input)?;
+        let loss = total_loss(&out, &targets, &cfg.model.intention_points, &cfg.loss)?;
+        let value = loss.total.to_scalar::<f32>()?;
+        if !value.is_finite() {
+            let kept = checkpoint::latest(&job.out).map_or("none was written yet".to_string(), |p| format!("the last good one is {}", p.display()));
+            bail!("non-finite loss ({value}) at step {step}; training stopped and no checkpoint was written for it ({kept})");
+        }
+        let lr = cfg.optim.learning_rate_at(step);
+        let grad_norm = optimizer.step(&loss.total, lr, cfg.optim.grad_clip)?;
+        state.step = step;
+        let elapsed = started.elapsed().as_secs_f64().max(1e-9);
+        let scenes_per_s = ((step - first_step) * bs) as f64 / elapsed;
+        if step % cfg.optim.log_every == 0 || step == last_step {
+            log_line(
+                &metrics_path,
+                &serde_json::json!({
+                    "step": step, "loss": value, "nll": loss.nll, "classification": loss.classification,
+                    "velocity": loss.velocity, "lr": lr, "grad_norm": grad_norm, "scenes_per_s": scenes_per_s,
+                }),
+            )?;
+            let eta = (last_step - step) as f64 * elapsed / (step - first_step) as f64;
+            eprint!("\r  step {step}/{last_step}  loss {value:.3}  {scenes_per_s:.0} scenes/s  ETA {eta:.0} s   ");
+        }
+        let validate_now = cfg.optim.validate_every > 0 && step % cfg.optim.validate_every == 0;
+        if let Some(v) = &val {
+            if validate_now || step == last_step {
+                let metrics = validate(&model, v, bs, &device)?;
+                log_line(&metrics_path, &serde_json::json!({ "step": step, "validation": metrics }))?;
+            }
+        }
+        if step % cfg.optim.checkpoint_every == 0 || step == last_step {
+            checkpoint::save(&job.out, &map, &optimizer, &cfg, state)?;
+        }
+    }
+    eprintln!();
+    Ok(job.out)
+}
