@@ -46,11 +46,11 @@ pub fn positive_modes(
     match mode {
         PositiveMode::NearestPrediction => {
             let traj = f32s(trajectories)?;
-            for s in 0..b {
+            for (s, last_steps) in last.iter().enumerate() {
                 let cost = |m: usize| -> f32 {
                     (0..2)
                         .map(|a| {
-                            let i = ((((s * 2 + a) * k + m) * f) + last[s][a]) * c;
+                            let i = ((((s * 2 + a) * k + m) * f) + last_steps[a]) * c;
                             let g = gt(s, a);
                             (traj[i] - g[0]).hypot(traj[i + 1] - g[1])
                         })

@@ -4,6 +4,7 @@
 //!
 //! - [`scene`]: the Scenario model, native WOMD TFRecord IO, tokenization and batching.
 //! - [`sim`]: the built-in interactive benchmark generator.
+//! - [`model`]: the joint transformer predictor (candle); [`losses`]: its training losses.
 //! - [`sampling`]: choosing S joint samples from K: FPS, NMS, NES.
 //! - [`metrics`]: official WOMD joint metrics and the paper's coverage metrics.
 //!
@@ -15,7 +16,9 @@
 //! assert_eq!(tokens.target_track_indices, [0, 1]);
 //! ```
 
+pub use nashformer_losses as losses;
 pub use nashformer_metrics as metrics;
+pub use nashformer_model as model;
 pub use nashformer_sampling as sampling;
 pub use nashformer_scene as scene;
 pub use nashformer_sim as sim;

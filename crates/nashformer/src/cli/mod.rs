@@ -1,5 +1,6 @@
 //! Command-line arguments and dispatch.
 
+mod eval;
 mod generate;
 mod inspect;
 mod metrics;
@@ -26,6 +27,8 @@ enum Command {
     Inspect(inspect::InspectArgs),
     /// Draw a bird's-eye picture of one scenario to a PNG file.
     Plot(plot::PlotArgs),
+    /// Evaluate a trained run with the WOMD metrics, for one or more sampling methods.
+    Eval(eval::EvalArgs),
     /// Train the joint predictor (checkpoints, metrics.jsonl and config in the run directory).
     Train(train::TrainArgs),
     /// Score joint predictions of any model with the official WOMD metrics (JSON in, JSON out).
@@ -40,5 +43,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Plot(args) => plot::run(args),
         Command::Metrics(args) => metrics::run(args),
         Command::Train(args) => train::run_cli(args),
+        Command::Eval(args) => eval::run(args),
     }
 }

@@ -42,7 +42,8 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = match &args.config {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            serde_json::from_str::<TrainConfig>(&text).with_context(|| format!("{}: invalid training config", path.display()))?
+            serde_json::from_str::<TrainConfig>(&text)
+                .with_context(|| format!("{}: invalid training config", path.display()))?
         }
         None => TrainConfig::preset(&args.preset)?,
     };

@@ -55,7 +55,9 @@ pub fn save(run: &Path, map: &VarMap, optimizer: &AdamW, cfg: &TrainConfig, stat
 
 /// The newest complete checkpoint directory of a run, if any.
 pub fn latest(run: &Path) -> Option<PathBuf> {
-    [dir(run), run.join("checkpoint.old")].into_iter().find(|d| d.join("state.json").is_file() && d.join("weights.safetensors").is_file())
+    [dir(run), run.join("checkpoint.old")]
+        .into_iter()
+        .find(|d| d.join("state.json").is_file() && d.join("weights.safetensors").is_file())
 }
 
 /// The config saved with a checkpoint.
@@ -66,8 +68,14 @@ pub fn load_config(checkpoint: &Path) -> anyhow::Result<TrainConfig> {
 }
 
 /// Loads weights (into an already-built model's `map`), optimizer state and run state.
-pub fn load(checkpoint: &Path, map: &mut VarMap, optimizer: Option<&mut AdamW>, device: &Device) -> anyhow::Result<RunState> {
-    map.load(checkpoint.join("weights.safetensors")).with_context(|| format!("loading weights from {}", checkpoint.display()))?;
+pub fn load(
+    checkpoint: &Path,
+    map: &mut VarMap,
+    optimizer: Option<&mut AdamW>,
+    device: &Device,
+) -> anyhow::Result<RunState> {
+    map.load(checkpoint.join("weights.safetensors"))
+        .with_context(|| format!("loading weights from {}", checkpoint.display()))?;
     let state: RunState = serde_json::from_str(&std::fs::read_to_string(checkpoint.join("state.json"))?)
         .with_context(|| format!("{}: bad state.json", checkpoint.display()))?;
     if let Some(opt) = optimizer {

@@ -80,7 +80,12 @@ pub struct TrainConfig {
 impl TrainConfig {
     /// A preset model with default training settings.
     pub fn preset(name: &str) -> anyhow::Result<Self> {
-        Ok(Self { model: ModelConfig::preset(name)?, loss: LossConfig::default(), optim: OptimConfig::default(), seed: 0 })
+        Ok(Self {
+            model: ModelConfig::preset(name)?,
+            loss: LossConfig::default(),
+            optim: OptimConfig::default(),
+            seed: 0,
+        })
     }
 
     /// Checks every value, naming the first that is wrong.
@@ -101,7 +106,12 @@ impl TrainConfig {
         if !(o.grad_clip.is_finite() && o.grad_clip >= 0.0) {
             bail!("invalid train config optim.grad_clip = {}: must be >= 0 (0 disables clipping)", o.grad_clip);
         }
-        for (name, v) in [("batch_size", o.batch_size), ("steps", o.steps), ("log_every", o.log_every), ("checkpoint_every", o.checkpoint_every)] {
+        for (name, v) in [
+            ("batch_size", o.batch_size),
+            ("steps", o.steps),
+            ("log_every", o.log_every),
+            ("checkpoint_every", o.checkpoint_every),
+        ] {
             if v == 0 {
                 bail!("invalid train config optim.{name} = 0: must be at least 1");
             }

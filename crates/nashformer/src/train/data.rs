@@ -72,7 +72,12 @@ impl Dataset {
     }
 
     /// The model input and targets of the scenes at `indices`.
-    pub fn batch(&self, indices: &[usize], cfg: &ModelConfig, device: &Device) -> anyhow::Result<(ModelInput, Targets, nashformer_scene::Batch)> {
+    pub fn batch(
+        &self,
+        indices: &[usize],
+        cfg: &ModelConfig,
+        device: &Device,
+    ) -> anyhow::Result<(ModelInput, Targets, nashformer_scene::Batch)> {
         let scenes: Vec<SceneTokens> = indices.iter().map(|&i| self.tokens[i].clone()).collect();
         let batch = collate(&scenes, &cfg.tokenizer, Padding::BatchMax)?;
         let input = ModelInput::from_batch(&batch, cfg, device)?;

@@ -45,9 +45,15 @@ pub fn ground_truth(scenario: &Scenario) -> Vec<ObjectTrack> {
         .collect()
 }
 
-/// Joint modes of a batch in world coordinates, at the 2 Hz prediction steps: per scene,
-/// `(trajectories [K][2][16] (x, y), probabilities [K])`, all K modes.
-pub fn world_modes(batch: &Batch, trajectories: &Tensor, logits: &Tensor) -> anyhow::Result<Vec<(Vec<[Vec<[f32; 2]>; 2]>, Vec<f32>)>> {
+/// One joint mode: each target's `[16]` (x, y) points at the 2 Hz prediction steps.
+pub type JointPath = [Vec<[f32; 2]>; 2];
+
+/// A scene's K joint modes and their probabilities.
+pub type SceneModes = (Vec<JointPath>, Vec<f32>);
+
+/// Joint modes of a batch in world coordinates, at the 2 Hz prediction steps, per scene
+/// (all K modes).
+pub fn world_modes(batch: &Batch, trajectories: &Tensor, logits: &Tensor) -> anyhow::Result<Vec<SceneModes>> {
     let (b, _, k, f, c) = trajectories.dims5()?;
     let traj = trajectories.flatten_all()?.to_vec1::<f32>()?;
     let probs = candle_nn::ops::softmax(logits, D::Minus1)?.flatten_all()?.to_vec1::<f32>()?;
@@ -75,7 +81,12 @@ pub fn world_modes(batch: &Batch, trajectories: &Tensor, logits: &Tensor) -> any
 }
 
 /// The metrics input of one scene from its chosen modes.
-pub fn scenario_predictions(scenario: &Scenario, pair: [usize; 2], modes: &[[Vec<[f32; 2]>; 2]], weights: &[f32]) -> ScenarioPredictions {
+pub fn scenario_predictions(
+    scenario: &Scenario,
+    pair: [usize; 2],
+    modes: &[JointPath],
+    weights: &[f32],
+) -> ScenarioPredictions {
     ScenarioPredictions {
         scenario_id: scenario.id.clone(),
         objects: ground_truth(scenario),
@@ -118,7 +129,7 @@ pub fn add_scene(
     acc: &mut nashformer_metrics::womd::MetricsAccumulator,
     scenario: &Scenario,
     pair: [usize; 2],
-    modes: &[[Vec<[f32; 2]>; 2]],
+    modes: &[JointPath],
     weights: &[f32],
 ) -> anyhow::Result<()> {
     acc.add(&scenario_predictions(scenario, pair, modes, weights)).with_context(|| score_context(scenario))

@@ -82,13 +82,22 @@ pub struct TrainRun {
 }
 
 fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
-    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
     writeln!(f, "{value}").with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 
 /// Mean WOMD headline metrics of the 6 most probable modes on a dataset.
-pub fn validate(model: &NashFormer, data: &Dataset, batch_size: usize, device: &Device) -> anyhow::Result<serde_json::Value> {
+pub fn validate(
+    model: &NashFormer,
+    data: &Dataset,
+    batch_size: usize,
+    device: &Device,
+) -> anyhow::Result<serde_json::Value> {
     let mut acc = MetricsAccumulator::new(MotionMetricsConfig::default())?;
     let cfg = model.config();
     for start in (0..data.len()).step_by(batch_size) {
@@ -114,7 +123,8 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
     let device = Device::Cpu;
     std::fs::create_dir_all(&job.out).with_context(|| format!("creating {}", job.out.display()))?;
     let resume_from = if job.resume {
-        let found = checkpoint::latest(&job.out).with_context(|| format!("--resume: {} has no checkpoint", job.out.display()))?;
+        let found = checkpoint::latest(&job.out)
+            .with_context(|| format!("--resume: {} has no checkpoint", job.out.display()))?;
         job.cfg = checkpoint::load_config(&found)?;
         Some(found)
     } else {
@@ -162,7 +172,8 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
         let loss = total_loss(&out, &targets, &cfg.model.intention_points, &cfg.loss)?;
         let value = loss.total.to_scalar::<f32>()?;
         if !value.is_finite() {
-            let kept = checkpoint::latest(&job.out).map_or("none was written yet".to_string(), |p| format!("the last good one is {}", p.display()));
+            let kept = checkpoint::latest(&job.out)
+                .map_or("none was written yet".to_string(), |p| format!("the last good one is {}", p.display()));
             bail!("non-finite loss ({value}) at step {step}; training stopped and no checkpoint was written for it ({kept})");
         }
         let lr = cfg.optim.learning_rate_at(step);

@@ -23,7 +23,8 @@ pub struct AdamW {
 impl AdamW {
     /// A fresh optimizer over every variable of `map`.
     pub fn new(map: &VarMap, weight_decay: f64) -> candle_core::Result<Self> {
-        let mut vars: Vec<(String, Var)> = map.data().lock().expect("var map lock").iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        let mut vars: Vec<(String, Var)> =
+            map.data().lock().expect("var map lock").iter().map(|(k, v)| (k.clone(), v.clone())).collect();
         vars.sort_by(|a, b| a.0.cmp(&b.0));
         let zeros = |v: &Var| v.as_tensor().zeros_like();
         let first = vars.iter().map(|(_, v)| zeros(v)).collect::<candle_core::Result<_>>()?;

@@ -1,0 +1,130 @@
+//! `nashformer train` as a user runs it: a tiny model overfits a few scenes, a stopped and
+//! resumed run ends with the same weights as an uninterrupted one, bad configs are named.
+
+use std::path::Path;
+use std::process::Command;
+
+use nashformer::model::ModelConfig;
+use serde_json::json;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_nashformer"))
+}
+
+fn generate(dir: &Path, scenes: u32, seed: u32) {
+    let out = bin()
+        .args(["generate", "--scenes", &scenes.to_string(), "--seed", &seed.to_string(), "--out"])
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+fn config(dir: &Path, steps: usize, batch_size: usize, lr: f64) -> std::path::PathBuf {
+    let mut model = serde_json::to_value(ModelConfig::preset("tiny").unwrap()).unwrap();
+    model["tokenizer"]["max_map_segments"] = json!(32);
+    let cfg = json!({
+        "model": model,
+        "optim": { "learning_rate": lr, "warmup_steps": 10, "steps": steps, "batch_size": batch_size, "log_every": 5,
+                   "validate_every": 0, "checkpoint_every": 1000 },
+        "seed": 3,
+    });
+    let path = dir.join("train.json");
+    std::fs::write(&path, cfg.to_string()).unwrap();
+    path
+}
+
+fn losses(run: &Path) -> Vec<f64> {
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter_map(|v| v["loss"].as_f64())
+        .collect()
+}
+
+fn train(args: &[&str], cfg: &Path, data: &Path, out: &Path) -> std::process::Output {
+    bin()
+        .arg("train")
+        .arg("--config")
+        .arg(cfg)
+        .arg("--data")
+        .arg(data)
+        .arg("--out")
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_tiny_model_overfits_a_few_scenes() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&data, 4, 1);
+    let cfg = config(dir.path(), 120, 4, 3e-3);
+    let run = dir.path().join("run");
+    let out = train(&[], &cfg, &data, &run);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let l = losses(&run);
+    let (first, last) = (l[0], *l.last().unwrap());
+    // The loss starts in the hundreds (a random model's Gaussians sit far from the truth)
+    // and must fall by at least 20x on four memorised scenes.
+    assert!(last < first / 20.0, "loss {first} -> {last}");
+}
+
+#[test]
+fn a_resumed_run_ends_with_the_same_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&data, 12, 2);
+    let cfg = config(dir.path(), 24, 4, 1e-3);
+    let whole = dir.path().join("whole");
+    assert!(train(&[], &cfg, &data, &whole).status.success());
+    let parts = dir.path().join("parts");
+    let first = train(&["--max-steps", "10"], &cfg, &data, &parts);
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(parts.join("checkpoint/state.json")).unwrap()).unwrap();
+    assert_eq!(state["step"], 10);
+    let second = bin().arg("train").arg("--data").arg(&data).arg("--out").arg(&parts).arg("--resume").output().unwrap();
+    assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
+    let a = std::fs::read(whole.join("checkpoint/weights.safetensors")).unwrap();
+    let b = std::fs::read(parts.join("checkpoint/weights.safetensors")).unwrap();
+    assert!(a == b, "weights differ after resuming");
+}
+
+#[test]
+fn bad_configs_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&data, 2, 3);
+    let cfg = config(dir.path(), 5, 2, 1e-3);
+    let mut value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&cfg).unwrap()).unwrap();
+    value["optim"]["learning_rat"] = json!(0.1);
+    std::fs::write(&cfg, value.to_string()).unwrap();
+    let out = train(&[], &cfg, &data, &dir.path().join("run"));
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("unknown field `learning_rat`"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    value["optim"].as_object_mut().unwrap().remove("learning_rat");
+    value["optim"]["batch_size"] = json!(0);
+    std::fs::write(&cfg, value.to_string()).unwrap();
+    let out = train(&[], &cfg, &data, &dir.path().join("run"));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("optim.batch_size = 0"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = bin()
+        .args(["train", "--resume", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(dir.path().join("nothing"))
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("has no checkpoint"));
+}
