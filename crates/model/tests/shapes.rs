@@ -98,3 +98,52 @@ fn missing_intention_points_are_a_clear_error() {
     assert!(err.to_string().contains("intention-points"), "{err}");
     assert!(ModelConfig::preset("huge").is_err());
 }
+
+/// The scene moved: rotated by `theta` about the origin and shifted.
+fn moved(s: &nashformer_scene::Scenario, theta: f64, dx: f64, dy: f64) -> nashformer_scene::Scenario {
+    let (sn, cs) = theta.sin_cos();
+    let mut out = s.clone();
+    for t in &mut out.tracks {
+        for st in &mut t.states {
+            (st.x, st.y) = (cs * st.x - sn * st.y + dx, sn * st.x + cs * st.y + dy);
+            let (vx, vy) = (f64::from(st.vx), f64::from(st.vy));
+            (st.vx, st.vy) = ((cs * vx - sn * vy) as f32, (sn * vx + cs * vy) as f32);
+            st.heading = nashformer_scene::normalize_angle((f64::from(st.heading) + theta) as f32);
+        }
+    }
+    let mv = |p: &mut nashformer_scene::Point3| (p.x, p.y) = (cs * p.x - sn * p.y + dx, sn * p.x + cs * p.y + dy);
+    for f in &mut out.map_features {
+        use nashformer_scene::MapFeatureKind as K;
+        match &mut f.kind {
+            K::Lane(l) => l.polyline.iter_mut().for_each(mv),
+            K::RoadLine(l) => l.polyline.iter_mut().for_each(mv),
+            K::RoadEdge(e) => e.polyline.iter_mut().for_each(mv),
+            K::StopSign(s) => mv(&mut s.position),
+            K::Crosswalk(p) | K::SpeedBump(p) | K::Driveway(p) => p.iter_mut().for_each(mv),
+            K::Unset => {}
+        }
+    }
+    out
+}
+
+#[test]
+fn predictions_do_not_change_when_the_scene_moves() {
+    let mut cfg = tiny();
+    cfg.attention = Attention::Local { k: 8 };
+    let map = VarMap::new();
+    let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+    let run = |scenes: Vec<nashformer_scene::Scenario>| -> Vec<f32> {
+        let tokens: Vec<_> = scenes.iter().map(|s| tokenize(s, &cfg.tokenizer).unwrap()).collect();
+        let batch = collate(&tokens, &cfg.tokenizer, Padding::BatchMax).unwrap();
+        let out = model.forward(&ModelInput::from_batch(&batch, &cfg, &Device::Cpu).unwrap()).unwrap();
+        let p = out.prediction();
+        let mut v = p.trajectories.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        v.extend(p.logits.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+        v
+    };
+    let scenes: Vec<_> = (0..2).map(synthetic_crossing).collect();
+    let base = run(scenes.clone());
+    let shifted = run(scenes.iter().map(|s| moved(s, 2.1, -830.0, 4120.0)).collect());
+    let worst = base.iter().zip(&shifted).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    assert!(worst < 1e-3, "largest change {worst}");
+}

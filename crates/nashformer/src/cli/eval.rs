@@ -31,6 +31,9 @@ pub struct EvalArgs {
     /// Scenes per forward pass.
     #[arg(long, default_value_t = 16)]
     batch_size: usize,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 fn parse_sampler(spec: &str) -> anyhow::Result<Sampler> {
@@ -54,7 +57,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let found = checkpoint::latest(&args.checkpoint)
         .with_context(|| format!("{}: no checkpoint in this run directory", args.checkpoint.display()))?;
     let cfg = checkpoint::load_config(&found)?;
-    let device = Device::Cpu;
+    let device: Device = crate::train::parse_device(&args.device)?;
     let mut map = VarMap::new();
     let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, &device))?;
     let state = checkpoint::load(&found, &mut map, None, &device)?;

@@ -3,6 +3,7 @@
 mod eval;
 mod generate;
 mod inspect;
+mod intention;
 mod metrics;
 mod plot;
 mod train;
@@ -29,6 +30,8 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Evaluate a trained run with the WOMD metrics, for one or more sampling methods.
     Eval(eval::EvalArgs),
+    /// Joint intention points: k-means over the training set's joint endpoint pairs.
+    IntentionPoints(intention::IntentionArgs),
     /// Train the joint predictor (checkpoints, metrics.jsonl and config in the run directory).
     Train(train::TrainArgs),
     /// Score joint predictions of any model with the official WOMD metrics (JSON in, JSON out).
@@ -44,5 +47,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Metrics(args) => metrics::run(args),
         Command::Train(args) => train::run_cli(args),
         Command::Eval(args) => eval::run(args),
+        Command::IntentionPoints(args) => intention::run(args),
     }
 }

@@ -36,6 +36,12 @@ pub struct TrainArgs {
     /// Stop after this many optimiser steps in all (a checkpoint is written there).
     #[arg(long)]
     max_steps: Option<usize>,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// Intention points from `nashformer intention-points` (by default computed from --data).
+    #[arg(long)]
+    intention_points: Option<PathBuf>,
 }
 
 pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
@@ -50,6 +56,14 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
     if let Some(seed) = args.seed {
         cfg.seed = seed;
     }
+    if let Some(path) = &args.intention_points {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let value: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+        cfg.model.intention_points = serde_json::from_value(value["points"].clone())
+            .with_context(|| format!("{}: `points` must be a list of [x0, y0, x1, y1]", path.display()))?;
+        cfg.model.n_queries = cfg.model.intention_points.len();
+    }
     if args.max_steps == Some(0) {
         bail!("--max-steps must be at least 1");
     }
@@ -60,6 +74,7 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         out: args.out,
         resume: args.resume,
         max_steps: args.max_steps,
+        device: crate::train::parse_device(&args.device)?,
     };
     let out = run(job)?;
     println!("{}", out.display());

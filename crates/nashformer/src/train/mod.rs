@@ -79,6 +79,28 @@ pub struct TrainRun {
     pub resume: bool,
     /// Stop once this many optimiser steps are done (the schedule still spans `optim.steps`).
     pub max_steps: Option<usize>,
+    /// Where the tensors live.
+    pub device: Device,
+}
+
+/// `cpu`, `cuda` or `cuda:N` (CUDA needs a build with `--features cuda`).
+pub fn parse_device(spec: &str) -> anyhow::Result<Device> {
+    match spec {
+        "cpu" => Ok(Device::Cpu),
+        _ => {
+            let ordinal = match spec.strip_prefix("cuda") {
+                Some("") => 0,
+                Some(rest) => rest
+                    .strip_prefix(':')
+                    .and_then(|n| n.parse().ok())
+                    .with_context(|| format!("--device {spec}: use cpu, cuda or cuda:N"))?,
+                None => bail!("--device {spec}: use cpu, cuda or cuda:N"),
+            };
+            Device::new_cuda(ordinal).with_context(|| {
+                format!("--device {spec}: no CUDA device (this build has CUDA only with --features cuda)")
+            })
+        }
+    }
 }
 
 fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
@@ -120,7 +142,7 @@ pub fn validate(
 
 /// Runs (or resumes) training; returns the run directory.
 pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
-    let device = Device::Cpu;
+    let device = job.device.clone();
     std::fs::create_dir_all(&job.out).with_context(|| format!("creating {}", job.out.display()))?;
     let resume_from = if job.resume {
         let found = checkpoint::latest(&job.out)
