@@ -26,12 +26,17 @@ fn model(c: &mut Criterion) {
         let map = VarMap::new();
         let net = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).expect("model");
         let scenes: Vec<_> = (0..BATCH as u64)
-            .map(|i| tokenize(&generate_scene(&SimConfig::default(), 1, i).expect("scene").scenario, &cfg.tokenizer).expect("tokens"))
+            .map(|i| {
+                tokenize(&generate_scene(&SimConfig::default(), 1, i).expect("scene").scenario, &cfg.tokenizer)
+                    .expect("tokens")
+            })
             .collect();
         let batch = collate(&scenes, &cfg.tokenizer, Padding::BatchMax).expect("batch");
         let input = ModelInput::from_batch(&batch, &cfg, &Device::Cpu).expect("input");
         let targets = Targets::from_batch(&batch, &Device::Cpu).expect("targets");
-        group.bench_with_input(BenchmarkId::new("inference", preset), &preset, |b, _| b.iter(|| black_box(net.forward(&input).expect("forward"))));
+        group.bench_with_input(BenchmarkId::new("inference", preset), &preset, |b, _| {
+            b.iter(|| black_box(net.forward(&input).expect("forward")))
+        });
         group.bench_with_input(BenchmarkId::new("train_step", preset), &preset, |b, _| {
             b.iter(|| {
                 let out = net.forward(&input).expect("forward");

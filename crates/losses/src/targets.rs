@@ -11,6 +11,9 @@ pub struct Targets {
     pub future: Tensor,
     /// `[B, 2, F]`: 1 where observed.
     pub valid: Tensor,
+    /// Every agent's future in each view's frame, `[B, 2, A, F, 4]`, and where observed,
+    /// `[B, 2, A, F]`, when the batch has them (dense future prediction).
+    pub dense: Option<(Tensor, Tensor)>,
 }
 
 impl Targets {
@@ -24,9 +27,20 @@ impl Targets {
             future.extend_from_slice(&batch.future[base * FUTURE_CHANNELS..(base + f) * FUTURE_CHANNELS]);
             valid.extend(batch.future_valid[base..base + f].iter().map(|&v| f32::from(v)));
         }
+        let dense = if batch.agents_future.is_empty() {
+            None
+        } else {
+            let a = batch.n_agents;
+            let dense_valid: Vec<f32> = batch.agents_future_valid.iter().map(|&v| f32::from(v)).collect();
+            Some((
+                Tensor::from_slice(&batch.agents_future, (b, 2, a, f, FUTURE_CHANNELS), device)?,
+                Tensor::from_vec(dense_valid, (b, 2, a, f), device)?,
+            ))
+        };
         Ok(Self {
             future: Tensor::from_vec(future, (b, 2, f, FUTURE_CHANNELS), device)?,
             valid: Tensor::from_vec(valid, (b, 2, f), device)?,
+            dense,
         })
     }
 }

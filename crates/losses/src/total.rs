@@ -21,13 +21,15 @@ pub struct LossConfig {
     pub beta: f64,
     /// Weight of the velocity L1 loss. By default, this is 0.2 (MTR's).
     pub velocity: f64,
+    /// Weight of the dense future loss (when the model predicts dense futures). By default, this is 1.
+    pub dense: f64,
     /// How the positive mode is chosen. By default, the nearest prediction (the paper).
     pub positive: PositiveMode,
 }
 
 impl Default for LossConfig {
     fn default() -> Self {
-        Self { alpha: 1.0, beta: 1.0, velocity: 0.2, positive: PositiveMode::NearestPrediction }
+        Self { alpha: 1.0, beta: 1.0, velocity: 0.2, dense: 1.0, positive: PositiveMode::NearestPrediction }
     }
 }
 
@@ -42,6 +44,8 @@ pub struct LossBreakdown {
     pub classification: f32,
     /// Mean velocity loss.
     pub velocity: f32,
+    /// Dense future loss (0 without a dense head).
+    pub dense: f32,
     /// The final layer's positive modes, `[B]`.
     pub positive: Vec<u32>,
 }
@@ -74,12 +78,19 @@ pub fn total_loss(
         });
         last_positive = positive;
     }
-    let total = (total.expect("at least one decoder layer") / n)?;
+    let mut total = (total.expect("at least one decoder layer") / n)?;
+    let mut dense_value = 0.0;
+    if let (Some(pred), Some((future, valid))) = (&output.dense_future, &targets.dense) {
+        let dense = crate::dense::dense_future_loss(pred, future, valid)?;
+        dense_value = dense.to_scalar::<f32>()?;
+        total = (total + (dense * cfg.dense)?)?;
+    }
     Ok(LossBreakdown {
         total,
         nll: nll_sum / n as f32,
         classification: cls_sum / n as f32,
         velocity: vel_sum / n as f32,
+        dense: dense_value,
         positive: last_positive,
     })
 }

@@ -63,6 +63,26 @@ fn gmm_nll_and_velocity_match_the_formulas() {
 }
 
 #[test]
+fn dense_loss_matches_the_formula() {
+    let p: Vec<f64> = (0..2 * F * 4).map(|i| i as f64 * 0.1).collect();
+    let g: Vec<f64> = (0..2 * F * 4).map(|i| 1.0 - i as f64 * 0.05).collect();
+    let valid = [1.0, 0.0, 1.0, 1.0, 1.0, 0.0];
+    let t = |v: &[f64]| Tensor::from_slice(v, (1, 2, 1, F, 4), &Device::Cpu).unwrap();
+    let got = dense_future_loss(&t(&p), &t(&g), &Tensor::from_slice(&valid, (1, 2, 1, F), &Device::Cpu).unwrap())
+        .unwrap()
+        .to_scalar::<f64>()
+        .unwrap();
+    let (mut sum, mut n) = (0.0, 0.0);
+    for step in 0..2 * F {
+        if valid[step] == 1.0 {
+            sum += (0..4).map(|c| (p[step * 4 + c] - g[step * 4 + c]).abs()).sum::<f64>();
+            n += 1.0;
+        }
+    }
+    assert!((got - sum / n).abs() < 1e-12, "{got} vs {}", sum / n);
+}
+
+#[test]
 fn classification_matches_the_formula() {
     let logits = [0.3f64, -1.2, 2.0, 0.0];
     let t = Tensor::from_slice(&logits, (2, 2), &Device::Cpu).unwrap();
@@ -116,6 +136,16 @@ fn gradients_match_finite_differences() {
     let shape = [1, 2, 2, F, 7];
     check_gradient(&|t| gmm_nll(&gather_positive(t, &[1]).unwrap(), &fu, &va).unwrap(), &traj, &shape);
     check_gradient(&|t| velocity_loss(&gather_positive(t, &[0]).unwrap(), &fu, &va).unwrap(), &traj, &shape);
+    // Dense loss: 1 scene, 2 views, 1 agent, F steps.
+    let dense: Vec<f64> = (0..2 * F * 4).map(|i| (i as f64 * 0.37).sin()).collect();
+    let dense_gt = Tensor::from_vec(
+        (0..2 * F * 4).map(|i| (i as f64 * 0.11).cos()).collect::<Vec<_>>(),
+        (1, 2, 1, F, 4),
+        &Device::Cpu,
+    )
+    .unwrap();
+    let dense_valid = Tensor::from_slice(&valid, (1, 2, 1, F), &Device::Cpu).unwrap();
+    check_gradient(&|t| dense_future_loss(t, &dense_gt, &dense_valid).unwrap(), &dense, &[1, 2, 1, F, 4]);
     let logits = [0.3f64, -1.2, 2.0, 0.0, 0.7, -0.4];
     check_gradient(&|t| classification_loss(t, &[2, 0]).unwrap(), &logits, &[2, 3]);
 }

@@ -72,7 +72,7 @@ impl ModelConfig {
                 intention_points: Vec::new(),
             },
             "small" => ModelConfig {
-                tokenizer: tok(32, 128),
+                tokenizer: TokenizerConfig { agent_futures: true, ..tok(32, 128) },
                 hidden: 128,
                 map_hidden: 128,
                 n_heads: 4,
@@ -85,7 +85,7 @@ impl ModelConfig {
                 intention_points: Vec::new(),
             },
             "paper" => ModelConfig {
-                tokenizer: tok(128, 768),
+                tokenizer: TokenizerConfig { agent_futures: true, ..tok(128, 768) },
                 hidden: 512,
                 map_hidden: 256,
                 n_heads: 8,
@@ -130,6 +130,13 @@ impl ModelConfig {
         }
         if self.hidden % (2 * self.n_heads) != 0 || self.hidden % 4 != 0 {
             return bad("hidden", self.hidden.to_string(), "must be a multiple of 4 and of 2 x n_heads");
+        }
+        if self.dense_future && !self.tokenizer.agent_futures {
+            return bad(
+                "dense_future",
+                "true".into(),
+                "needs tokenizer.agent_futures = true (the targets of the dense head)",
+            );
         }
         if let Attention::Local { k } = self.attention {
             if k == 0 {

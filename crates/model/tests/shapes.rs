@@ -55,6 +55,7 @@ fn forward_shapes_for_dense_and_local_attention() {
         let mut cfg = tiny();
         cfg.attention = attention;
         cfg.dense_future = true;
+        cfg.tokenizer.agent_futures = true;
         let map = VarMap::new();
         let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
         let inp = input(&cfg, 3);

@@ -57,6 +57,10 @@ pub struct Batch {
     pub future: Vec<f32>,
     /// Observed future steps, `[B, 2, 2, F]`.
     pub future_valid: Vec<u8>,
+    /// Every agent's future, `[B, 2, A, F, 4]`, when the tokenizer wrote them; else empty.
+    pub agents_future: Vec<f32>,
+    /// Observed steps of those, `[B, 2, A, F]` (empty when not written).
+    pub agents_future_valid: Vec<u8>,
 }
 
 /// Pads and stacks tokenized scenes. All scenes must come from the same config.
@@ -89,6 +93,8 @@ pub fn collate(scenes: &[SceneTokens], cfg: &TokenizerConfig, padding: Padding) 
         map_present: vec![0; n_views * s],
         future: vec![0.0; n_views * 2 * f * FUTURE_CHANNELS],
         future_valid: vec![0; n_views * 2 * f],
+        agents_future: if cfg.agent_futures { vec![0.0; n_views * a * f * FUTURE_CHANNELS] } else { Vec::new() },
+        agents_future_valid: if cfg.agent_futures { vec![0; n_views * a * f] } else { Vec::new() },
     };
     for (vi, view) in views().enumerate() {
         let check = |what: &str, got: usize, expected: usize| {
@@ -119,6 +125,12 @@ pub fn collate(scenes: &[SceneTokens], cfg: &TokenizerConfig, padding: Padding) 
         batch.map_present[vi * s..][..view.n_segments].fill(1);
         batch.future[vi * 2 * f * FUTURE_CHANNELS..][..view.future.len()].copy_from_slice(&view.future);
         copy_mask(&mut batch.future_valid[vi * 2 * f..], &view.future_valid);
+        if cfg.agent_futures {
+            check("agents future length", view.agents_future.len(), view.n_agents * f * FUTURE_CHANNELS)?;
+            batch.agents_future[vi * a * f * FUTURE_CHANNELS..][..view.agents_future.len()]
+                .copy_from_slice(&view.agents_future);
+            copy_mask(&mut batch.agents_future_valid[vi * a * f..], &view.agents_future_valid);
+        }
     }
     Ok(batch)
 }

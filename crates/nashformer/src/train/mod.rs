@@ -208,7 +208,7 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
                 &metrics_path,
                 &serde_json::json!({
                     "step": step, "loss": value, "nll": loss.nll, "classification": loss.classification,
-                    "velocity": loss.velocity, "lr": lr, "grad_norm": grad_norm, "scenes_per_s": scenes_per_s,
+                    "velocity": loss.velocity, "dense": loss.dense, "lr": lr, "grad_norm": grad_norm, "scenes_per_s": scenes_per_s,
                 }),
             )?;
             let eta = (last_step - step) as f64 * elapsed / (step - first_step) as f64;

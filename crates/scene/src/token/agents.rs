@@ -115,10 +115,10 @@ pub(crate) fn write_histories(
     }
 }
 
-/// Writes `future [2, F, 4]` (x, y, vx, vy) and `valid [2, F]` for the two targets.
+/// Writes `future [n, F, 4]` (x, y, vx, vy) and `valid [n, F]` for the given tracks.
 pub(crate) fn write_futures(
     scenario: &Scenario,
-    targets: [usize; 2],
+    targets: &[usize],
     frame: &FastFrame,
     cfg: &TokenizerConfig,
     future: &mut Vec<f32>,
@@ -126,9 +126,9 @@ pub(crate) fn write_futures(
 ) {
     let f = cfg.n_future;
     future.clear();
-    future.resize(2 * f * FUTURE_CHANNELS, 0.0);
+    future.resize(targets.len() * f * FUTURE_CHANNELS, 0.0);
     valid.clear();
-    valid.resize(2 * f, false);
+    valid.resize(targets.len() * f, false);
     let now = scenario.current_time_index;
     for (a, &track_index) in targets.iter().enumerate() {
         let states = &scenario.tracks[track_index].states;

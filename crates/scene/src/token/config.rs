@@ -26,6 +26,9 @@ pub struct TokenizerConfig {
     /// Polygon edges (crosswalks, speed bumps, driveways) are resampled at this spacing (m)
     /// so that they survive the break rule. By default, this is 0.5.
     pub polygon_spacing: f64,
+    /// Also write every agent's future (for dense future prediction). By default, this is false.
+    #[serde(default)]
+    pub agent_futures: bool,
 }
 
 impl Default for TokenizerConfig {
@@ -39,6 +42,7 @@ impl Default for TokenizerConfig {
             break_distance: 1.0,
             map_center_ahead: 30.0,
             polygon_spacing: 0.5,
+            agent_futures: false,
         }
     }
 }

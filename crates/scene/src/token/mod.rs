@@ -48,6 +48,11 @@ pub struct TargetView {
     pub future: Vec<f32>,
     /// Which future steps are observed, `[2, F]`.
     pub future_valid: Vec<bool>,
+    /// Every agent's future, `[n_agents, F, FUTURE_CHANNELS]`, when the config asks for
+    /// it (`agent_futures`); empty otherwise.
+    pub agents_future: Vec<f32>,
+    /// Which of those steps are observed, `[n_agents, F]` (empty when not asked for).
+    pub agents_future_valid: Vec<bool>,
 }
 
 /// A tokenized scenario: one view per target agent.
@@ -103,13 +108,25 @@ pub fn tokenize_pair(scenario: &Scenario, pair: [usize; 2], cfg: &TokenizerConfi
             map_feature_indices: Vec::new(),
             future: Vec::new(),
             future_valid: Vec::new(),
+            agents_future: Vec::new(),
+            agents_future_valid: Vec::new(),
         };
         v.agent_track_indices = agents::choose_agents(scenario, [me, other], cfg);
         v.n_agents = v.agent_track_indices.len();
         agents::write_histories(scenario, &v.agent_track_indices, pair, &fast, cfg, &mut v.agents, &mut v.agents_valid);
         v.n_segments =
             segments.write_view(scenario, &fast, cfg, &mut v.map, &mut v.map_valid, &mut v.map_feature_indices);
-        agents::write_futures(scenario, [me, other], &fast, cfg, &mut v.future, &mut v.future_valid);
+        agents::write_futures(scenario, &[me, other], &fast, cfg, &mut v.future, &mut v.future_valid);
+        if cfg.agent_futures {
+            agents::write_futures(
+                scenario,
+                &v.agent_track_indices,
+                &fast,
+                cfg,
+                &mut v.agents_future,
+                &mut v.agents_future_valid,
+            );
+        }
         v
     };
     Ok(SceneTokens {
