@@ -6,6 +6,10 @@ mod train;
 
 use clap::Parser;
 
+// mimalloc: measured faster than the system allocator for training (see docs/model.md).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> std::process::ExitCode {
     let args = cli::Cli::parse();
     match cli::run(args) {
