@@ -5,6 +5,7 @@
 //! - [`scene`]: the Scenario model, native WOMD TFRecord IO, tokenization and batching.
 //! - [`sim`]: the built-in interactive benchmark generator.
 //! - [`model`]: the joint transformer predictor (candle); [`losses`]: its training losses.
+//! - [`game`]: Mean Shift over joint trajectories, nearest-LNE labels, histograms, the coverage loss.
 //! - [`sampling`]: choosing S joint samples from K: FPS, NMS, NES.
 //! - [`metrics`]: official WOMD joint metrics and the paper's coverage metrics.
 //!
@@ -16,6 +17,7 @@
 //! assert_eq!(tokens.target_track_indices, [0, 1]);
 //! ```
 
+pub use nashformer_game as game;
 pub use nashformer_losses as losses;
 pub use nashformer_metrics as metrics;
 pub use nashformer_model as model;

@@ -1,0 +1,45 @@
+//! Errors of the game crate.
+
+/// Result alias of this crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// What can be wrong with game-module inputs or parameters.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A parameter breaks its rule.
+    #[error("invalid Mean Shift parameter {name} = {value}: {reason}")]
+    Param {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: String,
+        /// The rule.
+        reason: &'static str,
+    },
+    /// Arrays disagree in shape.
+    #[error("shape mismatch: {what} has {got} values, expected {expected} ({shape})")]
+    Shape {
+        /// Which array.
+        what: &'static str,
+        /// Values expected.
+        expected: usize,
+        /// Values given.
+        got: usize,
+        /// The shape in words.
+        shape: String,
+    },
+    /// A value is NaN or infinite.
+    #[error("{what}[{index}] = {value} is not finite")]
+    NotFinite {
+        /// Which array.
+        what: &'static str,
+        /// Where.
+        index: usize,
+        /// The value.
+        value: f32,
+    },
+    /// There is nothing to work on.
+    #[error("{0}")]
+    Empty(&'static str),
+}

@@ -1,0 +1,27 @@
+//! The game module (DESIGN 5): local Nash equilibria of joint predictions.
+//!
+//! - [`MeanShift`]: Mean Shift over K joint trajectories with Boltzmann weights of their
+//!   cumulative advantages; plain slices in, [`MeanShiftResult`] (modes, labels) out.
+//! - [`nearest_modes`]: nearest-LNE labels of any trajectories.
+//! - [`target_histogram`] (`q* = softmax(rho A_m)`), [`predicted_histogram`].
+//! - [`coverage_loss`]: `KL(q || q*)` with gradients into the mode logits.
+//!
+//! ```
+//! use nashformer_game::MeanShift;
+//!
+//! // Four one-agent, one-step candidates: two near (0, 0), two near (30, 0).
+//! let trajectories = [0.0, 0.0, 1.0, 0.0, 30.0, 0.0, 31.0, 0.0];
+//! let fit = MeanShift::params(10.0).check().unwrap().fit(&trajectories, &[0.0, 0.0, 1.0, 0.0], 1, 1).unwrap();
+//! assert_eq!(fit.modes.len(), 2);
+//! assert_eq!(fit.labels, vec![1, 1, 0, 0]);
+//! ```
+
+mod coverage_loss;
+mod error;
+mod labels;
+mod mean_shift;
+
+pub use coverage_loss::coverage_loss;
+pub use error::{Error, Result};
+pub use labels::{nearest_modes, predicted_histogram, target_histogram, PredictedHistogram};
+pub use mean_shift::{distance, MeanShift, MeanShiftParams, MeanShiftResult, Mode};

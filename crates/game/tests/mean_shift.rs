@@ -1,0 +1,199 @@
+//! Mean Shift against an independent reference, its properties, and its parameter rules.
+
+use nashformer_game::*;
+
+/// 2-D points as one-agent, one-step trajectories.
+fn flat(points: &[[f32; 2]]) -> Vec<f32> {
+    points.iter().flatten().copied().collect()
+}
+
+/// With equal scores the kernel is flat. Expected converged points: scikit-learn 1.9.1's
+/// `sklearn.cluster._mean_shift._mean_shift_single_seed` (flat-kernel Mean Shift, the
+/// seed climbing to the mean of the points within the bandwidth) run on these points with
+/// bandwidth 2.5, printed to 6 decimals by `scripts/mean_shift_reference.py`.
+#[test]
+fn flat_kernel_matches_scikit_learn() {
+    let points = [
+        [0.0, 0.0],
+        [1.2, 0.3],
+        [2.6, -0.2],
+        [3.5, 0.4],
+        [5.5, 0.1],
+        [6.1, -0.3],
+        [7.9, 0.2],
+        [2.0, 3.1],
+        [3.1, 3.9],
+        [0.4, 4.4],
+        [12.0, 1.0],
+        [13.3, 1.6],
+        [14.1, 0.2],
+        [-4.0, -4.0],
+    ];
+    let expected = [
+        [1.825, 0.125],
+        [1.825, 0.125],
+        [1.825, 0.125],
+        [3.2, 0.15],
+        [5.75, 0.1],
+        [6.5, 0.0],
+        [6.5, 0.0],
+        [1.833333, 3.8],
+        [1.833333, 3.8],
+        [1.833333, 3.8],
+        [13.133333, 0.933333],
+        [13.133333, 0.933333],
+        [13.133333, 0.933333],
+        [-4.0, -4.0],
+    ];
+    let fit = MeanShift::params(2.5).check().unwrap().fit(&flat(&points), &[0.0; 14], 1, 1).unwrap();
+    for (i, (got, want)) in fit.converged.iter().zip(&expected).enumerate() {
+        assert!((got[0] - want[0]).abs() < 1e-3 && (got[1] - want[1]).abs() < 1e-3, "seed {i}: {got:?} vs {want:?}");
+    }
+}
+
+/// Well-separated clusters: the modes equal scikit-learn's `MeanShift(bandwidth=2.5)`
+/// cluster centres (0.36, 0.3), (10.125, 0.275), (4, 9.166667) and three singletons,
+/// with the same partition of the points.
+#[test]
+fn flat_kernel_modes_match_scikit_learn() {
+    let points = [
+        [0.0, 0.0],
+        [0.8, 0.3],
+        [-0.5, 0.9],
+        [0.4, -0.7],
+        [1.1, 1.0],
+        [10.0, 0.0],
+        [10.9, 0.5],
+        [9.4, -0.6],
+        [10.2, 1.2],
+        [4.0, 9.0],
+        [4.7, 9.9],
+        [3.3, 8.6],
+        [20.0, 20.0],
+        [6.1, 4.4],
+        [2.9, 4.7],
+    ];
+    let centres = [[0.36, 0.3], [10.125, 0.275], [4.0, 9.166667], [20.0, 20.0], [6.1, 4.4], [2.9, 4.7]];
+    let sklearn_labels = [0, 0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 3, 4, 5];
+    let fit = MeanShift::params(2.5).check().unwrap().fit(&flat(&points), &[0.0; 15], 1, 1).unwrap();
+    assert_eq!(fit.modes.len(), 6);
+    for c in centres {
+        assert!(
+            fit.modes.iter().any(|m| (m.endpoint[0] - c[0]).abs() < 1e-3 && (m.endpoint[1] - c[1]).abs() < 1e-3),
+            "{c:?}"
+        );
+    }
+    for i in 0..15 {
+        for j in 0..15 {
+            assert_eq!(fit.labels[i] == fit.labels[j], sklearn_labels[i] == sklearn_labels[j], "points {i} and {j}");
+        }
+    }
+}
+
+#[test]
+fn scores_pull_modes_toward_higher_advantage() {
+    // (0, 0) and (2, 0) within one bandwidth: equal scores put the mode at (1, 0); making
+    // the second ln 3 better weighs it 3:1, and the mode moves to (1.5, 0).
+    let traj = flat(&[[0.0, 0.0], [2.0, 0.0]]);
+    let ms = MeanShift::params(5.0).check().unwrap();
+    let even = ms.fit(&traj, &[0.0, 0.0], 1, 1).unwrap();
+    assert_eq!(even.modes.len(), 1);
+    assert!((even.modes[0].endpoint[0] - 1.0).abs() < 1e-5);
+    let skewed = ms.fit(&traj, &[0.0, 3f32.ln()], 1, 1).unwrap();
+    assert!((skewed.modes[0].endpoint[0] - 1.5).abs() < 1e-4, "{:?}", skewed.modes[0].endpoint);
+    assert!((skewed.modes[0].score - 3f32.ln()).abs() < 1e-6, "the mode's score is its best member's");
+    // The full trajectory is formed from the final weights: 3:1 of the two.
+    assert!((skewed.modes[0].trajectory[0] - 1.5).abs() < 1e-4);
+}
+
+/// Deterministic pseudo-random numbers in [0, 1).
+fn lcg(state: &mut u64) -> f32 {
+    *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    (*state >> 40) as f32 / (1u64 << 24) as f32
+}
+
+/// Two agents, 4 steps, clustered endpoints, random scores.
+fn random_case(seed: u64, k: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut s = seed;
+    let centres = [[0.0, 0.0, 30.0, 5.0], [15.0, 10.0, 20.0, -8.0], [-10.0, 25.0, 0.0, 0.0]];
+    let mut traj = Vec::new();
+    for c in 0..k {
+        let centre = centres[c % 3];
+        for a in 0..2 {
+            let end = [centre[2 * a] + 8.0 * (lcg(&mut s) - 0.5), centre[2 * a + 1] + 8.0 * (lcg(&mut s) - 0.5)];
+            for t in 1..=4 {
+                let f = t as f32 / 4.0;
+                traj.extend_from_slice(&[f * end[0], f * end[1]]);
+            }
+        }
+    }
+    let scores = (0..k).map(|_| 3.0 * lcg(&mut s)).collect();
+    (traj, scores)
+}
+
+#[test]
+fn modes_stay_near_their_members_and_ignore_input_order() {
+    let ms = MeanShift::params(10.0).check().unwrap();
+    for case in 0..30 {
+        let k = 12 + case % 20;
+        let (traj, scores) = random_case(case as u64 + 1, k);
+        let fit = ms.fit(&traj, &scores, 2, 4).unwrap();
+        let end = |c: usize| -> Vec<f32> {
+            (0..2)
+                .flat_map(|a| {
+                    let i = ((c * 2 + a) * 4 + 3) * 2;
+                    [traj[i], traj[i + 1]]
+                })
+                .collect()
+        };
+        for m in &fit.modes {
+            let nearest = m.members.iter().map(|&c| distance(&m.endpoint, &end(c), 2)).fold(f32::INFINITY, f32::min);
+            assert!(nearest < 10.0, "case {case}: a mode {nearest} m from all its members");
+        }
+        // Reverse the input order: the same modes, members mapped through the permutation.
+        let len = 2 * 4 * 2;
+        let rev_traj: Vec<f32> = (0..k).rev().flat_map(|c| traj[c * len..(c + 1) * len].to_vec()).collect();
+        let rev_scores: Vec<f32> = scores.iter().rev().copied().collect();
+        let rev = ms.fit(&rev_traj, &rev_scores, 2, 4).unwrap();
+        assert_eq!(rev.modes.len(), fit.modes.len(), "case {case}");
+        for (a, b) in fit.modes.iter().zip(&rev.modes) {
+            assert!(a.endpoint.iter().zip(&b.endpoint).all(|(x, y)| (x - y).abs() < 1e-3), "case {case}");
+            let mut mapped: Vec<usize> = b.members.iter().map(|&c| k - 1 - c).collect();
+            mapped.sort_unstable();
+            assert_eq!(a.members, mapped, "case {case}");
+        }
+    }
+}
+
+#[test]
+fn each_parameter_rule() {
+    let bad = |p: MeanShiftParams, name: &str| {
+        let err = p.check().unwrap_err();
+        assert!(matches!(err, Error::Param { name: n, .. } if n == name), "{err}");
+    };
+    bad(MeanShift::params(0.0), "bandwidth");
+    bad(MeanShift::params(-1.0), "bandwidth");
+    bad(MeanShift::params(f32::NAN), "bandwidth");
+    bad(MeanShift::params(10.0).tol(0.0), "tol");
+    bad(MeanShift::params(10.0).max_iters(0), "max_iters");
+    bad(MeanShift::params(10.0).merge_radius(-1.0), "merge_radius");
+    let ms = MeanShift::params(10.0).check().unwrap();
+    assert!(matches!(ms.fit(&[], &[], 1, 1), Err(Error::Empty(_))));
+    assert!(matches!(ms.fit(&[0.0, 0.0, 1.0], &[0.0, 0.0], 1, 1), Err(Error::Shape { .. })));
+    assert!(matches!(ms.fit(&[0.0, f32::NAN], &[0.0], 1, 1), Err(Error::NotFinite { what: "trajectories", .. })));
+    assert!(matches!(ms.fit(&[0.0, 0.0], &[f32::INFINITY], 1, 1), Err(Error::NotFinite { what: "scores", .. })));
+}
+
+#[test]
+fn labels_and_histograms() {
+    let traj = flat(&[[0.0, 0.0], [1.0, 0.0], [30.0, 0.0]]);
+    let fit = MeanShift::params(5.0).check().unwrap().fit(&traj, &[0.0, 0.0, 2.0], 1, 1).unwrap();
+    // Mode 0 is the best-scoring (30, 0); mode 1 near (0.5, 0).
+    let others = flat(&[[29.0, 1.0], [0.2, 0.0], [14.0, 0.0]]);
+    assert_eq!(nearest_modes(&fit.modes, &others, 1, 1).unwrap(), vec![0, 1, 1]);
+    // q* = softmax(rho A): scores 2 and 0 with rho 1 -> e^2 / (e^2 + 1) = 0.880797.
+    let q_star = target_histogram(&[2.0, 0.0], 1.0);
+    assert!((q_star[0] - 0.880_797).abs() < 1e-5);
+    assert_eq!(target_histogram(&[2.0, 0.0], 0.0), vec![0.5, 0.5]);
+    assert_eq!(predicted_histogram(&[0, 1, 1], &[0.2, 0.3, 0.5], 2), vec![0.2, 0.8]);
+}
