@@ -1,5 +1,6 @@
 //! Command-line arguments and dispatch.
 
+mod analyze;
 mod eval;
 mod generate;
 mod inspect;
@@ -28,6 +29,8 @@ enum Command {
     Inspect(inspect::InspectArgs),
     /// Draw a bird's-eye picture of one scenario to a PNG file.
     Plot(plot::PlotArgs),
+    /// The game analysis (Mean Shift modes, LNE labels, histograms, NES) of any model's predictions.
+    Analyze(analyze::AnalyzeArgs),
     /// Evaluate a trained run with the WOMD metrics, for one or more sampling methods.
     Eval(eval::EvalArgs),
     /// Joint intention points: k-means over the training set's joint endpoint pairs.
@@ -47,6 +50,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Metrics(args) => metrics::run(args),
         Command::Train(args) => train::run_cli(args),
         Command::Eval(args) => eval::run(args),
+        Command::Analyze(args) => analyze::run(args),
         Command::IntentionPoints(args) => intention::run(args),
     }
 }
