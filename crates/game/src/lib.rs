@@ -1,5 +1,7 @@
 //! The game module (DESIGN 5): local Nash equilibria of joint predictions.
 //!
+//! - [`UtilityModel`]: `A(x, u) = Q(x, u) - V(x)` over agents' joint-state [`features`]
+//!   and actions, trained with the IRL loss on logged trajectories.
 //! - [`MeanShift`]: Mean Shift over K joint trajectories with Boltzmann weights of their
 //!   cumulative advantages; plain slices in, [`MeanShiftResult`] (modes, labels) out.
 //! - [`nearest_modes`]: nearest-LNE labels of any trajectories.
@@ -18,10 +20,13 @@
 
 mod coverage_loss;
 mod error;
+pub mod features;
 mod labels;
 mod mean_shift;
+mod utility;
 
 pub use coverage_loss::coverage_loss;
 pub use error::{Error, Result};
 pub use labels::{nearest_modes, predicted_histogram, target_histogram, PredictedHistogram};
 pub use mean_shift::{distance, MeanShift, MeanShiftParams, MeanShiftResult, Mode};
+pub use utility::{UtilityConfig, UtilityModel};

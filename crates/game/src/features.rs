@@ -1,0 +1,151 @@
+//! Joint-state features and actions of agents, for the utility model (DESIGN 5.1).
+//!
+//! An agent's state at a step, in its own frame: its speed, previous acceleration and
+//! yaw rate; the other target's relative position, velocity and distance; the nearest
+//! other agents' relative positions and velocities; its offset and heading relative to
+//! the nearest lane centreline. Its action: (longitudinal acceleration, yaw rate) from
+//! finite differences of the next step.
+
+use nashformer_scene::{MapFeatureKind, Scenario};
+
+/// Nearest other agents described in a state.
+pub const N_NEIGHBOURS: usize = 4;
+/// Width of a state's features.
+pub const STATE_DIM: usize = 3 + 5 + 5 * N_NEIGHBOURS + 4;
+
+/// One agent's kinematic state at a step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Kinematic {
+    /// Position (m).
+    pub x: f32,
+    /// Position (m).
+    pub y: f32,
+    /// Heading (rad).
+    pub heading: f32,
+    /// Speed (m/s).
+    pub speed: f32,
+}
+
+fn wrap(a: f32) -> f32 {
+    use std::f32::consts::{PI, TAU};
+    a - TAU * ((a + PI) / TAU).floor()
+}
+
+/// Lane centreline points of a scenario, with their directions: `(x, y, heading)`.
+pub fn lane_points(scenario: &Scenario) -> Vec<[f32; 3]> {
+    let mut out = Vec::new();
+    for f in &scenario.map_features {
+        if let MapFeatureKind::Lane(l) = &f.kind {
+            for w in l.polyline.windows(2) {
+                let h = ((w[1].y - w[0].y) as f32).atan2((w[1].x - w[0].x) as f32);
+                out.push([w[0].x as f32, w[0].y as f32, h]);
+            }
+        }
+    }
+    out
+}
+
+/// The action taken from `now` to `next` over `dt` s: (acceleration, yaw rate).
+pub fn action(now: &Kinematic, next: &Kinematic, dt: f32) -> [f32; 2] {
+    [(next.speed - now.speed) / dt, wrap(next.heading - now.heading) / dt]
+}
+
+/// The state features of `me` given the previous step, the other target and others.
+pub fn state_features(
+    me: &Kinematic,
+    previous: Option<&Kinematic>,
+    other: Option<&Kinematic>,
+    others: &[Kinematic],
+    lanes: &[[f32; 3]],
+    dt: f32,
+    out: &mut Vec<f32>,
+) {
+    let (s, c) = me.heading.sin_cos();
+    let local = |k: &Kinematic| {
+        let (dx, dy) = (k.x - me.x, k.y - me.y);
+        let (vx, vy) = (k.speed * k.heading.cos(), k.speed * k.heading.sin());
+        let (mvx, mvy) = (me.speed * c, me.speed * s);
+        [c * dx + s * dy, -s * dx + c * dy, c * (vx - mvx) + s * (vy - mvy), -s * (vx - mvx) + c * (vy - mvy)]
+    };
+    let prev = previous.map_or([0.0, 0.0], |p| action(p, me, dt));
+    out.extend_from_slice(&[me.speed / 10.0, prev[0] / 3.0, prev[1]]);
+    match other {
+        Some(o) => {
+            let r = local(o);
+            out.extend_from_slice(&[
+                r[0] / 20.0,
+                r[1] / 20.0,
+                r[2] / 10.0,
+                r[3] / 10.0,
+                (r[0].hypot(r[1]) / 20.0).min(5.0),
+            ]);
+        }
+        None => out.extend_from_slice(&[0.0, 0.0, 0.0, 0.0, 5.0]),
+    }
+    let mut near: Vec<(f32, [f32; 4])> = others.iter().map(|k| local(k)).map(|r| (r[0].hypot(r[1]), r)).collect();
+    near.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for j in 0..N_NEIGHBOURS {
+        match near.get(j) {
+            Some(&(d, r)) if d < 60.0 => {
+                out.extend_from_slice(&[r[0] / 20.0, r[1] / 20.0, r[2] / 10.0, r[3] / 10.0, 1.0])
+            }
+            _ => out.extend_from_slice(&[0.0, 0.0, 0.0, 0.0, 0.0]),
+        }
+    }
+    let nearest = lanes.iter().min_by(|a, b| {
+        ((a[0] - me.x).powi(2) + (a[1] - me.y).powi(2)).total_cmp(&((b[0] - me.x).powi(2) + (b[1] - me.y).powi(2)))
+    });
+    match nearest {
+        Some(l) => {
+            let (ls, lc) = l[2].sin_cos();
+            let lateral = -ls * (me.x - l[0]) + lc * (me.y - l[1]);
+            let dh = wrap(me.heading - l[2]);
+            out.extend_from_slice(&[lateral.clamp(-10.0, 10.0) / 2.0, dh.sin(), dh.cos(), 1.0]);
+        }
+        None => out.extend_from_slice(&[0.0, 0.0, 1.0, 0.0]),
+    }
+}
+
+/// Logged (state, action) pairs of every vehicle of a scenario with three consecutive
+/// valid steps; the other target is the nearest other vehicle.
+pub fn logged_pairs(scenario: &Scenario, dt: f32) -> (Vec<f32>, Vec<f32>) {
+    let lanes = lane_points(scenario);
+    let n = scenario.n_steps();
+    let kin = |s: &nashformer_scene::ObjectState| Kinematic {
+        x: s.x as f32,
+        y: s.y as f32,
+        heading: s.heading,
+        speed: s.speed(),
+    };
+    let (mut states, mut actions) = (Vec::new(), Vec::new());
+    for t in 1..n.saturating_sub(1) {
+        let present: Vec<(usize, Kinematic)> = scenario
+            .tracks
+            .iter()
+            .enumerate()
+            .filter(|(_, tr)| tr.states[t].valid)
+            .map(|(i, tr)| (i, kin(&tr.states[t])))
+            .collect();
+        for &(i, me) in &present {
+            let track = &scenario.tracks[i];
+            if track.object_type != nashformer_scene::ObjectType::Vehicle
+                || !(track.states[t - 1].valid && track.states[t + 1].valid)
+            {
+                continue;
+            }
+            let others: Vec<Kinematic> = present.iter().filter(|(j, _)| *j != i).map(|(_, k)| *k).collect();
+            let other = others
+                .iter()
+                .min_by(|a, b| {
+                    ((a.x - me.x).powi(2) + (a.y - me.y).powi(2))
+                        .total_cmp(&((b.x - me.x).powi(2) + (b.y - me.y).powi(2)))
+                })
+                .copied();
+            let rest: Vec<Kinematic> = others.iter().filter(|k| Some(**k) != other).copied().collect();
+            let prev = kin(&track.states[t - 1]);
+            state_features(&me, Some(&prev), other.as_ref(), &rest, &lanes, dt, &mut states);
+            actions.extend_from_slice(&action(&me, &kin(&track.states[t + 1]), dt));
+        }
+    }
+    (states, actions)
+}
