@@ -82,7 +82,7 @@ pub fn state_features(
         }
         None => out.extend_from_slice(&[0.0, 0.0, 0.0, 0.0, 5.0]),
     }
-    let mut near: Vec<(f32, [f32; 4])> = others.iter().map(|k| local(k)).map(|r| (r[0].hypot(r[1]), r)).collect();
+    let mut near: Vec<(f32, [f32; 4])> = others.iter().map(local).map(|r| (r[0].hypot(r[1]), r)).collect();
     near.sort_by(|a, b| a.0.total_cmp(&b.0));
     for j in 0..N_NEIGHBOURS {
         match near.get(j) {
