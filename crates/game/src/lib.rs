@@ -18,6 +18,7 @@
 //! assert_eq!(fit.labels, vec![1, 1, 0, 0]);
 //! ```
 
+mod advantage;
 mod coverage_loss;
 mod error;
 pub mod features;
@@ -25,6 +26,7 @@ mod labels;
 mod mean_shift;
 mod utility;
 
+pub use advantage::cumulative_advantages;
 pub use coverage_loss::coverage_loss;
 pub use error::{Error, Result};
 pub use labels::{nearest_modes, predicted_histogram, target_histogram, PredictedHistogram};

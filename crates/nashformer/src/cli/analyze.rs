@@ -82,6 +82,47 @@ fn numbers(scene: &str, name: &str, value: &Value, k: usize) -> anyhow::Result<V
         .collect()
 }
 
+/// Scores from the utility model: the scene names its scenario (`scenario_file`,
+/// `scenario_id`) and its trajectories are both targets' world positions at the `T` steps
+/// after the current one, `dt` (0.1 by default) s apart.
+fn score_with_utility(
+    model: &nashformer_game::UtilityModel,
+    id: &str,
+    scene: &Value,
+    flat: &[f32],
+    k: usize,
+    n_agents: usize,
+    n_steps: usize,
+) -> anyhow::Result<Vec<f32>> {
+    if n_agents != 2 {
+        bail!("scene {id:?}: trajectories: scoring needs the 2 target agents, got {n_agents}");
+    }
+    let file = scene
+        .get("scenario_file")
+        .and_then(Value::as_str)
+        .ok_or_else(|| anyhow!("scene {id:?}: scenario_file: needed to score with --utility"))?;
+    let wanted = scene
+        .get("scenario_id")
+        .and_then(Value::as_str)
+        .ok_or_else(|| anyhow!("scene {id:?}: scenario_id: needed to score with --utility"))?;
+    let dt = scene.get("dt").and_then(Value::as_f64).unwrap_or(0.1) as f32;
+    let scenario = nashformer_scene::ScenarioReader::open(file, nashformer_scene::ReadOptions::default())?
+        .find(|s| s.as_ref().map_or(true, |s| s.id == wanted))
+        .transpose()?
+        .ok_or_else(|| anyhow!("scene {id:?}: {file}: no scenario {wanted:?}"))?;
+    let pair = nashformer_scene::target_pair(&scenario)?;
+    let candidates: Vec<[Vec<[f32; 2]>; 2]> = (0..k)
+        .map(|c| {
+            let agent = |a: usize| -> Vec<[f32; 2]> {
+                let base = (c * 2 + a) * n_steps * 2;
+                flat[base..base + n_steps * 2].chunks(2).map(|p| [p[0], p[1]]).collect()
+            };
+            [agent(0), agent(1)]
+        })
+        .collect();
+    Ok(nashformer_game::cumulative_advantages(model, &scenario, pair, &candidates, dt, &candle_core::Device::Cpu)?)
+}
+
 /// `[I * T * 2]` as `[I][T][2]`.
 fn nested(flat: &[f32], n_steps: usize) -> Vec<Vec<[f32; 2]>> {
     flat.chunks(n_steps * 2).map(|agent| agent.chunks(2).map(|p| [p[0], p[1]]).collect()).collect()
@@ -103,6 +144,11 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<ExitCode> {
         bail!("{}: n_select must be a whole number >= 1", args.input.display());
     }
     let mean_shift = MeanShift::params(bandwidth).check()?;
+    let utility = args
+        .utility
+        .as_ref()
+        .map(|dir| super::train_utility::load_utility(dir, &candle_core::Device::Cpu).map(|(m, _)| m))
+        .transpose()?;
     let scenes = input
         .get("scenes")
         .and_then(Value::as_array)
@@ -111,12 +157,10 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<ExitCode> {
     for (s, scene) in scenes.iter().enumerate() {
         let id = scene.get("id").and_then(Value::as_str).map_or_else(|| format!("#{s}"), str::to_string);
         let (flat, k, n_agents, n_steps) = trajectories(&id, scene.get("trajectories").unwrap_or(&Value::Null))?;
-        let scores = match scene.get("scores") {
-            Some(v) => numbers(&id, "scores", v, k)?,
-            None => bail!(
-                "scene {id:?}: scores: missing; scoring trajectories needs --utility{} (a trained utility model)",
-                if args.utility.is_some() { ", which this build cannot load yet" } else { "" }
-            ),
+        let scores = match (scene.get("scores"), &utility) {
+            (Some(v), _) => numbers(&id, "scores", v, k)?,
+            (None, Some(model)) => score_with_utility(model, &id, scene, &flat, k, n_agents, n_steps)?,
+            (None, None) => bail!("scene {id:?}: scores: missing; give them, or --utility DIR with the scene's scenario_file and scenario_id"),
         };
         let weights = scene.get("weights").map(|v| numbers(&id, "weights", v, k)).transpose()?;
         if let Some(w) = &weights {
@@ -135,6 +179,7 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<ExitCode> {
             "id": id,
             "modes": fit.modes.iter().map(|mode| json!({ "trajectory": nested(&mode.trajectory, n_steps), "members": mode.members, "score": mode.score })).collect::<Vec<_>>(),
             "labels": fit.labels,
+            "scores": scores,
             "target_histogram": target_histogram(&mode_scores, rho),
             "nes": chosen.indices,
         });

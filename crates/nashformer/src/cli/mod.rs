@@ -8,6 +8,7 @@ mod intention;
 mod metrics;
 mod plot;
 mod train;
+pub(crate) mod train_utility;
 
 use std::process::ExitCode;
 
@@ -31,6 +32,8 @@ enum Command {
     Plot(plot::PlotArgs),
     /// The game analysis (Mean Shift modes, LNE labels, histograms, NES) of any model's predictions.
     Analyze(analyze::AnalyzeArgs),
+    /// Train the game module's utility (advantage) model with the IRL loss on logged trajectories.
+    TrainUtility(train_utility::TrainUtilityArgs),
     /// Evaluate a trained run with the WOMD metrics, for one or more sampling methods.
     Eval(eval::EvalArgs),
     /// Joint intention points: k-means over the training set's joint endpoint pairs.
@@ -51,6 +54,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Train(args) => train::run_cli(args),
         Command::Eval(args) => eval::run(args),
         Command::Analyze(args) => analyze::run(args),
+        Command::TrainUtility(args) => train_utility::run(args),
         Command::IntentionPoints(args) => intention::run(args),
     }
 }

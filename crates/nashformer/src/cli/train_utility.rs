@@ -1,0 +1,170 @@
+//! `nashformer train-utility --data FILES --out DIR`: the game module's utility model,
+//! trained with the IRL loss on logged trajectories.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use nashformer_game::features::{logged_pairs, STATE_DIM};
+use nashformer_game::{UtilityConfig, UtilityModel};
+use nashformer_scene::{ReadOptions, ScenarioReader};
+
+use crate::train::data::{epoch_order, tfrecord_files};
+use crate::train::{deterministic_init, optimizer::AdamW};
+
+/// Arguments of `train-utility`.
+#[derive(Debug, clap::Args)]
+pub struct TrainUtilityArgs {
+    /// Scenario TFRecord files or directories with logged trajectories.
+    #[arg(long, required = true, num_args = 1..)]
+    data: Vec<PathBuf>,
+    /// Held-out files: reports the logged actions' log-likelihood against perturbed ones.
+    #[arg(long, num_args = 1..)]
+    val: Vec<PathBuf>,
+    /// Output directory: `utility/` (weights.safetensors, config.json) and metrics.jsonl.
+    #[arg(long)]
+    out: PathBuf,
+    /// Optimiser steps.
+    #[arg(long, default_value_t = 400)]
+    steps: usize,
+    /// (state, action) pairs per step.
+    #[arg(long, default_value_t = 2048)]
+    batch_size: usize,
+    /// Learning rate (AdamW).
+    #[arg(long, default_value_t = 3e-3)]
+    learning_rate: f64,
+    /// Seed of the initialisation and the data order.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+fn pairs(files: &[PathBuf]) -> anyhow::Result<(Vec<f32>, Vec<f32>)> {
+    let (mut x, mut u) = (Vec::new(), Vec::new());
+    for file in files {
+        for scenario in ScenarioReader::open(file, ReadOptions::default())? {
+            let (sx, su) = logged_pairs(&scenario?, 0.1);
+            x.extend(sx);
+            u.extend(su);
+        }
+    }
+    Ok((x, u))
+}
+
+/// Mean log density of the actions (shifted by `perturb`, clamped to the grid).
+fn mean_log_likelihood(
+    model: &UtilityModel,
+    x: &[f32],
+    u: &[f32],
+    perturb: [f32; 2],
+    device: &Device,
+) -> anyhow::Result<f32> {
+    let n = u.len() / 2;
+    let shifted: Vec<f32> =
+        u.chunks(2).flat_map(|a| model.config().clamp([a[0] + perturb[0], a[1] + perturb[1]])).collect();
+    let xs = Tensor::from_slice(x, (n, STATE_DIM), device)?;
+    let us = Tensor::from_vec(shifted, (n, 2), device)?;
+    Ok(model.advantage(&xs, &us)?.mean_all()?.to_scalar::<f32>()?)
+}
+
+/// Writes the model atomically as `out/utility/`.
+pub fn save_utility(out: &Path, map: &VarMap, cfg: &UtilityConfig) -> anyhow::Result<()> {
+    let tmp = out.join(".utility.tmp");
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp)?;
+    map.save(tmp.join("weights.safetensors"))?;
+    std::fs::write(tmp.join("config.json"), serde_json::to_string_pretty(cfg)?)?;
+    let dest = out.join("utility");
+    let old = out.join("utility.old");
+    let _ = std::fs::remove_dir_all(&old);
+    if dest.exists() {
+        std::fs::rename(&dest, &old)?;
+    }
+    std::fs::rename(&tmp, &dest).with_context(|| format!("installing {}", dest.display()))?;
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// Loads a model saved by `train-utility` (the run directory or its `utility/`).
+pub fn load_utility(dir: &Path, device: &Device) -> anyhow::Result<(UtilityModel, VarMap)> {
+    let dir = if dir.join("utility").is_dir() { dir.join("utility") } else { dir.to_path_buf() };
+    let text = std::fs::read_to_string(dir.join("config.json"))
+        .with_context(|| format!("{}: no utility config.json", dir.display()))?;
+    let cfg: UtilityConfig =
+        serde_json::from_str(&text).with_context(|| format!("{}: bad utility config", dir.display()))?;
+    let mut map = VarMap::new();
+    let model = UtilityModel::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, device))?;
+    map.load(dir.join("weights.safetensors")).with_context(|| format!("loading {}", dir.display()))?;
+    Ok((model, map))
+}
+
+pub fn run(args: TrainUtilityArgs) -> anyhow::Result<ExitCode> {
+    if args.steps == 0 || args.batch_size == 0 {
+        bail!("--steps and --batch-size must be at least 1");
+    }
+    let device = Device::Cpu;
+    let (x, u) = pairs(&tfrecord_files(&args.data)?)?;
+    let n = u.len() / 2;
+    if n == 0 {
+        bail!("no vehicle with three consecutive observed steps in the data");
+    }
+    eprintln!("training the utility model on {n} logged (state, action) pairs");
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let cfg = UtilityConfig::default();
+    let map = VarMap::new();
+    let model = UtilityModel::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &device))?;
+    deterministic_init(&map, args.seed)?;
+    let mut optimizer = AdamW::new(&map, 0.0)?;
+    let clamped: Vec<f32> = u.chunks(2).flat_map(|a| cfg.clamp([a[0], a[1]])).collect();
+    let bs = args.batch_size.min(n);
+    let per_epoch = (n / bs).max(1);
+    let metrics = args.out.join("metrics.jsonl");
+    let _ = std::fs::remove_file(&metrics);
+    let started = Instant::now();
+    let mut order = Vec::new();
+    for step in 1..=args.steps {
+        let pos = (step - 1) % per_epoch;
+        if pos == 0 {
+            order = epoch_order(n, args.seed, ((step - 1) / per_epoch) as u64);
+        }
+        let rows = &order[pos * bs..(pos + 1) * bs];
+        let bx: Vec<f32> = rows.iter().flat_map(|&r| x[r * STATE_DIM..(r + 1) * STATE_DIM].iter().copied()).collect();
+        let bu: Vec<f32> = rows.iter().flat_map(|&r| clamped[2 * r..2 * r + 2].iter().copied()).collect();
+        let loss = model
+            .irl_loss(&Tensor::from_vec(bx, (bs, STATE_DIM), &device)?, &Tensor::from_vec(bu, (bs, 2), &device)?)?;
+        let value = loss.to_scalar::<f32>()?;
+        if !value.is_finite() {
+            bail!("non-finite IRL loss at step {step}; no model was written for it");
+        }
+        optimizer.step(&loss, args.learning_rate, 1.0)?;
+        if step % 20 == 0 || step == args.steps {
+            let line = serde_json::json!({ "step": step, "irl_loss": value, "pairs_per_s": (step * bs) as f64 / started.elapsed().as_secs_f64() });
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&metrics)
+                .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{line}\n").as_bytes()))?;
+            eprint!("\r  step {step}/{}  IRL loss {value:.3}   ", args.steps);
+        }
+    }
+    eprintln!();
+    if !args.val.is_empty() {
+        let (vx, vu) = pairs(&tfrecord_files(&args.val)?)?;
+        if !vu.is_empty() {
+            let logged = mean_log_likelihood(&model, &vx, &vu, [0.0, 0.0], &device)?;
+            let perturbed = mean_log_likelihood(&model, &vx, &vu, [1.5, 0.0], &device)?;
+            let line = serde_json::json!({ "validation": { "pairs": vu.len() / 2, "logged_log_likelihood": logged, "perturbed_log_likelihood": perturbed } });
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&metrics)
+                .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{line}\n").as_bytes()))?;
+            eprintln!("held-out log-likelihood: logged {logged:.3}, accel +1.5 m/s^2 {perturbed:.3}");
+        }
+    }
+    save_utility(&args.out, &map, &cfg)?;
+    println!("{}", args.out.display());
+    Ok(ExitCode::SUCCESS)
+}

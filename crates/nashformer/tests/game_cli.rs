@@ -1,0 +1,69 @@
+//! `train-utility`, then `analyze --utility`: trajectories scored by the learnt utility.
+
+use std::process::Command;
+
+use serde_json::{json, Value};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_nashformer"))
+}
+
+fn ok(out: std::process::Output) -> std::process::Output {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    out
+}
+
+#[test]
+fn utility_scores_realistic_futures_above_jumps() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    ok(bin().args(["generate", "--scenes", "40", "--seed", "8", "--out"]).arg(&data).output().unwrap());
+    let util = dir.path().join("util");
+    ok(bin()
+        .args(["train-utility", "--steps", "120", "--batch-size", "1024", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&util)
+        .output()
+        .unwrap());
+    let losses: Vec<f64> = std::fs::read_to_string(util.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).unwrap()["irl_loss"].as_f64())
+        .collect();
+    assert!(losses.last().unwrap() < &(losses[0] - 0.5), "IRL loss {losses:?}");
+
+    // Candidates for scene 0: the true future, and the true future jumped 3 m sideways.
+    let shard = data.join("sim-00000-of-00001.tfrecord");
+    let scenario = nashformer::scene::read_scenarios(&shard).unwrap().remove(0);
+    let pair = nashformer::scene::target_pair(&scenario).unwrap();
+    let future = |i: usize, lateral: f64| -> Vec<[f64; 2]> {
+        scenario.tracks[i].states[11..]
+            .iter()
+            .map(|s| {
+                let h = f64::from(s.heading);
+                [s.x - lateral * h.sin(), s.y + lateral * h.cos()]
+            })
+            .collect()
+    };
+    let truth = json!([future(pair[0], 0.0), future(pair[1], 0.0)]);
+    let jumped = json!([future(pair[0], 3.0), future(pair[1], 0.0)]);
+    let input = json!({ "scenes": [{ "id": "s0", "trajectories": [truth, jumped],
+        "scenario_file": shard.to_str().unwrap(), "scenario_id": scenario.id }] });
+    let path = dir.path().join("in.json");
+    std::fs::write(&path, input.to_string()).unwrap();
+    let out = ok(bin().args(["analyze", "--utility"]).arg(&util).arg("--input").arg(&path).output().unwrap());
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let modes = v["scenes"][0]["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 1, "3 m apart: one mode at a 10 m bandwidth");
+    // The true future is the best member: its score is the mode's, and the jump scores lower.
+    let labels = &v["scenes"][0]["labels"];
+    assert_eq!(labels, &json!([0, 0]));
+    let scores = v["scenes"][0]["scores"].as_array().unwrap();
+    let (truth_score, jump_score) = (scores[0].as_f64().unwrap(), scores[1].as_f64().unwrap());
+    assert!(truth_score > jump_score + 5.0, "true future {truth_score}, jumped {jump_score}");
+    let input_scores =
+        json!({ "scenes": [{ "id": "s0", "trajectories": input["scenes"][0]["trajectories"], "scores": [0.0, 0.0] }] });
+    std::fs::write(&path, input_scores.to_string()).unwrap();
+    ok(bin().args(["analyze", "--input"]).arg(&path).output().unwrap());
+}
