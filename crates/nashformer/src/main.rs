@@ -1,6 +1,6 @@
 //! The `nashformer` command.
 
-mod cli;
+pub(crate) mod cli;
 mod render;
 mod train;
 

@@ -67,3 +67,41 @@ fn utility_scores_realistic_futures_above_jumps() {
     std::fs::write(&path, input_scores.to_string()).unwrap();
     ok(bin().args(["analyze", "--input"]).arg(&path).output().unwrap());
 }
+
+#[test]
+fn training_with_the_coverage_loss_runs_and_reports_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    ok(bin().args(["generate", "--scenes", "16", "--seed", "9", "--out"]).arg(&data).output().unwrap());
+    let util = dir.path().join("util");
+    ok(bin()
+        .args(["train-utility", "--steps", "40", "--batch-size", "512", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&util)
+        .output()
+        .unwrap());
+    let run = dir.path().join("run");
+    ok(bin()
+        .args(["train", "--preset", "tiny", "--max-steps", "6", "--gamma", "10", "--utility"])
+        .arg(&util)
+        .arg("--data")
+        .arg(&data)
+        .arg("--val")
+        .arg(&data)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap());
+    let lines: Vec<Value> = std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(lines.iter().any(|l| l["coverage"].as_f64().is_some_and(|c| c.is_finite() && c >= -1e-6)), "{lines:?}");
+    let val = lines.iter().find(|l| l.get("validation").is_some()).unwrap();
+    assert!(val["validation"]["coverage_kl"].as_f64().is_some());
+    assert!(val["validation"]["equilibria"].as_f64().unwrap() >= 1.0);
+    let cfg: Value = serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["game"]["gamma"], 10.0);
+}

@@ -39,6 +39,12 @@ pub struct TrainArgs {
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// A frozen utility model (`train-utility`'s output) for the coverage loss.
+    #[arg(long)]
+    utility: Option<PathBuf>,
+    /// Weight of the coverage loss (10 by default with --utility; 0 measures it only).
+    #[arg(long, requires = "utility")]
+    gamma: Option<f64>,
     /// Intention points from `nashformer intention-points` (by default computed from --data).
     #[arg(long)]
     intention_points: Option<PathBuf>,
@@ -63,6 +69,14 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         cfg.model.intention_points = serde_json::from_value(value["points"].clone())
             .with_context(|| format!("{}: `points` must be a list of [x0, y0, x1, y1]", path.display()))?;
         cfg.model.n_queries = cfg.model.intention_points.len();
+    }
+    if let Some(utility) = &args.utility {
+        cfg.game = Some(crate::train::config::GameConfig {
+            utility: utility.clone(),
+            gamma: args.gamma.unwrap_or(10.0),
+            bandwidth: 10.0,
+            rho: 1.0,
+        });
     }
     if args.max_steps == Some(0) {
         bail!("--max-steps must be at least 1");

@@ -75,6 +75,38 @@ pub struct TrainConfig {
     /// Seed of the weights' initialisation and of the data order.
     #[serde(default)]
     pub seed: u64,
+    /// The game-theoretic coverage loss, when a utility model is given.
+    #[serde(default)]
+    pub game: Option<GameConfig>,
+}
+
+/// The coverage loss of the game module (DESIGN 5.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GameConfig {
+    /// A frozen utility model from `train-utility`.
+    pub utility: std::path::PathBuf,
+    /// Weight of L_cov (10 in the paper; 0 only measures it).
+    #[serde(default = "default_gamma")]
+    pub gamma: f64,
+    /// Mean Shift bandwidth (m).
+    #[serde(default = "default_bandwidth")]
+    pub bandwidth: f32,
+    /// Temperature of the target histogram, `q* = softmax(rho A_m)`.
+    #[serde(default = "default_rho")]
+    pub rho: f32,
+}
+
+fn default_gamma() -> f64 {
+    10.0
+}
+
+fn default_bandwidth() -> f32 {
+    10.0
+}
+
+fn default_rho() -> f32 {
+    1.0
 }
 
 impl TrainConfig {
@@ -82,6 +114,7 @@ impl TrainConfig {
     pub fn preset(name: &str) -> anyhow::Result<Self> {
         Ok(Self {
             model: ModelConfig::preset(name)?,
+            game: None,
             loss: LossConfig::default(),
             optim: OptimConfig::default(),
             seed: 0,

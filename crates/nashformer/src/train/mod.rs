@@ -3,6 +3,7 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod coverage;
 pub mod data;
 pub mod evaluate;
 pub mod optimizer;
@@ -113,19 +114,30 @@ fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Mean WOMD headline metrics of the 6 most probable modes on a dataset.
+/// Mean WOMD headline metrics of the 6 most probable modes on a dataset, and the mean
+/// coverage KL when a utility model is given.
 pub fn validate(
     model: &NashFormer,
     data: &Dataset,
     batch_size: usize,
     device: &Device,
+    coverage: Option<&coverage::Coverage>,
 ) -> anyhow::Result<serde_json::Value> {
     let mut acc = MetricsAccumulator::new(MotionMetricsConfig::default())?;
+    let (mut kl_sum, mut kl_n, mut modes_sum) = (0.0f64, 0usize, 0.0f64);
     let cfg = model.config();
     for start in (0..data.len()).step_by(batch_size) {
         let indices: Vec<usize> = (start..(start + batch_size).min(data.len())).collect();
         let (input, _, batch) = data.batch(&indices, cfg, device)?;
         let out = model.forward(&input)?;
+        if let Some(cov) = coverage {
+            let scenes: Vec<_> =
+                indices.iter().map(|&i| (&data.scenarios[i], data.tokens[i].target_track_indices)).collect();
+            let (kl, modes) = cov.loss_and_modes(&out, &batch, &scenes)?;
+            kl_sum += f64::from(kl.to_scalar::<f32>()?) * indices.len() as f64;
+            modes_sum += modes * indices.len() as f64;
+            kl_n += indices.len();
+        }
         let pred = out.prediction();
         let modes = evaluate::world_modes(&batch, &pred.trajectories, &pred.logits)?;
         for (j, (all, probs)) in modes.into_iter().enumerate() {
@@ -137,7 +149,12 @@ pub fn validate(
             evaluate::add_scene(&mut acc, &data.scenarios[i], data.tokens[i].target_track_indices, &chosen, &weights)?;
         }
     }
-    Ok(evaluate::headline(&acc.report()))
+    let mut metrics = evaluate::headline(&acc.report());
+    if kl_n > 0 {
+        metrics["coverage_kl"] = serde_json::json!(kl_sum / kl_n as f64);
+        metrics["equilibria"] = serde_json::json!(modes_sum / kl_n as f64);
+    }
+    Ok(metrics)
 }
 
 /// Runs (or resumes) training; returns the run directory.
@@ -172,6 +189,7 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
     let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, &device))?;
     deterministic_init(&map, cfg.seed)?;
     let mut optimizer = AdamW::new(&map, cfg.optim.weight_decay)?;
+    let coverage = cfg.game.as_ref().map(|g| coverage::Coverage::load(g, &device)).transpose()?;
     let mut state = RunState { step: 0 };
     if let Some(found) = &resume_from {
         state = checkpoint::load(found, &mut map, Some(&mut optimizer), &device)?;
@@ -189,9 +207,17 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
         let pos = (step - 1) % per_epoch;
         let order = epoch_order(train.len(), cfg.seed, epoch);
         let indices = &order[pos * bs..(pos + 1) * bs];
-        let (input, targets, _) = train.batch(indices, &cfg.model, &device)?;
+        let (input, targets, batch) = train.batch(indices, &cfg.model, &device)?;
         let out = model.forward(&input)?;
-        let loss = total_loss(&out, &targets, &cfg.model.intention_points, &cfg.loss)?;
+        let mut loss = total_loss(&out, &targets, &cfg.model.intention_points, &cfg.loss)?;
+        let mut coverage_value = None;
+        if let Some(cov) = coverage.as_ref().filter(|c| c.cfg.gamma > 0.0) {
+            let scenes: Vec<_> =
+                indices.iter().map(|&i| (&train.scenarios[i], train.tokens[i].target_track_indices)).collect();
+            let l_cov = cov.loss(&out, &batch, &scenes)?;
+            coverage_value = Some(l_cov.to_scalar::<f32>()?);
+            loss.total = (loss.total + (l_cov * cov.cfg.gamma)?)?;
+        }
         let value = loss.total.to_scalar::<f32>()?;
         if !value.is_finite() {
             let kept = checkpoint::latest(&job.out)
@@ -208,7 +234,7 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
                 &metrics_path,
                 &serde_json::json!({
                     "step": step, "loss": value, "nll": loss.nll, "classification": loss.classification,
-                    "velocity": loss.velocity, "dense": loss.dense, "lr": lr, "grad_norm": grad_norm, "scenes_per_s": scenes_per_s,
+                    "velocity": loss.velocity, "dense": loss.dense, "coverage": coverage_value, "lr": lr, "grad_norm": grad_norm, "scenes_per_s": scenes_per_s,
                 }),
             )?;
             let eta = (last_step - step) as f64 * elapsed / (step - first_step) as f64;
@@ -217,7 +243,7 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
         let validate_now = cfg.optim.validate_every > 0 && step % cfg.optim.validate_every == 0;
         if let Some(v) = &val {
             if validate_now || step == last_step {
-                let metrics = validate(&model, v, bs, &device)?;
+                let metrics = validate(&model, v, bs, &device, coverage.as_ref())?;
                 log_line(&metrics_path, &serde_json::json!({ "step": step, "validation": metrics }))?;
             }
         }

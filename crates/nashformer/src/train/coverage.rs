@@ -1,0 +1,91 @@
+//! The coverage loss in training (DESIGN 5.3): Mean Shift on the earlier decoder layers'
+//! joint samples (detached, scored by the frozen utility model), nearest-LNE labels for
+//! the final layer's samples, and `KL(q || q*)` on the final mode logits.
+
+use candle_core::{Device, Tensor};
+use nashformer_game::{
+    coverage_loss, cumulative_advantages, nearest_modes, target_histogram, MeanShift, PredictedHistogram, UtilityModel,
+};
+use nashformer_model::ModelOutput;
+use nashformer_scene::{Batch, Scenario};
+
+use super::config::GameConfig;
+use super::evaluate::JointPath;
+
+/// The frozen utility model and the Mean Shift settings.
+pub struct Coverage {
+    utility: UtilityModel,
+    mean_shift: MeanShift,
+    /// The settings.
+    pub cfg: GameConfig,
+}
+
+/// Every mode of one layer in world coordinates at every future step, per scene: `[K][2][F]`.
+fn world_paths(batch: &Batch, trajectories: &Tensor) -> anyhow::Result<Vec<Vec<JointPath>>> {
+    let (b, _, k, f, c) = trajectories.dims5()?;
+    let v = trajectories.detach().flatten_all()?.to_vec1::<f32>()?;
+    Ok((0..b)
+        .map(|s| {
+            (0..k)
+                .map(|m| {
+                    [0, 1].map(|a| {
+                        let frame = batch.frames[s * 2 + a];
+                        (0..f)
+                            .map(|t| {
+                                let i = ((((s * 2 + a) * k + m) * f) + t) * c;
+                                let (x, y) = frame.to_world(f64::from(v[i]), f64::from(v[i + 1]));
+                                [x as f32, y as f32]
+                            })
+                            .collect()
+                    })
+                })
+                .collect()
+        })
+        .collect())
+}
+
+fn flatten(paths: &[JointPath]) -> Vec<f32> {
+    paths.iter().flat_map(|p| p.iter().flat_map(|a| a.iter().flatten().copied())).collect()
+}
+
+impl Coverage {
+    /// Loads the utility model named by the config.
+    pub fn load(cfg: &GameConfig, device: &Device) -> anyhow::Result<Self> {
+        let (utility, _) = crate::cli::train_utility::load_utility(&cfg.utility, device)?;
+        Ok(Self { utility, mean_shift: MeanShift::params(cfg.bandwidth).check()?, cfg: cfg.clone() })
+    }
+
+    /// `L_cov` of a batch (mean over scenes).
+    pub fn loss(&self, out: &ModelOutput, batch: &Batch, scenes: &[(&Scenario, [usize; 2])]) -> anyhow::Result<Tensor> {
+        Ok(self.loss_and_modes(out, batch, scenes)?.0)
+    }
+
+    /// `L_cov` of a batch and the mean number of equilibria Mean Shift found per scene.
+    pub fn loss_and_modes(
+        &self,
+        out: &ModelOutput,
+        batch: &Batch,
+        scenes: &[(&Scenario, [usize; 2])],
+    ) -> anyhow::Result<(Tensor, f64)> {
+        let mut n_modes = 0usize;
+        let n = out.layers.len();
+        let earlier = if n > 1 { &out.layers[..n - 1] } else { &out.layers[..] };
+        let final_layer = out.prediction();
+        let per_layer: Vec<Vec<Vec<JointPath>>> =
+            earlier.iter().map(|l| world_paths(batch, &l.trajectories)).collect::<anyhow::Result<_>>()?;
+        let finals = world_paths(batch, &final_layer.trajectories)?;
+        let f = batch.n_future;
+        let (mut labels, mut targets) = (Vec::new(), Vec::new());
+        for (s, (scenario, pair)) in scenes.iter().enumerate() {
+            let candidates: Vec<JointPath> = per_layer.iter().flat_map(|l| l[s].iter().cloned()).collect();
+            let scores = cumulative_advantages(&self.utility, scenario, *pair, &candidates, 0.1, &Device::Cpu)?;
+            let fit = self.mean_shift.fit(&flatten(&candidates), &scores, 2, f)?;
+            let mode_scores: Vec<f32> = fit.modes.iter().map(|m| m.score).collect();
+            n_modes += fit.modes.len();
+            labels.push(nearest_modes(&fit.modes, &flatten(&finals[s]), 2, f)?);
+            targets.push(target_histogram(&mode_scores, self.cfg.rho));
+        }
+        let loss = coverage_loss(&final_layer.logits, &labels, &targets, PredictedHistogram::SummedProbabilities)?;
+        Ok((loss, n_modes as f64 / scenes.len().max(1) as f64))
+    }
+}
