@@ -4,4 +4,4 @@ mod canvas;
 mod scene_plot;
 mod style;
 
-pub use scene_plot::{render_scenario, PlotOptions};
+pub use scene_plot::{render_scenario_with, PlotOptions, SampleOverlay};

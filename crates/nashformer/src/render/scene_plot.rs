@@ -12,6 +12,29 @@ use plotters::style::text_anchor::Pos;
 use super::canvas::{fonts_available, Canvas, FONT, SUPERSAMPLE};
 use super::style::*;
 
+/// Joint samples to draw over the scene, coloured by their equilibrium (LNE) label.
+#[derive(Debug, Clone, Default)]
+pub struct SampleOverlay {
+    /// Each sample's agents' paths, world frame: `[K][I][T]`.
+    pub samples: Vec<Vec<Vec<[f32; 2]>>>,
+    /// Each sample's mode index, `[K]`.
+    pub labels: Vec<usize>,
+    /// Each mode's agents' paths: `[M][I][T]`.
+    pub modes: Vec<Vec<Vec<[f32; 2]>>>,
+}
+
+/// A colour per equilibrium label.
+const LABEL_COLORS: [RGBColor; 8] = [
+    RGBColor(0, 128, 128),
+    RGBColor(128, 0, 32),
+    RGBColor(230, 140, 0),
+    RGBColor(90, 60, 170),
+    RGBColor(40, 150, 40),
+    RGBColor(200, 60, 150),
+    RGBColor(100, 100, 100),
+    RGBColor(20, 90, 200),
+];
+
 /// How to draw.
 #[derive(Debug, Clone, Copy)]
 pub struct PlotOptions {
@@ -54,8 +77,14 @@ impl View {
 const MIN_EXTENT_M: f64 = 60.0;
 const MAX_ASPECT: f64 = 1.6;
 
-/// Draws `scenario` to a PNG at `path`.
-pub fn render_scenario(scenario: &Scenario, options: &PlotOptions, path: &Path) -> anyhow::Result<Drawn> {
+/// Draws `scenario` to a PNG at `path`, with joint samples over it (thin, by label) and
+/// their modes (thick) when an overlay is given.
+pub fn render_scenario_with(
+    scenario: &Scenario,
+    options: &PlotOptions,
+    overlay: Option<&SampleOverlay>,
+    path: &Path,
+) -> anyhow::Result<Drawn> {
     let pair = target_pair(scenario).ok();
     let view = choose_view(scenario, pair, options)?;
     let height = ((f64::from(options.width) * view.height_m / view.width_m).round() as u32).max(100);
@@ -67,6 +96,9 @@ pub fn render_scenario(scenario: &Scenario, options: &PlotOptions, path: &Path) 
         draw_grid(root, &view)?;
         draw_map(root, scenario, &view)?;
         draw_agents(root, scenario, pair, &view, labels)?;
+        if let Some(o) = overlay {
+            draw_overlay(root, o, &view)?;
+        }
         if labels {
             draw_annotations(root, scenario, pair, &view, s)?;
         }
@@ -208,6 +240,28 @@ fn draw_map(root: &Area, scenario: &Scenario, view: &View) -> anyhow::Result<()>
                 let at = view.px(light.stop_point.x, light.stop_point.y);
                 root.draw(&Circle::new(at, 4 * s, signal_color(light.state).filled())).map_err(plot_err)?;
                 root.draw(&Circle::new(at, 4 * s, stroke(OUTLINE, 0.6))).map_err(plot_err)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn draw_overlay(root: &Area, overlay: &SampleOverlay, view: &View) -> anyhow::Result<()> {
+    let path =
+        |p: &[[f32; 2]]| -> Vec<(i32, i32)> { p.iter().map(|q| view.px(f64::from(q[0]), f64::from(q[1]))).collect() };
+    for (sample, &label) in overlay.samples.iter().zip(&overlay.labels) {
+        let color = lighten(LABEL_COLORS[label % LABEL_COLORS.len()], 0.35);
+        for agent in sample {
+            root.draw(&PathElement::new(path(agent), stroke(color, 1.0))).map_err(plot_err)?;
+        }
+    }
+    for (m, mode) in overlay.modes.iter().enumerate() {
+        let color = LABEL_COLORS[m % LABEL_COLORS.len()];
+        for agent in mode {
+            root.draw(&PathElement::new(path(agent), stroke(color, 3.2))).map_err(plot_err)?;
+            if let Some(end) = agent.last() {
+                let at = view.px(f64::from(end[0]), f64::from(end[1]));
+                root.draw(&Circle::new(at, 5 * SUPERSAMPLE as i32, color.filled())).map_err(plot_err)?;
             }
         }
     }
