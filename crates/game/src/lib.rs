@@ -24,6 +24,7 @@ mod error;
 pub mod features;
 mod labels;
 mod mean_shift;
+mod reference;
 mod utility;
 
 pub use advantage::cumulative_advantages;
@@ -31,4 +32,5 @@ pub use coverage_loss::coverage_loss;
 pub use error::{Error, Result};
 pub use labels::{nearest_modes, predicted_histogram, target_histogram, PredictedHistogram};
 pub use mean_shift::{distance, MeanShift, MeanShiftParams, MeanShiftResult, Mode};
+pub use reference::{reference_converged, reference_fit};
 pub use utility::{UtilityConfig, UtilityModel};

@@ -110,62 +110,83 @@ impl MeanShift {
         self.bandwidth
     }
 
+    /// The most iterations per seed.
+    pub fn max_iters(&self) -> usize {
+        self.max_iters
+    }
+
+    /// The convergence tolerance (m).
+    pub fn tol(&self) -> f32 {
+        self.tol
+    }
+
     /// Runs Mean Shift on K candidates.
     ///
     /// # Shapes
     /// - `trajectories`: `[K, I, T, 2]`; `scores`: `[K]` (cumulative advantages A_k).
-    pub fn fit(
+    pub fn fit(&self, trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: usize) -> Result<MeanShiftResult> {
+        check_inputs(trajectories, scores, n_agents, n_steps)?;
+        let converged = self.converge(&endpoints(trajectories, scores.len(), n_agents, n_steps), scores, n_agents);
+        self.modes_from(trajectories, scores, n_agents, n_steps, converged)
+    }
+
+    /// Runs Mean Shift on many scenes in parallel (rayon), one result per scene.
+    pub fn fit_many(&self, scenes: &[(&[f32], &[f32])], n_agents: usize, n_steps: usize) -> Vec<Result<MeanShiftResult>> {
+        use rayon::prelude::*;
+        scenes.par_iter().map(|(t, s)| self.fit(t, s, n_agents, n_steps)).collect()
+    }
+
+    /// The hot loop: every seed climbs on the endpoints (`[K, I * 2]`), all seeds together;
+    /// converged seeds are frozen. Endpoints are laid out per agent and coordinate
+    /// (structure of arrays), scores exponentiated once, and no allocation happens inside
+    /// the iterations. Returns each seed's converged endpoint `[K][I * 2]`.
+    pub(crate) fn converge(&self, e: &[f32], scores: &[f32], n_agents: usize) -> Vec<Vec<f32>> {
+        let k = scores.len();
+        let dim = n_agents * 2;
+        let kernel = Kernel::new(e, scores, n_agents, self.bandwidth);
+        let mut x: Vec<f32> = e.to_vec();
+        let mut active: Vec<usize> = (0..k).collect();
+        let (mut dist, mut w) = (vec![0f32; k], vec![0f32; k]);
+        let mut next = vec![0f32; dim];
+        for _ in 0..self.max_iters {
+            if active.is_empty() {
+                break;
+            }
+            let mut still = 0;
+            for idx in 0..active.len() {
+                let s = active[idx];
+                let xs = &mut x[s * dim..(s + 1) * dim];
+                let total = kernel.weights(xs, &mut dist, &mut w);
+                if total <= 0.0 {
+                    continue;
+                }
+                kernel.mean(&w, total, &mut next);
+                let shift = distance(xs, &next, n_agents);
+                xs.copy_from_slice(&next);
+                if shift >= self.tol {
+                    active[still] = s;
+                    still += 1;
+                }
+            }
+            active.truncate(still);
+        }
+        x.chunks(dim).map(<[f32]>::to_vec).collect()
+    }
+
+    /// Groups converged points into modes (see the module doc) and forms each mode's
+    /// full trajectory once from the weights at its point.
+    pub(crate) fn modes_from(
         &self,
         trajectories: &[f32],
         scores: &[f32],
         n_agents: usize,
         n_steps: usize,
+        converged: Vec<Vec<f32>>,
     ) -> Result<MeanShiftResult> {
         let k = scores.len();
-        check_inputs(trajectories, scores, n_agents, n_steps)?;
-        let e = endpoints(trajectories, k, n_agents, n_steps);
-        let dim = n_agents * 2;
-        let best = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        let boltzmann: Vec<f32> = scores.iter().map(|&a| (a - best).exp()).collect();
-        let weights_at = |x: &[f32], out: &mut Vec<f32>| {
-            out.clear();
-            out.extend((0..k).map(|j| {
-                if distance(x, &e[j * dim..(j + 1) * dim], n_agents) < self.bandwidth {
-                    boltzmann[j]
-                } else {
-                    0.0
-                }
-            }));
-        };
-        let mut w = Vec::with_capacity(k);
-        let mut converged: Vec<Vec<f32>> = Vec::with_capacity(k);
-        let mut mass = Vec::with_capacity(k);
-        for seed in 0..k {
-            let mut x = e[seed * dim..(seed + 1) * dim].to_vec();
-            let mut next = vec![0f32; dim];
-            for _ in 0..self.max_iters {
-                weights_at(&x, &mut w);
-                let total: f32 = w.iter().sum();
-                if total <= 0.0 {
-                    break;
-                }
-                next.fill(0.0);
-                for (j, &wj) in w.iter().enumerate().filter(|(_, &wj)| wj > 0.0) {
-                    for (n, v) in next.iter_mut().zip(&e[j * dim..(j + 1) * dim]) {
-                        *n += wj * v;
-                    }
-                }
-                next.iter_mut().for_each(|n| *n /= total);
-                let shift = distance(&x, &next, n_agents);
-                std::mem::swap(&mut x, &mut next);
-                if shift < self.tol {
-                    break;
-                }
-            }
-            weights_at(&x, &mut w);
-            mass.push(w.iter().sum::<f32>());
-            converged.push(x);
-        }
+        let kernel = Kernel::new(&endpoints(trajectories, k, n_agents, n_steps), scores, n_agents, self.bandwidth);
+        let (mut dist, mut w) = (vec![0f32; k], vec![0f32; k]);
+        let mass: Vec<f32> = converged.iter().map(|x| kernel.weights(x, &mut dist, &mut w)).collect();
         // Merge, densest converged points first (ties by coordinates): order-independent.
         let mut order: Vec<usize> = (0..k).collect();
         order.sort_by(|&a, &b| mass[b].total_cmp(&mass[a]).then_with(|| lexicographic(&converged[a], &converged[b])));
@@ -185,8 +206,7 @@ impl MeanShift {
             .iter()
             .enumerate()
             .map(|(m, &r)| {
-                weights_at(&converged[r], &mut w);
-                let total: f32 = w.iter().sum::<f32>().max(f32::MIN_POSITIVE);
+                let total = kernel.weights(&converged[r], &mut dist, &mut w).max(f32::MIN_POSITIVE);
                 let mut trajectory = vec![0f32; len];
                 for (j, &wj) in w.iter().enumerate().filter(|(_, &wj)| wj > 0.0) {
                     for (t, v) in trajectory.iter_mut().zip(&trajectories[j * len..(j + 1) * len]) {
@@ -200,12 +220,7 @@ impl MeanShift {
             .collect();
         // Modes by score, then endpoint; relabel the candidates to match.
         let mut mode_order: Vec<usize> = (0..modes.len()).collect();
-        mode_order.sort_by(|&a, &b| {
-            modes[b]
-                .score
-                .total_cmp(&modes[a].score)
-                .then_with(|| lexicographic(&modes[a].endpoint, &modes[b].endpoint))
-        });
+        mode_order.sort_by(|&a, &b| modes[b].score.total_cmp(&modes[a].score).then_with(|| lexicographic(&modes[a].endpoint, &modes[b].endpoint)));
         let mut new_index = vec![0usize; modes.len()];
         for (new, &old) in mode_order.iter().enumerate() {
             new_index[old] = new;
@@ -213,12 +228,69 @@ impl MeanShift {
         let labels = seed_mode.iter().map(|&m| new_index[m]).collect();
         let mut sorted = Vec::with_capacity(modes.len());
         for &old in &mode_order {
-            sorted.push(std::mem::replace(
-                &mut modes[old],
-                Mode { trajectory: vec![], endpoint: vec![], members: vec![], score: 0.0 },
-            ));
+            sorted.push(std::mem::replace(&mut modes[old], Mode { trajectory: vec![], endpoint: vec![], members: vec![], score: 0.0 }));
         }
         Ok(MeanShiftResult { modes: sorted, labels, converged })
+    }
+}
+
+/// The Boltzmann-weighted flat kernel over K candidates' endpoints, laid out as a
+/// structure of arrays for the inner loops.
+pub(crate) struct Kernel {
+    /// Coordinate `c` of agent `a` of candidate `j` at `soa[(2 a + c) k + j]`.
+    soa: Vec<f32>,
+    boltzmann: Vec<f32>,
+    k: usize,
+    n_agents: usize,
+    /// The bandwidth times I: sums of per-agent distances are compared, no division.
+    limit: f32,
+}
+
+impl Kernel {
+    pub(crate) fn new(e: &[f32], scores: &[f32], n_agents: usize, bandwidth: f32) -> Self {
+        let k = scores.len();
+        let dim = n_agents * 2;
+        let mut soa = vec![0f32; dim * k];
+        for j in 0..k {
+            for d in 0..dim {
+                soa[d * k + j] = e[j * dim + d];
+            }
+        }
+        let best = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let boltzmann = scores.iter().map(|&a| (a - best).exp()).collect();
+        Self { soa, boltzmann, k, n_agents, limit: bandwidth * n_agents as f32 }
+    }
+
+    /// The weights at point `x` (`[I * 2]`) into `w` (`[K]`, `dist` is scratch); returns their sum.
+    #[inline]
+    pub(crate) fn weights(&self, x: &[f32], dist: &mut [f32], w: &mut [f32]) -> f32 {
+        let k = self.k;
+        dist.fill(0.0);
+        for a in 0..self.n_agents {
+            let (px, py) = (x[2 * a], x[2 * a + 1]);
+            let (cx, cy) = (&self.soa[(2 * a) * k..(2 * a + 1) * k], &self.soa[(2 * a + 1) * k..(2 * a + 2) * k]);
+            for ((d, &qx), &qy) in dist.iter_mut().zip(cx).zip(cy) {
+                let (dx, dy) = (qx - px, qy - py);
+                *d += (dx * dx + dy * dy).sqrt();
+            }
+        }
+        let limit = self.limit;
+        let mut total = 0f32;
+        for ((wj, &d), &b) in w.iter_mut().zip(dist.iter()).zip(&self.boltzmann) {
+            *wj = if d < limit { b } else { 0.0 };
+            total += *wj;
+        }
+        total
+    }
+
+    /// The weighted mean of the endpoints under `w` into `out` (`[I * 2]`).
+    #[inline]
+    pub(crate) fn mean(&self, w: &[f32], total: f32, out: &mut [f32]) {
+        let k = self.k;
+        for (c, o) in out.iter_mut().enumerate() {
+            let coords = &self.soa[c * k..(c + 1) * k];
+            *o = coords.iter().zip(w).map(|(v, wj)| v * wj).sum::<f32>() / total;
+        }
     }
 }
 
@@ -264,6 +336,11 @@ pub(crate) fn endpoints(trajectories: &[f32], k: usize, n_agents: usize, n_steps
 
 /// DESIGN's distance: the mean over agents of the Euclidean distance between endpoints.
 pub fn distance(a: &[f32], b: &[f32], n_agents: usize) -> f32 {
-    let sum: f32 = (0..n_agents).map(|i| (a[2 * i] - b[2 * i]).hypot(a[2 * i + 1] - b[2 * i + 1])).sum();
+    let sum: f32 = (0..n_agents)
+        .map(|i| {
+            let (dx, dy) = (a[2 * i] - b[2 * i], a[2 * i + 1] - b[2 * i + 1]);
+            (dx * dx + dy * dy).sqrt()
+        })
+        .sum();
     sum / n_agents as f32
 }

@@ -197,3 +197,24 @@ fn labels_and_histograms() {
     assert_eq!(target_histogram(&[2.0, 0.0], 0.0), vec![0.5, 0.5]);
     assert_eq!(predicted_histogram(&[0, 1, 1], &[0.2, 0.3, 0.5], 2), vec![0.2, 0.8]);
 }
+
+#[test]
+fn fast_path_matches_the_reference() {
+    let ms = MeanShift::params(10.0).check().unwrap();
+    for case in 0..40 {
+        let k = 8 + case % 40;
+        let (traj, scores) = random_case(100 + case as u64, k);
+        let fast = ms.fit(&traj, &scores, 2, 4).unwrap();
+        let slow = reference_fit(&ms, &traj, &scores, 2, 4).unwrap();
+        assert_eq!(fast.labels, slow.labels, "case {case}");
+        assert_eq!(fast.modes.len(), slow.modes.len());
+        for (a, b) in fast.modes.iter().zip(&slow.modes) {
+            assert_eq!(a.members, b.members);
+            assert!(a.endpoint.iter().zip(&b.endpoint).all(|(x, y)| (x - y).abs() < 1e-3), "case {case}");
+            assert!(a.trajectory.iter().zip(&b.trajectory).all(|(x, y)| (x - y).abs() < 1e-3));
+        }
+        // Many scenes at once give the same as one at a time.
+        let many = ms.fit_many(&[(&traj, &scores), (&traj, &scores)], 2, 4);
+        assert_eq!(many[1].as_ref().unwrap().labels, fast.labels);
+    }
+}
