@@ -43,7 +43,9 @@ fn per_scene(c: &mut Criterion) {
             let mut rng = Rng(0x5eed + k as u64);
             let (traj, scores) = scene(&mut rng, k, agents);
             let id = format!("K{k}_I{agents}");
-            group.bench_with_input(BenchmarkId::new("fast", &id), &id, |b, _| b.iter(|| black_box(ms.fit(&traj, &scores, agents, T).expect("fit"))));
+            group.bench_with_input(BenchmarkId::new("fast", &id), &id, |b, _| {
+                b.iter(|| black_box(ms.fit(&traj, &scores, agents, T).expect("fit")))
+            });
             group.bench_with_input(BenchmarkId::new("reference", &id), &id, |b, _| {
                 b.iter(|| black_box(reference_fit(&ms, &traj, &scores, agents, T).expect("fit")))
             });

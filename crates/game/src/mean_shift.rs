@@ -124,14 +124,25 @@ impl MeanShift {
     ///
     /// # Shapes
     /// - `trajectories`: `[K, I, T, 2]`; `scores`: `[K]` (cumulative advantages A_k).
-    pub fn fit(&self, trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: usize) -> Result<MeanShiftResult> {
+    pub fn fit(
+        &self,
+        trajectories: &[f32],
+        scores: &[f32],
+        n_agents: usize,
+        n_steps: usize,
+    ) -> Result<MeanShiftResult> {
         check_inputs(trajectories, scores, n_agents, n_steps)?;
         let converged = self.converge(&endpoints(trajectories, scores.len(), n_agents, n_steps), scores, n_agents);
         self.modes_from(trajectories, scores, n_agents, n_steps, converged)
     }
 
     /// Runs Mean Shift on many scenes in parallel (rayon), one result per scene.
-    pub fn fit_many(&self, scenes: &[(&[f32], &[f32])], n_agents: usize, n_steps: usize) -> Vec<Result<MeanShiftResult>> {
+    pub fn fit_many(
+        &self,
+        scenes: &[(&[f32], &[f32])],
+        n_agents: usize,
+        n_steps: usize,
+    ) -> Vec<Result<MeanShiftResult>> {
         use rayon::prelude::*;
         scenes.par_iter().map(|(t, s)| self.fit(t, s, n_agents, n_steps)).collect()
     }
@@ -220,7 +231,12 @@ impl MeanShift {
             .collect();
         // Modes by score, then endpoint; relabel the candidates to match.
         let mut mode_order: Vec<usize> = (0..modes.len()).collect();
-        mode_order.sort_by(|&a, &b| modes[b].score.total_cmp(&modes[a].score).then_with(|| lexicographic(&modes[a].endpoint, &modes[b].endpoint)));
+        mode_order.sort_by(|&a, &b| {
+            modes[b]
+                .score
+                .total_cmp(&modes[a].score)
+                .then_with(|| lexicographic(&modes[a].endpoint, &modes[b].endpoint))
+        });
         let mut new_index = vec![0usize; modes.len()];
         for (new, &old) in mode_order.iter().enumerate() {
             new_index[old] = new;
@@ -228,7 +244,10 @@ impl MeanShift {
         let labels = seed_mode.iter().map(|&m| new_index[m]).collect();
         let mut sorted = Vec::with_capacity(modes.len());
         for &old in &mode_order {
-            sorted.push(std::mem::replace(&mut modes[old], Mode { trajectory: vec![], endpoint: vec![], members: vec![], score: 0.0 }));
+            sorted.push(std::mem::replace(
+                &mut modes[old],
+                Mode { trajectory: vec![], endpoint: vec![], members: vec![], score: 0.0 },
+            ));
         }
         Ok(MeanShiftResult { modes: sorted, labels, converged })
     }

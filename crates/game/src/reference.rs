@@ -9,16 +9,23 @@ use crate::mean_shift::{check_inputs, distance, MeanShift, MeanShiftResult};
 ///
 /// # Shapes
 /// - `trajectories`: `[K, I, T, 2]`; `scores`: `[K]`.
-pub fn reference_converged(ms: &MeanShift, trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: usize) -> Result<Vec<Vec<f32>>> {
+pub fn reference_converged(
+    ms: &MeanShift,
+    trajectories: &[f32],
+    scores: &[f32],
+    n_agents: usize,
+    n_steps: usize,
+) -> Result<Vec<Vec<f32>>> {
     check_inputs(trajectories, scores, n_agents, n_steps)?;
     let k = scores.len();
     let len = n_agents * n_steps * 2;
     let end = |traj: &[f32]| -> Vec<f32> {
-        (0..n_agents).flat_map(|a| {
-            let i = (a * n_steps + n_steps - 1) * 2;
-            [traj[i], traj[i + 1]]
-        })
-        .collect()
+        (0..n_agents)
+            .flat_map(|a| {
+                let i = (a * n_steps + n_steps - 1) * 2;
+                [traj[i], traj[i + 1]]
+            })
+            .collect()
     };
     let best = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let mut out = Vec::with_capacity(k);
@@ -54,7 +61,13 @@ pub fn reference_converged(ms: &MeanShift, trajectories: &[f32], scores: &[f32],
 }
 
 /// The reference converged points grouped into modes as [`MeanShift::fit`] does.
-pub fn reference_fit(ms: &MeanShift, trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: usize) -> Result<MeanShiftResult> {
+pub fn reference_fit(
+    ms: &MeanShift,
+    trajectories: &[f32],
+    scores: &[f32],
+    n_agents: usize,
+    n_steps: usize,
+) -> Result<MeanShiftResult> {
     let converged = reference_converged(ms, trajectories, scores, n_agents, n_steps)?;
     ms.modes_from(trajectories, scores, n_agents, n_steps, converged)
 }
