@@ -104,4 +104,16 @@ fn training_with_the_coverage_loss_runs_and_reports_it() {
     assert!(val["validation"]["equilibria"].as_f64().unwrap() >= 1.0);
     let cfg: Value = serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
     assert_eq!(cfg["game"]["gamma"], 10.0);
+    // eval with NES takes the run's utility model for the equilibrium labels.
+    ok(bin()
+        .args(["eval", "--sampling", "nms", "nes", "fps:12", "--checkpoint"])
+        .arg(&run)
+        .arg("--data")
+        .arg(&data)
+        .output()
+        .unwrap());
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(run.join("eval.json")).unwrap()).unwrap();
+    for method in ["NMS 2.5", "NES 10", "FPS top 12"] {
+        assert!(report["results"][method]["mean"]["min_ade"].as_f64().is_some(), "{method}: {report}");
+    }
 }

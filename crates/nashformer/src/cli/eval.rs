@@ -22,7 +22,8 @@ pub struct EvalArgs {
     /// Scenario TFRecord files or directories to evaluate on.
     #[arg(long, required = true, num_args = 1..)]
     data: Vec<PathBuf>,
-    /// Sampling methods: nms[:THRESHOLD_M] (2.5 m by default), fps[:TOP_K] (24 by default).
+    /// Sampling methods: nms[:THRESHOLD_M] (2.5 m by default), fps[:TOP_K] (24 by default),
+    /// nes[:THRESHOLD_M] (10 m by default; needs a utility model).
     #[arg(long, num_args = 1.., default_values_t = vec!["nms".to_string()])]
     sampling: Vec<String>,
     /// Where to write the JSON report (by default RUN_DIR/eval.json).
@@ -34,6 +35,12 @@ pub struct EvalArgs {
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// A utility model for NES (by default the one the run was trained with, if any).
+    #[arg(long)]
+    utility: Option<PathBuf>,
+    /// Mean Shift bandwidth (m) for NES's equilibrium labels.
+    #[arg(long, default_value_t = 10.0)]
+    bandwidth: f32,
 }
 
 fn parse_sampler(spec: &str) -> anyhow::Result<Sampler> {
@@ -44,7 +51,7 @@ fn parse_sampler(spec: &str) -> anyhow::Result<Sampler> {
     Ok(match name {
         "nms" => Sampler::Nms { threshold: number(2.5)? },
         "fps" => Sampler::Fps { top_k: number(24.0)? as usize },
-        "nes" => bail!("--sampling nes needs the game module's nearest-LNE labels, which this build does not have yet"),
+        "nes" => Sampler::Nes { threshold: number(10.0)? },
         other => bail!("--sampling {other:?}: use nms[:THRESHOLD_M] or fps[:TOP_K]"),
     })
 }
@@ -62,6 +69,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, &device))?;
     let state = checkpoint::load(&found, &mut map, None, &device)?;
     let data = Dataset::load(&tfrecord_files(&args.data)?, &cfg.model)?;
+    let needs_labels = samplers.iter().any(|s| matches!(s, Sampler::Nes { .. }));
+    let utility_dir = args.utility.clone().or_else(|| cfg.game.as_ref().map(|g| g.utility.clone()));
+    let utility = match (needs_labels, utility_dir) {
+        (false, _) => None,
+        (true, Some(dir)) => Some(crate::cli::train_utility::load_utility(&dir, &device)?.0),
+        (true, None) => bail!("--sampling nes needs equilibrium labels: give --utility DIR (a `train-utility` output)"),
+    };
+    let mean_shift = nashformer_game::MeanShift::params(args.bandwidth).check()?;
     eprintln!("evaluating step {} of {} on {} scenes", state.step, args.checkpoint.display(), data.len());
     let mut accumulators: Vec<MetricsAccumulator> =
         samplers.iter().map(|_| MetricsAccumulator::new(MotionMetricsConfig::default())).collect::<Result<_, _>>()?;
@@ -70,6 +85,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
         let (input, _, batch) = data.batch(&indices, &cfg.model, &device)?;
         let out = model.forward(&input)?;
         let pred = out.prediction();
+        let full = if utility.is_some() {
+            Some(crate::train::coverage::world_paths(&batch, &pred.trajectories)?)
+        } else {
+            None
+        };
         for (j, (modes, probs)) in
             evaluate::world_modes(&batch, &pred.trajectories, &pred.logits)?.into_iter().enumerate()
         {
@@ -78,8 +98,26 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
                 modes.iter().flat_map(|m| m.iter().flat_map(|a| a.iter().flatten().copied())).collect();
             let samples = JointSamples::new(&flat, &probs, 2, t)?;
             let i = indices[j];
+            // Equilibrium labels of the K samples: Mean Shift on them, scored by the utility model.
+            let labels = match (&utility, &full) {
+                (Some(model), Some(full)) => {
+                    let candidates = &full[j];
+                    let scores = nashformer_game::cumulative_advantages(
+                        model,
+                        &data.scenarios[i],
+                        data.tokens[i].target_track_indices,
+                        candidates,
+                        0.1,
+                        &device,
+                    )?;
+                    let flat_full: Vec<f32> =
+                        candidates.iter().flat_map(|m| m.iter().flat_map(|a| a.iter().flatten().copied())).collect();
+                    Some(mean_shift.fit(&flat_full, &scores, 2, candidates[0][0].len())?.labels)
+                }
+                _ => None,
+            };
             for (sampler, acc) in samplers.iter().zip(&mut accumulators) {
-                let chosen = sampler.select(&samples, None, evaluate::N_PREDICTIONS)?;
+                let chosen = sampler.select(&samples, labels.as_deref(), evaluate::N_PREDICTIONS)?;
                 let picked: Vec<_> = chosen.indices.iter().map(|&k| modes[k].clone()).collect();
                 evaluate::add_scene(
                     acc,

@@ -21,7 +21,7 @@ pub struct Coverage {
 }
 
 /// Every mode of one layer in world coordinates at every future step, per scene: `[K][2][F]`.
-fn world_paths(batch: &Batch, trajectories: &Tensor) -> anyhow::Result<Vec<Vec<JointPath>>> {
+pub fn world_paths(batch: &Batch, trajectories: &Tensor) -> anyhow::Result<Vec<Vec<JointPath>>> {
     let (b, _, k, f, c) = trajectories.dims5()?;
     let v = trajectories.detach().flatten_all()?.to_vec1::<f32>()?;
     Ok((0..b)
