@@ -31,8 +31,77 @@ fn wrap(a: f32) -> f32 {
     a - TAU * ((a + PI) / TAU).floor()
 }
 
+/// Lane centreline points of a scenario with their directions, `(x, y, heading)`, in a
+/// grid for nearest-point queries.
+#[derive(Debug, Clone, Default)]
+pub struct LaneIndex {
+    points: Vec<[f32; 3]>,
+    cells: std::collections::HashMap<(i32, i32), Vec<u32>>,
+}
+
+/// Grid cell size of [`LaneIndex`] (m).
+const LANE_CELL: f32 = 8.0;
+
+impl LaneIndex {
+    /// Indexes points `(x, y, heading)`.
+    pub fn new(points: Vec<[f32; 3]>) -> Self {
+        let mut cells: std::collections::HashMap<(i32, i32), Vec<u32>> = std::collections::HashMap::new();
+        for (i, p) in points.iter().enumerate() {
+            cells.entry(Self::cell(p[0], p[1])).or_default().push(i as u32);
+        }
+        Self { points, cells }
+    }
+
+    fn cell(x: f32, y: f32) -> (i32, i32) {
+        ((x / LANE_CELL).floor() as i32, (y / LANE_CELL).floor() as i32)
+    }
+
+    /// The point nearest to `(x, y)` (ties: the earlier point), searched ring by ring of
+    /// cells until no nearer point can remain.
+    pub fn nearest(&self, x: f32, y: f32) -> Option<[f32; 3]> {
+        if self.points.is_empty() {
+            return None;
+        }
+        let (cx, cy) = Self::cell(x, y);
+        let mut best: Option<(f32, u32)> = None;
+        for ring in 0..64i32 {
+            for dx in -ring..=ring {
+                for dy in -ring..=ring {
+                    if dx.abs() != ring && dy.abs() != ring {
+                        continue;
+                    }
+                    for &i in self.cells.get(&(cx + dx, cy + dy)).map_or(&[][..], |v| &v[..]) {
+                        let p = self.points[i as usize];
+                        let d = (p[0] - x).powi(2) + (p[1] - y).powi(2);
+                        if best.is_none_or(|(bd, bi)| d < bd || (d == bd && i < bi)) {
+                            best = Some((d, i));
+                        }
+                    }
+                }
+            }
+            // Points in later rings are at least `ring * cell` away.
+            if let Some((bd, _)) = best {
+                let reach = ring as f32 * LANE_CELL;
+                if bd <= reach * reach {
+                    break;
+                }
+            }
+        }
+        if best.is_none() {
+            // Farther than 64 cells: scan everything.
+            best = self
+                .points
+                .iter()
+                .enumerate()
+                .map(|(i, p)| ((p[0] - x).powi(2) + (p[1] - y).powi(2), i as u32))
+                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        }
+        best.map(|(_, i)| self.points[i as usize])
+    }
+}
+
 /// Lane centreline points of a scenario, with their directions: `(x, y, heading)`.
-pub fn lane_points(scenario: &Scenario) -> Vec<[f32; 3]> {
+pub fn lane_points(scenario: &Scenario) -> LaneIndex {
     let mut out = Vec::new();
     for f in &scenario.map_features {
         if let MapFeatureKind::Lane(l) = &f.kind {
@@ -42,7 +111,7 @@ pub fn lane_points(scenario: &Scenario) -> Vec<[f32; 3]> {
             }
         }
     }
-    out
+    LaneIndex::new(out)
 }
 
 /// The action taken from `now` to `next` over `dt` s: (acceleration, yaw rate).
@@ -56,7 +125,7 @@ pub fn state_features(
     previous: Option<&Kinematic>,
     other: Option<&Kinematic>,
     others: &[Kinematic],
-    lanes: &[[f32; 3]],
+    lanes: &LaneIndex,
     dt: f32,
     out: &mut Vec<f32>,
 ) {
@@ -92,10 +161,7 @@ pub fn state_features(
             _ => out.extend_from_slice(&[0.0, 0.0, 0.0, 0.0, 0.0]),
         }
     }
-    let nearest = lanes.iter().min_by(|a, b| {
-        ((a[0] - me.x).powi(2) + (a[1] - me.y).powi(2)).total_cmp(&((b[0] - me.x).powi(2) + (b[1] - me.y).powi(2)))
-    });
-    match nearest {
+    match lanes.nearest(me.x, me.y) {
         Some(l) => {
             let (ls, lc) = l[2].sin_cos();
             let lateral = -ls * (me.x - l[0]) + lc * (me.y - l[1]);
@@ -148,4 +214,35 @@ pub fn logged_pairs(scenario: &Scenario, dt: f32) -> (Vec<f32>, Vec<f32>) {
         }
     }
     (states, actions)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_nearest_equals_brute_force() {
+        let mut state = 12345u64;
+        let mut rand = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let points: Vec<[f32; 3]> =
+            (0..500).map(|_| [400.0 * rand() - 200.0, 300.0 * rand() - 150.0, rand()]).collect();
+        let index = LaneIndex::new(points.clone());
+        for _ in 0..300 {
+            let (x, y) = (900.0 * rand() - 450.0, 900.0 * rand() - 450.0);
+            let brute = points
+                .iter()
+                .enumerate()
+                .min_by(|a, b| {
+                    ((a.1[0] - x).powi(2) + (a.1[1] - y).powi(2))
+                        .total_cmp(&((b.1[0] - x).powi(2) + (b.1[1] - y).powi(2)))
+                        .then(a.0.cmp(&b.0))
+                })
+                .map(|(_, p)| *p);
+            assert_eq!(index.nearest(x, y), brute, "query ({x}, {y})");
+        }
+        assert_eq!(LaneIndex::new(Vec::new()).nearest(0.0, 0.0), None);
+    }
 }
