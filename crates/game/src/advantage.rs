@@ -5,7 +5,7 @@
 use candle_core::{Device, Tensor};
 use nashformer_scene::Scenario;
 
-use crate::features::{action, lane_points, state_features, Kinematic, STATE_DIM};
+use crate::features::{action, lane_index, state_features, Kinematic, STATE_DIM};
 use crate::utility::UtilityModel;
 
 fn kinematic(s: &nashformer_scene::ObjectState) -> Kinematic {
@@ -49,7 +49,7 @@ pub fn cumulative_advantages(
     device: &Device,
 ) -> candle_core::Result<Vec<f32>> {
     let now = scenario.current_time_index;
-    let lanes = lane_points(scenario);
+    let lanes = lane_index(scenario);
     let current: [Kinematic; 2] = pair.map(|i| kinematic(&scenario.tracks[i].states[now]));
     let previous: [Option<Kinematic>; 2] =
         pair.map(|i| now.checked_sub(1).map(|p| &scenario.tracks[i].states[p]).filter(|s| s.valid).map(kinematic));

@@ -6,6 +6,8 @@
 //! the nearest lane centreline. Its action: (longitudinal acceleration, yaw rate) from
 //! finite differences of the next step.
 
+use std::collections::HashMap;
+
 use nashformer_scene::{MapFeatureKind, Scenario};
 
 /// Nearest other agents described in a state.
@@ -32,11 +34,13 @@ fn wrap(a: f32) -> f32 {
 }
 
 /// Lane centreline points of a scenario with their directions, `(x, y, heading)`, in a
-/// grid for nearest-point queries.
+/// uniform grid for nearest-point queries.
 #[derive(Debug, Clone, Default)]
 pub struct LaneIndex {
     points: Vec<[f32; 3]>,
-    cells: std::collections::HashMap<(i32, i32), Vec<u32>>,
+    cells: HashMap<(i32, i32), Vec<u32>>,
+    /// The lowest and highest occupied cell on each axis: `[min_x, min_y, max_x, max_y]`.
+    bounds: [i32; 4],
 }
 
 /// Grid cell size of [`LaneIndex`] (m).
@@ -45,63 +49,70 @@ const LANE_CELL: f32 = 8.0;
 impl LaneIndex {
     /// Indexes points `(x, y, heading)`.
     pub fn new(points: Vec<[f32; 3]>) -> Self {
-        let mut cells: std::collections::HashMap<(i32, i32), Vec<u32>> = std::collections::HashMap::new();
+        let mut cells: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
+        let mut bounds = [i32::MAX, i32::MAX, i32::MIN, i32::MIN];
         for (i, p) in points.iter().enumerate() {
-            cells.entry(Self::cell(p[0], p[1])).or_default().push(i as u32);
+            let (cx, cy) = Self::cell(p[0], p[1]);
+            bounds = [bounds[0].min(cx), bounds[1].min(cy), bounds[2].max(cx), bounds[3].max(cy)];
+            cells.entry((cx, cy)).or_default().push(i as u32);
         }
-        Self { points, cells }
+        Self { points, cells, bounds }
     }
 
     fn cell(x: f32, y: f32) -> (i32, i32) {
         ((x / LANE_CELL).floor() as i32, (y / LANE_CELL).floor() as i32)
     }
 
+    /// Keeps in `best` (squared distance, index) the nearer of it and the points of `cell`.
+    fn scan_cell(&self, cell: (i32, i32), x: f32, y: f32, best: &mut Option<(f32, u32)>) {
+        for &i in self.cells.get(&cell).map_or(&[][..], |v| &v[..]) {
+            let p = self.points[i as usize];
+            let d = (p[0] - x).powi(2) + (p[1] - y).powi(2);
+            if best.is_none_or(|(bd, bi)| d < bd || (d == bd && i < bi)) {
+                *best = Some((d, i));
+            }
+        }
+    }
+
     /// The point nearest to `(x, y)` (ties: the earlier point), searched ring by ring of
-    /// cells until no nearer point can remain.
+    /// cells around the query's cell until no nearer point can remain.
     pub fn nearest(&self, x: f32, y: f32) -> Option<[f32; 3]> {
         if self.points.is_empty() {
             return None;
         }
         let (cx, cy) = Self::cell(x, y);
+        let [x0, y0, x1, y1] = self.bounds;
+        // Rings before `first` and after `last` hold no occupied cell.
+        let first = (x0 - cx).max(cx - x1).max(y0 - cy).max(cy - y1).max(0);
+        let last = (cx - x0).max(x1 - cx).max(cy - y0).max(y1 - cy);
         let mut best: Option<(f32, u32)> = None;
-        for ring in 0..64i32 {
-            for dx in -ring..=ring {
-                for dy in -ring..=ring {
-                    if dx.abs() != ring && dy.abs() != ring {
-                        continue;
-                    }
-                    for &i in self.cells.get(&(cx + dx, cy + dy)).map_or(&[][..], |v| &v[..]) {
-                        let p = self.points[i as usize];
-                        let d = (p[0] - x).powi(2) + (p[1] - y).powi(2);
-                        if best.is_none_or(|(bd, bi)| d < bd || (d == bd && i < bi)) {
-                            best = Some((d, i));
-                        }
-                    }
+        let visit = |dx: i32, dy: i32, best: &mut Option<(f32, u32)>| self.scan_cell((cx + dx, cy + dy), x, y, best);
+        for ring in first..=last {
+            if ring == 0 {
+                visit(0, 0, &mut best);
+            } else {
+                // The ring's perimeter: its top and bottom rows, then its side columns.
+                for d in -ring..=ring {
+                    visit(d, -ring, &mut best);
+                    visit(d, ring, &mut best);
+                }
+                for d in 1 - ring..ring {
+                    visit(-ring, d, &mut best);
+                    visit(ring, d, &mut best);
                 }
             }
-            // Points in later rings are at least `ring * cell` away.
-            if let Some((bd, _)) = best {
-                let reach = ring as f32 * LANE_CELL;
-                if bd <= reach * reach {
-                    break;
-                }
+            // Every point in a later ring is at least `ring * LANE_CELL` away.
+            let reach = ring as f32 * LANE_CELL;
+            if best.is_some_and(|(bd, _)| bd < reach * reach) {
+                break;
             }
-        }
-        if best.is_none() {
-            // Farther than 64 cells: scan everything.
-            best = self
-                .points
-                .iter()
-                .enumerate()
-                .map(|(i, p)| ((p[0] - x).powi(2) + (p[1] - y).powi(2), i as u32))
-                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         }
         best.map(|(_, i)| self.points[i as usize])
     }
 }
 
-/// Lane centreline points of a scenario, with their directions: `(x, y, heading)`.
-pub fn lane_points(scenario: &Scenario) -> LaneIndex {
+/// The lane centreline points of a scenario, with their directions `(x, y, heading)`, indexed.
+pub fn lane_index(scenario: &Scenario) -> LaneIndex {
     let mut out = Vec::new();
     for f in &scenario.map_features {
         if let MapFeatureKind::Lane(l) = &f.kind {
@@ -175,7 +186,7 @@ pub fn state_features(
 /// Logged (state, action) pairs of every vehicle of a scenario with three consecutive
 /// valid steps; the other target is the nearest other vehicle.
 pub fn logged_pairs(scenario: &Scenario, dt: f32) -> (Vec<f32>, Vec<f32>) {
-    let lanes = lane_points(scenario);
+    let lanes = lane_index(scenario);
     let n = scenario.n_steps();
     let kin = |s: &nashformer_scene::ObjectState| Kinematic {
         x: s.x as f32,
@@ -230,8 +241,10 @@ mod tests {
         let points: Vec<[f32; 3]> =
             (0..500).map(|_| [400.0 * rand() - 200.0, 300.0 * rand() - 150.0, rand()]).collect();
         let index = LaneIndex::new(points.clone());
-        for _ in 0..300 {
-            let (x, y) = (900.0 * rand() - 450.0, 900.0 * rand() - 450.0);
+        // Queries near the points, and far ones (up to 4 km) beyond the occupied cells.
+        for q in 0..400 {
+            let span = if q < 300 { 900.0 } else { 8000.0 };
+            let (x, y) = (span * rand() - span / 2.0, span * rand() - span / 2.0);
             let brute = points
                 .iter()
                 .enumerate()
@@ -244,5 +257,9 @@ mod tests {
             assert_eq!(index.nearest(x, y), brute, "query ({x}, {y})");
         }
         assert_eq!(LaneIndex::new(Vec::new()).nearest(0.0, 0.0), None);
+        // The first point found (a corner of ring 63, 718 m away) is not the nearest: a
+        // point straight along ring 65 is 524 m away.
+        let (corner, straight) = ([508.0, 508.0, 0.0], [524.0, 4.0, 1.0]);
+        assert_eq!(LaneIndex::new(vec![corner, straight]).nearest(4.0, 4.0), Some(straight));
     }
 }
