@@ -1,7 +1,9 @@
 //! The `nashformer` command.
 
 pub(crate) mod cli;
+mod evaluation;
 mod render;
+mod study;
 mod train;
 
 use clap::Parser;

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 
 use nashformer_scene as ns;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::config::SimConfig;
 use crate::game::{outcomes, Outcome, Player, N_FUTURE};
@@ -19,7 +19,7 @@ pub const N_HISTORY: usize = 10;
 pub const N_STEPS: usize = N_HISTORY + 1 + N_FUTURE;
 
 /// One feasible outcome as the sidecar records it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OutcomeRecord {
     /// Its name.
     pub name: String,
@@ -34,7 +34,7 @@ pub struct OutcomeRecord {
 }
 
 /// Interaction labels computed from the realised trajectories.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct InteractionLabels {
     /// `[yielding_id, other_id]` pairs.
     pub r#yield: Vec<[i32; 2]>,
@@ -47,7 +47,7 @@ pub struct InteractionLabels {
 }
 
 /// The sidecar line of one scene.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SceneLabels {
     /// The scenario's id.
     pub scenario_id: String,

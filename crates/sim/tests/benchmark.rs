@@ -34,6 +34,12 @@ fn files_read_back_with_the_expected_structure() {
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
     assert_eq!(labels.len(), 30);
+    // Each line reads back into the typed labels unchanged (the evaluation reads them so).
+    let again = scenes(30, 3);
+    for (line, scene) in std::fs::read_to_string(&summary.labels_path).unwrap().lines().zip(&again) {
+        let typed: nashformer_sim::SceneLabels = serde_json::from_str(line).unwrap();
+        assert_eq!(typed, scene.labels);
+    }
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["n_scenes"], 30);

@@ -1,6 +1,7 @@
 //! Command-line arguments and dispatch.
 
 mod analyze;
+mod demo;
 mod eval;
 mod generate;
 mod inspect;
@@ -24,6 +25,11 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The whole pipeline on the built-in benchmark: data, utility model, base and game-aware
+    /// predictors, FPS / NMS / NES evaluation, report.md with tables and pictures.
+    Demo(demo::DemoArgs),
+    /// Longer studies: `experiment ablation --preset small --out DIR`.
+    Experiment(demo::ExperimentArgs),
     /// Generate the built-in interactive benchmark (WOMD Scenario files + labels).
     Generate(generate::GenerateArgs),
     /// Summarize the scenarios of WOMD Scenario TFRecord files.
@@ -47,6 +53,8 @@ enum Command {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Demo(args) => demo::run_demo(args),
+        Command::Experiment(args) => demo::run_experiment(args),
         Command::Generate(args) => generate::run(args),
         Command::Inspect(args) => inspect::run(args),
         Command::Plot(args) => plot::run(args),

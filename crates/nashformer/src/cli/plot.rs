@@ -61,6 +61,8 @@ fn overlay(
             })
             .transpose()?
             .unwrap_or_default(),
+        mode_labels: Vec::new(),
+        caption: None,
     })
 }
 

@@ -100,34 +100,84 @@ pub fn load_utility(dir: &Path, device: &Device) -> anyhow::Result<(UtilityModel
     Ok((model, map))
 }
 
+/// A utility-model training job, resolved.
+#[derive(Debug, Clone)]
+pub struct UtilityJob {
+    /// Training files.
+    pub data: Vec<PathBuf>,
+    /// Held-out files (may be empty).
+    pub val: Vec<PathBuf>,
+    /// Output directory.
+    pub out: PathBuf,
+    /// Optimiser steps.
+    pub steps: usize,
+    /// (state, action) pairs per step.
+    pub batch_size: usize,
+    /// AdamW learning rate.
+    pub learning_rate: f64,
+    /// Seed of the initialisation and the data order.
+    pub seed: u64,
+}
+
+/// What a utility training run measured.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+pub struct UtilitySummary {
+    /// Training (state, action) pairs.
+    pub pairs: usize,
+    /// IRL loss of the first step.
+    pub first_loss: f32,
+    /// IRL loss of the last step.
+    pub last_loss: f32,
+    /// Held-out mean log-likelihood of the logged actions and of actions with 1.5 m/s^2
+    /// more acceleration (when held-out files were given).
+    pub held_out: Option<[f32; 2]>,
+}
+
 pub fn run(args: TrainUtilityArgs) -> anyhow::Result<ExitCode> {
-    if args.steps == 0 || args.batch_size == 0 {
+    let job = UtilityJob {
+        data: tfrecord_files(&args.data)?,
+        val: tfrecord_files(&args.val)?,
+        out: args.out,
+        steps: args.steps,
+        batch_size: args.batch_size,
+        learning_rate: args.learning_rate,
+        seed: args.seed,
+    };
+    train_utility(&job)?;
+    println!("{}", job.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Trains the utility model with the IRL loss and writes it atomically to `out/utility/`.
+pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
+    if job.steps == 0 || job.batch_size == 0 {
         bail!("--steps and --batch-size must be at least 1");
     }
     let device = Device::Cpu;
-    let (x, u) = pairs(&tfrecord_files(&args.data)?)?;
+    let (x, u) = pairs(&job.data)?;
     let n = u.len() / 2;
     if n == 0 {
         bail!("no vehicle with three consecutive observed steps in the data");
     }
     eprintln!("training the utility model on {n} logged (state, action) pairs");
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::create_dir_all(&job.out).with_context(|| format!("creating {}", job.out.display()))?;
     let cfg = UtilityConfig::default();
     let map = VarMap::new();
     let model = UtilityModel::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &device))?;
-    deterministic_init(&map, args.seed)?;
+    deterministic_init(&map, job.seed)?;
     let mut optimizer = AdamW::new(&map, 0.0)?;
     let clamped: Vec<f32> = u.chunks(2).flat_map(|a| cfg.clamp([a[0], a[1]])).collect();
-    let bs = args.batch_size.min(n);
+    let bs = job.batch_size.min(n);
     let per_epoch = (n / bs).max(1);
-    let metrics = args.out.join("metrics.jsonl");
+    let metrics = job.out.join("metrics.jsonl");
     let _ = std::fs::remove_file(&metrics);
     let started = Instant::now();
     let mut order = Vec::new();
-    for step in 1..=args.steps {
+    let (mut first_loss, mut last_loss) = (f32::NAN, f32::NAN);
+    for step in 1..=job.steps {
         let pos = (step - 1) % per_epoch;
         if pos == 0 {
-            order = epoch_order(n, args.seed, ((step - 1) / per_epoch) as u64);
+            order = epoch_order(n, job.seed, ((step - 1) / per_epoch) as u64);
         }
         let rows = &order[pos * bs..(pos + 1) * bs];
         let bx: Vec<f32> = rows.iter().flat_map(|&r| x[r * STATE_DIM..(r + 1) * STATE_DIM].iter().copied()).collect();
@@ -138,20 +188,25 @@ pub fn run(args: TrainUtilityArgs) -> anyhow::Result<ExitCode> {
         if !value.is_finite() {
             bail!("non-finite IRL loss at step {step}; no model was written for it");
         }
-        optimizer.step(&loss, args.learning_rate, 1.0)?;
-        if step % 20 == 0 || step == args.steps {
+        optimizer.step(&loss, job.learning_rate, 1.0)?;
+        if step == 1 {
+            first_loss = value;
+        }
+        last_loss = value;
+        if step % 20 == 0 || step == job.steps {
             let line = serde_json::json!({ "step": step, "irl_loss": value, "pairs_per_s": (step * bs) as f64 / started.elapsed().as_secs_f64() });
             std::fs::OpenOptions::new()
                 .create(true)
                 .append(true)
                 .open(&metrics)
                 .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{line}\n").as_bytes()))?;
-            eprint!("\r  step {step}/{}  IRL loss {value:.3}   ", args.steps);
+            eprint!("\r  step {step}/{}  IRL loss {value:.3}   ", job.steps);
         }
     }
     eprintln!();
-    if !args.val.is_empty() {
-        let (vx, vu) = pairs(&tfrecord_files(&args.val)?)?;
+    let mut held_out = None;
+    if !job.val.is_empty() {
+        let (vx, vu) = pairs(&job.val)?;
         if !vu.is_empty() {
             let logged = mean_log_likelihood(&model, &vx, &vu, [0.0, 0.0], &device)?;
             let perturbed = mean_log_likelihood(&model, &vx, &vu, [1.5, 0.0], &device)?;
@@ -162,9 +217,9 @@ pub fn run(args: TrainUtilityArgs) -> anyhow::Result<ExitCode> {
                 .open(&metrics)
                 .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{line}\n").as_bytes()))?;
             eprintln!("held-out log-likelihood: logged {logged:.3}, accel +1.5 m/s^2 {perturbed:.3}");
+            held_out = Some([logged, perturbed]);
         }
     }
-    save_utility(&args.out, &map, &cfg)?;
-    println!("{}", args.out.display());
-    Ok(ExitCode::SUCCESS)
+    save_utility(&job.out, &map, &cfg)?;
+    Ok(UtilitySummary { pairs: n, first_loss, last_loss, held_out })
 }

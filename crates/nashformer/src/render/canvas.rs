@@ -96,15 +96,53 @@ impl Canvas {
                 }
             }
         }
-        nashformer_scene::write_atomically(path, |file| {
-            let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
-            encoder.set_color(png::ColorType::Rgb);
-            encoder.set_depth(png::BitDepth::Eight);
-            let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
-            writer.write_image_data(&small).map_err(std::io::Error::other)?;
-            writer.finish().map_err(std::io::Error::other)?;
-            Ok(())
-        })
-        .with_context(|| format!("writing {}", path.display()))
+        write_rgb(path, self.width, self.height, &small)
     }
+}
+
+/// Writes 8-bit RGB pixels as a PNG, atomically.
+fn write_rgb(path: &Path, width: u32, height: u32, pixels: &[u8]) -> anyhow::Result<()> {
+    nashformer_scene::write_atomically(path, |file| {
+        let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
+        writer.write_image_data(pixels).map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)?;
+        Ok(())
+    })
+    .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Reads an 8-bit RGB PNG written by [`Canvas::save_png`]: (width, height, pixels).
+fn read_rgb(path: &Path) -> anyhow::Result<(u32, u32, Vec<u8>)> {
+    let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .with_context(|| format!("{}: not a PNG", path.display()))?;
+    let mut pixels = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut pixels).with_context(|| format!("decoding {}", path.display()))?;
+    if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight {
+        anyhow::bail!("{}: expected an 8-bit RGB PNG", path.display());
+    }
+    pixels.truncate(info.buffer_size());
+    Ok((info.width, info.height, pixels))
+}
+
+/// Places PNG pictures left to right (tops aligned, `gap` white pixels apart) in one PNG.
+pub fn side_by_side(parts: &[&Path], gap: u32, out: &Path) -> anyhow::Result<()> {
+    let pictures = parts.iter().map(|p| read_rgb(p)).collect::<anyhow::Result<Vec<_>>>()?;
+    let width = pictures.iter().map(|p| p.0).sum::<u32>() + gap * (pictures.len().max(1) as u32 - 1);
+    let height = pictures.iter().map(|p| p.1).max().unwrap_or(1);
+    let mut pixels = vec![255u8; (width * height * 3) as usize];
+    let mut x0 = 0u32;
+    for (w, h, src) in &pictures {
+        for y in 0..*h {
+            let from = (y * w * 3) as usize;
+            let to = ((y * width + x0) * 3) as usize;
+            pixels[to..to + (*w * 3) as usize].copy_from_slice(&src[from..from + (*w * 3) as usize]);
+        }
+        x0 += w + gap;
+    }
+    write_rgb(out, width, height, &pixels)
 }

@@ -21,6 +21,10 @@ pub struct SampleOverlay {
     pub labels: Vec<usize>,
     /// Each mode's agents' paths: `[M][I][T]`.
     pub modes: Vec<Vec<Vec<[f32; 2]>>>,
+    /// Each mode's colour label, `[M]` (by default, when empty, its index).
+    pub mode_labels: Vec<usize>,
+    /// A line under the picture's title (e.g. the sampling method).
+    pub caption: Option<String>,
 }
 
 /// A colour per equilibrium label.
@@ -100,7 +104,7 @@ pub fn render_scenario_with(
             draw_overlay(root, o, &view)?;
         }
         if labels {
-            draw_annotations(root, scenario, pair, &view, s)?;
+            draw_annotations(root, scenario, pair, &view, s, overlay.and_then(|o| o.caption.as_deref()))?;
         }
         draw_scale_bar(root, &view, labels, s)?;
         Ok(())
@@ -256,7 +260,8 @@ fn draw_overlay(root: &Area, overlay: &SampleOverlay, view: &View) -> anyhow::Re
         }
     }
     for (m, mode) in overlay.modes.iter().enumerate() {
-        let color = LABEL_COLORS[m % LABEL_COLORS.len()];
+        let label = overlay.mode_labels.get(m).copied().unwrap_or(m);
+        let color = LABEL_COLORS[label % LABEL_COLORS.len()];
         for agent in mode {
             root.draw(&PathElement::new(path(agent), stroke(color, 3.2))).map_err(plot_err)?;
             if let Some(end) = agent.last() {
@@ -349,6 +354,7 @@ fn draw_annotations(
     pair: Option<[usize; 2]>,
     view: &View,
     s: f64,
+    caption: Option<&str>,
 ) -> anyhow::Result<()> {
     let now = scenario.current_time_index;
     let t_now =
@@ -356,6 +362,10 @@ fn draw_annotations(
     let title = format!("scenario {}   t = {:.1} s (step {} of {})", scenario.id, t_now, now, scenario.n_steps());
     let pad = (12.0 * s) as i32;
     root.draw(&Text::new(title, (pad, pad), text_style(17.0, TEXT))).map_err(plot_err)?;
+    if let Some(caption) = caption {
+        root.draw(&Text::new(caption.to_string(), (pad, pad + (24.0 * s) as i32), text_style(17.0, TEXT)))
+            .map_err(plot_err)?;
+    }
     if let Some(p) = pair {
         for (k, &i) in p.iter().enumerate() {
             if let Some(st) = scenario.tracks[i].states.get(now).filter(|st| st.valid) {

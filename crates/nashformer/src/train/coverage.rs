@@ -4,7 +4,8 @@
 
 use candle_core::{Device, Tensor};
 use nashformer_game::{
-    coverage_loss, cumulative_advantages, nearest_modes, target_histogram, MeanShift, PredictedHistogram, UtilityModel,
+    coverage_loss, cumulative_advantages, nearest_modes, target_histogram, MeanShift, MeanShiftResult,
+    PredictedHistogram, UtilityModel,
 };
 use nashformer_model::ModelOutput;
 use nashformer_scene::{Batch, Scenario};
@@ -44,7 +45,8 @@ pub fn world_paths(batch: &Batch, trajectories: &Tensor) -> anyhow::Result<Vec<V
         .collect())
 }
 
-fn flatten(paths: &[JointPath]) -> Vec<f32> {
+/// The `[K, 2, T, 2]` values of K joint paths, flattened.
+pub fn flatten(paths: &[JointPath]) -> Vec<f32> {
     paths.iter().flat_map(|p| p.iter().flat_map(|a| a.iter().flatten().copied())).collect()
 }
 
@@ -53,6 +55,19 @@ impl Coverage {
     pub fn load(cfg: &GameConfig, device: &Device) -> anyhow::Result<Self> {
         let (utility, _) = crate::cli::train_utility::load_utility(&cfg.utility, device)?;
         Ok(Self { utility, mean_shift: MeanShift::params(cfg.bandwidth).check()?, cfg: cfg.clone() })
+    }
+
+    /// The equilibria of K joint candidates of one scene (world frame, every future step):
+    /// their cumulative advantages under the utility model, then Mean Shift.
+    pub fn equilibria(
+        &self,
+        scenario: &Scenario,
+        pair: [usize; 2],
+        candidates: &[JointPath],
+    ) -> anyhow::Result<MeanShiftResult> {
+        let scores = cumulative_advantages(&self.utility, scenario, pair, candidates, 0.1, &Device::Cpu)?;
+        let n_steps = candidates.first().map_or(0, |c| c[0].len());
+        Ok(self.mean_shift.fit(&flatten(candidates), &scores, 2, n_steps)?)
     }
 
     /// `L_cov` of a batch (mean over scenes).
@@ -78,8 +93,7 @@ impl Coverage {
         let (mut labels, mut targets) = (Vec::new(), Vec::new());
         for (s, (scenario, pair)) in scenes.iter().enumerate() {
             let candidates: Vec<JointPath> = per_layer.iter().flat_map(|l| l[s].iter().cloned()).collect();
-            let scores = cumulative_advantages(&self.utility, scenario, *pair, &candidates, 0.1, &Device::Cpu)?;
-            let fit = self.mean_shift.fit(&flatten(&candidates), &scores, 2, f)?;
+            let fit = self.equilibria(scenario, *pair, &candidates)?;
             let mode_scores: Vec<f32> = fit.modes.iter().map(|m| m.score).collect();
             n_modes += fit.modes.len();
             labels.push(nearest_modes(&fit.modes, &flatten(&finals[s]), 2, f)?);

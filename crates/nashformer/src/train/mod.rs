@@ -157,6 +157,17 @@ pub fn validate(
     Ok(metrics)
 }
 
+/// A trained predictor from a run directory's newest checkpoint, its config and its step.
+pub fn load_trained(run: &Path, device: &Device) -> anyhow::Result<(NashFormer, TrainConfig, usize)> {
+    let found =
+        checkpoint::latest(run).with_context(|| format!("{}: no checkpoint in this run directory", run.display()))?;
+    let cfg = checkpoint::load_config(&found)?;
+    let mut map = VarMap::new();
+    let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, device))?;
+    let state = checkpoint::load(&found, &mut map, None, device)?;
+    Ok((model, cfg, state.step))
+}
+
 /// Runs (or resumes) training; returns the run directory.
 pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
     let device = job.device.clone();

@@ -1,0 +1,148 @@
+//! The sizes of an ablation study: how much data, how long each model trains.
+
+use anyhow::bail;
+use serde::{Deserialize, Serialize};
+
+/// Everything the study's stages are sized by; saved as `DIR/plan.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    /// What the plan is called in the report (`demo`, `demo --quick`, `ablation`).
+    pub name: String,
+    /// The predictor preset (`tiny`, `small`, `paper`).
+    pub preset: String,
+    /// Joint motion queries K (the preset's value is replaced).
+    pub n_queries: usize,
+    /// Generated scenes per split.
+    pub train_scenes: u64,
+    /// Validation scenes (scored during training).
+    pub val_scenes: u64,
+    /// Held-out test scenes (the report's numbers).
+    pub test_scenes: u64,
+    /// Seed of the data (splits use seed, seed + 1, seed + 2) and of both predictors.
+    pub seed: u64,
+    /// Utility-model optimiser steps.
+    pub utility_steps: usize,
+    /// Predictor optimiser steps (the same for both predictors).
+    pub predictor_steps: usize,
+    /// Scenes per predictor step.
+    pub batch_size: usize,
+    /// Peak learning rate of the predictors.
+    pub learning_rate: f64,
+    /// Weight of the coverage loss in the game-aware predictor (the paper's 10).
+    pub gamma: f64,
+    /// Mean Shift bandwidth (m), for the coverage loss and the equilibrium labels.
+    pub bandwidth: f32,
+    /// Validate every this many steps.
+    pub validate_every: usize,
+    /// Test scenes drawn with their chosen modes.
+    pub n_pictures: usize,
+}
+
+impl Plan {
+    /// `nashformer demo`: about 12 minutes on 2 CPU cores.
+    pub fn demo() -> Self {
+        Self {
+            name: "demo".into(),
+            preset: "tiny".into(),
+            n_queries: 32,
+            train_scenes: 2500,
+            val_scenes: 150,
+            test_scenes: 300,
+            seed: 0,
+            utility_steps: 300,
+            predictor_steps: 1200,
+            batch_size: 8,
+            learning_rate: 1e-3,
+            gamma: 10.0,
+            bandwidth: 10.0,
+            validate_every: 300,
+            n_pictures: 3,
+        }
+    }
+
+    /// `nashformer demo --quick`: about 3 minutes on 2 CPU cores, for smoke tests.
+    pub fn quick() -> Self {
+        Self {
+            name: "demo --quick".into(),
+            train_scenes: 500,
+            val_scenes: 50,
+            test_scenes: 100,
+            utility_steps: 100,
+            predictor_steps: 250,
+            validate_every: 125,
+            ..Self::demo()
+        }
+    }
+
+    /// `nashformer experiment ablation --preset NAME`: the same study, longer and larger.
+    pub fn ablation(preset: &str) -> anyhow::Result<Self> {
+        nashformer_model::ModelConfig::preset(preset)?;
+        let n_queries = match preset {
+            "paper" => 100,
+            _ => 64,
+        };
+        Ok(Self {
+            name: "ablation".into(),
+            preset: preset.into(),
+            n_queries,
+            train_scenes: 8000,
+            val_scenes: 300,
+            test_scenes: 1000,
+            utility_steps: 600,
+            predictor_steps: 4000,
+            validate_every: 500,
+            n_pictures: 4,
+            ..Self::demo()
+        })
+    }
+
+    /// Checks the sizes, naming the first that is wrong.
+    pub fn check(&self) -> anyhow::Result<()> {
+        for (field, v) in [
+            ("n_queries", self.n_queries as u64),
+            ("train_scenes", self.train_scenes),
+            ("val_scenes", self.val_scenes),
+            ("test_scenes", self.test_scenes),
+            ("utility_steps", self.utility_steps as u64),
+            ("predictor_steps", self.predictor_steps as u64),
+            ("batch_size", self.batch_size as u64),
+        ] {
+            if v == 0 {
+                bail!("plan: {field} must be at least 1");
+            }
+        }
+        if self.n_queries < 6 {
+            bail!("plan: n_queries = {} but the study chooses 6 joint modes", self.n_queries);
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            bail!("plan: learning_rate = {} must be positive", self.learning_rate);
+        }
+        if !(self.gamma > 0.0 && self.gamma.is_finite()) {
+            bail!("plan: gamma = {} must be positive (the game-aware model needs the coverage loss)", self.gamma);
+        }
+        if !(self.bandwidth > 0.0 && self.bandwidth.is_finite()) {
+            bail!("plan: bandwidth = {} must be positive", self.bandwidth);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_check_and_rules_name_the_field() {
+        Plan::demo().check().unwrap();
+        Plan::quick().check().unwrap();
+        Plan::ablation("small").unwrap().check().unwrap();
+        assert!(Plan::ablation("huge").is_err());
+        let bad = Plan { test_scenes: 0, ..Plan::quick() };
+        assert!(bad.check().unwrap_err().to_string().contains("test_scenes"));
+        let few = Plan { n_queries: 4, ..Plan::quick() };
+        assert!(few.check().unwrap_err().to_string().contains("n_queries"));
+        let no_game = Plan { gamma: 0.0, ..Plan::quick() };
+        assert!(no_game.check().unwrap_err().to_string().contains("gamma"));
+    }
+}
