@@ -29,6 +29,41 @@ pub fn nearest_modes(modes: &[Mode], trajectories: &[f32], n_agents: usize, n_st
         .collect())
 }
 
+/// How the equilibria's cumulative advantages enter the target histogram.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdvantageScale {
+    /// `A_m` as they are (eq. 14 literally). Cumulative advantages sum log densities over
+    /// every step of both agents, so their spread between equilibria is often hundreds of
+    /// thousands on a learned predictor's samples, and `softmax(rho A_m)` is one-hot for
+    /// any `rho` near 1.
+    Raw,
+    /// `(A_m - mean) / std` over the scene's equilibria (0 when they are all equal): `rho`
+    /// then sets how much more the best equilibrium gets in units of the scene's spread.
+    /// This is the default.
+    #[default]
+    Standardized,
+}
+
+impl AdvantageScale {
+    /// The mode scores as the target histogram reads them.
+    pub fn apply(self, mode_scores: &[f32]) -> Vec<f32> {
+        match self {
+            AdvantageScale::Raw => mode_scores.to_vec(),
+            AdvantageScale::Standardized => {
+                let n = mode_scores.len().max(1) as f64;
+                let mean = mode_scores.iter().map(|&a| f64::from(a)).sum::<f64>() / n;
+                let var = mode_scores.iter().map(|&a| (f64::from(a) - mean).powi(2)).sum::<f64>() / n;
+                let std = var.sqrt();
+                mode_scores
+                    .iter()
+                    .map(|&a| if std > 0.0 { ((f64::from(a) - mean) / std) as f32 } else { 0.0 })
+                    .collect()
+            }
+        }
+    }
+}
+
 /// The target histogram `q*_m = softmax_m(rho A_m)`; `rho -> 0` is uniform.
 pub fn target_histogram(mode_scores: &[f32], rho: f32) -> Vec<f32> {
     let best = mode_scores.iter().map(|&a| rho * a).fold(f32::NEG_INFINITY, f32::max);

@@ -199,6 +199,28 @@ fn labels_and_histograms() {
 }
 
 #[test]
+fn standardized_advantages_are_scale_free() {
+    use nashformer_game::AdvantageScale;
+    // Scores 1, 2, 3: mean 2, population std sqrt(2/3) = 0.816497 -> z = -1.224745, 0, 1.224745.
+    let z = AdvantageScale::Standardized.apply(&[1.0, 2.0, 3.0]);
+    for (got, want) in z.iter().zip([-1.224_745, 0.0, 1.224_745]) {
+        assert!((got - want).abs() < 1e-5, "{z:?}");
+    }
+    // The same spread a million times larger gives the same target; raw scores go one-hot.
+    let big = [-1.0e6, -0.9e6, -0.8e6];
+    let small = [1.0, 2.0, 3.0];
+    let q_big = target_histogram(&AdvantageScale::Standardized.apply(&big), 1.0);
+    let q_small = target_histogram(&AdvantageScale::Standardized.apply(&small), 1.0);
+    for (a, b) in q_big.iter().zip(&q_small) {
+        assert!((a - b).abs() < 1e-5);
+    }
+    // softmax(z) with z = +-1.224745, 0: e^1.224745 = 3.4034, 1, e^-1.224745 = 0.2938 -> 3.4034 / 4.6972 = 0.7245.
+    assert!((q_small[2] - 0.724_5).abs() < 1e-3, "{q_small:?}");
+    assert_eq!(target_histogram(&AdvantageScale::Raw.apply(&big), 1.0), vec![0.0, 0.0, 1.0]);
+    assert_eq!(AdvantageScale::Standardized.apply(&[5.0, 5.0]), vec![0.0, 0.0]);
+}
+
+#[test]
 fn fast_path_matches_the_reference() {
     let ms = MeanShift::params(10.0).check().unwrap();
     for case in 0..40 {

@@ -69,7 +69,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let utility_dir = args.utility.clone().or_else(|| cfg.game.as_ref().map(|g| g.utility.clone()));
     let game = match utility_dir {
         Some(utility) => {
-            let game = GameConfig { utility, gamma: 0.0, bandwidth: args.bandwidth, rho: 1.0 };
+            // The run's target-histogram temperature, so that the KL is the one it trained on.
+            let (rho, scale) = cfg.game.as_ref().map_or((1.0, Default::default()), |g| (g.rho, g.scale));
+            let game = GameConfig { utility, gamma: 0.0, bandwidth: args.bandwidth, rho, scale };
             Some(Coverage::load(&game, &device)?)
         }
         None if needs_labels => {

@@ -76,6 +76,7 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
             gamma: args.gamma.unwrap_or(10.0),
             bandwidth: 10.0,
             rho: 1.0,
+            scale: Default::default(),
         });
     }
     if args.max_steps == Some(0) {

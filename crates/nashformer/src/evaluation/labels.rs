@@ -79,3 +79,50 @@ pub fn scene_recall(
     }
     outcome_recall(&feasible, &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nashformer_sim::{generate_scene, SimConfig};
+
+    /// Each target's logged future (the steps after the current one) as one joint sample.
+    fn logged_future(scenario: &Scenario, target_ids: [i32; 2], shift: f32) -> JointPath {
+        let now = scenario.current_time_index;
+        target_ids.map(|id| {
+            let track = scenario.tracks.iter().find(|t| t.id == id).unwrap();
+            track.states[now + 1..].iter().map(|s| [s.x as f32 + shift, s.y as f32]).collect()
+        })
+    }
+
+    #[test]
+    fn the_logged_future_recalls_its_outcome_and_a_far_sample_none() {
+        let mut covered = 0;
+        for i in 0..20 {
+            let scene = generate_scene(&SimConfig::default(), 11, i).unwrap();
+            let truth = logged_future(&scene.scenario, scene.labels.target_ids, 0.0);
+            let r = scene_recall(&scene.labels, &scene.scenario, &[&truth], 0.1).unwrap();
+            assert!(r.n_outcomes >= 1 && (0.0..=1.0).contains(&r.recall));
+            covered += usize::from(r.recall > 0.0);
+            let far = logged_future(&scene.scenario, scene.labels.target_ids, 60.0);
+            let none = scene_recall(&scene.labels, &scene.scenario, &[&far], 0.1).unwrap();
+            assert_eq!((none.recall, none.weighted_recall), (0.0, 0.0));
+        }
+        // The realised-class classifier recovers the drawn class from the true future in
+        // about 94 % of scenes (crates/sim tests); rare drawn outcomes (< 0.05) are not counted.
+        assert!(covered >= 15, "the logged future covered an outcome in {covered} of 20 scenes");
+    }
+
+    #[test]
+    fn labels_are_found_beside_the_data_and_bad_lines_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let scene = generate_scene(&SimConfig::default(), 3, 0).unwrap();
+        let line = serde_json::to_string(&scene.labels).unwrap();
+        std::fs::write(dir.path().join("labels.jsonl"), format!("{line}\n")).unwrap();
+        let found = BenchmarkLabels::find(&[dir.path().to_path_buf()]).unwrap();
+        assert_eq!(found.len(), 1);
+        assert_eq!(found.get(&scene.labels.scenario_id), Some(&scene.labels));
+        std::fs::write(dir.path().join("labels.jsonl"), format!("{line}\n{{\"scenario_id\": 3}}\n")).unwrap();
+        let err = BenchmarkLabels::find(&[dir.path().to_path_buf()]).unwrap_err();
+        assert!(format!("{err:#}").contains("labels.jsonl line 2"), "{err:#}");
+    }
+}

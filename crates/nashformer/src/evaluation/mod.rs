@@ -8,10 +8,12 @@ pub mod labels;
 mod summary;
 
 use candle_core::Device;
+use nashformer_game::MeanShiftResult;
 use nashformer_metrics::coverage::{coverage, InteractionConfig};
 use nashformer_metrics::womd::MotionMetricsConfig;
 use nashformer_model::NashFormer;
 use nashformer_sampling::{JointSamples, Sampler};
+use rayon::prelude::*;
 
 use crate::train::coverage::{world_paths, Coverage};
 use crate::train::data::Dataset;
@@ -89,13 +91,18 @@ pub fn evaluate(
         let pred = out.prediction();
         let coarse = evaluate::world_modes(&batch, &pred.trajectories, &pred.logits)?;
         let full = world_paths(&batch, &pred.trajectories)?;
-        for (j, ((modes, probs), paths)) in coarse.into_iter().zip(full).enumerate() {
+        // The equilibria of each scene's K samples, scenes in parallel.
+        let fits: Vec<Option<MeanShiftResult>> = full
+            .par_iter()
+            .zip(&scenes)
+            .map(|(paths, (scenario, pair))| settings.game.map(|g| g.equilibria(scenario, *pair, paths)).transpose())
+            .collect::<anyhow::Result<_>>()?;
+        for (j, (((modes, probs), paths), fit)) in coarse.into_iter().zip(full).zip(fits).enumerate() {
             let (scenario, pair) = scenes[j];
             let n_coarse = modes[0][0].len();
             let flat: Vec<f32> =
                 modes.iter().flat_map(|m| m.iter().flat_map(|a| a.iter().flatten().copied())).collect();
             let samples = JointSamples::new(&flat, &probs, 2, n_coarse)?;
-            let fit = settings.game.map(|g| g.equilibria(scenario, pair, &paths)).transpose()?;
             let lne = fit.as_ref().map(|f| f.labels.as_slice());
             let scene_labels = settings.labels.and_then(|l| l.get(&scenario.id));
             let mut chosen_all = Vec::new();

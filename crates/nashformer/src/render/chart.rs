@@ -31,6 +31,8 @@ pub struct LineChart {
     pub y_label: String,
     /// The lines.
     pub series: Vec<Series>,
+    /// Put the legend in the lower right corner (for rising curves) instead of the upper right.
+    pub legend_lower: bool,
 }
 
 /// Colours of the charts' lines, in order.
@@ -81,6 +83,7 @@ pub fn draw_charts(charts: &[LineChart], panel_width: u32, height: u32, path: &P
                     .label_style((FONT, 13 * s))
                     .axis_desc_style((FONT, 14 * s))
                     .x_labels(8)
+                    .x_label_formatter(&|v| format!("{v}"))
                     .y_labels(7);
             } else {
                 mesh.x_labels(0).y_labels(0);
@@ -111,7 +114,11 @@ pub fn draw_charts(charts: &[LineChart], panel_width: u32, height: u32, path: &P
                     .border_style(RGBColor(200, 200, 200))
                     .label_font((FONT, 13 * s))
                     .legend_area_size(30 * s)
-                    .position(SeriesLabelPosition::UpperRight)
+                    .position(if chart.legend_lower {
+                        SeriesLabelPosition::LowerRight
+                    } else {
+                        SeriesLabelPosition::UpperRight
+                    })
                     .draw()
                     .map_err(|e| err(&e))?;
             }

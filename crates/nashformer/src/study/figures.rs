@@ -119,12 +119,14 @@ fn curves(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
             x_label: "chosen samples".into(),
             y_label: "N_modes".into(),
             series: modes,
+            legend_lower: true,
         },
         LineChart {
             title: "accuracy".into(),
             x_label: "chosen samples".into(),
             y_label: "minADE (m)".into(),
             series: ade,
+            legend_lower: false,
         },
     ];
     let name = "coverage_vs_samples.png";
@@ -140,14 +142,15 @@ fn curves(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
 /// (step, loss) of logged steps and (step, minADE, KL) of validations, from `metrics.jsonl`.
 type Curves = (Vec<(f64, f64)>, Vec<(f64, f64)>, Vec<(f64, f64)>);
 
-fn read_log(path: &Path) -> anyhow::Result<Curves> {
+fn read_log(path: &Path, gamma: f64) -> anyhow::Result<Curves> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let (mut loss, mut ade, mut kl) = (Vec::new(), Vec::new(), Vec::new());
     for line in text.lines() {
         let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
         let Some(step) = v["step"].as_f64() else { continue };
         if let Some(l) = v["loss"].as_f64() {
-            loss.push((step, l));
+            // The prediction losses only, so that both models read on one scale.
+            loss.push((step, l - gamma * v["coverage"].as_f64().unwrap_or(0.0)));
         }
         if let Some(a) = v["validation"]["min_ade"].as_f64() {
             ade.push((step, a));
@@ -173,26 +176,30 @@ fn smooth(points: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
 fn training(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
     let mut charts = vec![
         LineChart {
-            title: "training loss (running mean)".into(),
+            title: "prediction loss (running mean)".into(),
             x_label: "step".into(),
             y_label: "loss".into(),
             series: vec![],
+            legend_lower: false,
         },
         LineChart {
             title: "validation minADE".into(),
             x_label: "step".into(),
             y_label: "minADE (m)".into(),
             series: vec![],
+            legend_lower: false,
         },
         LineChart {
             title: "validation KL(q || q*)".into(),
             x_label: "step".into(),
             y_label: "KL".into(),
             series: vec![],
+            legend_lower: false,
         },
     ];
     for (m, name) in MODELS.iter().enumerate() {
-        let (loss, ade, kl) = read_log(&results.dir.join("runs").join(name).join("metrics.jsonl"))?;
+        let gamma = if m == 1 { results.plan.gamma } else { 0.0 };
+        let (loss, ade, kl) = read_log(&results.dir.join("runs").join(name).join("metrics.jsonl"), gamma)?;
         let color = SERIES_COLORS[[0, 1][m]];
         let label = if m == 0 {
             "base (gamma = 0)".to_string()
@@ -207,8 +214,8 @@ fn training(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
     draw_charts(&charts, 500, 400, &dir.join(name))?;
     Ok(Picture {
         path: format!("pictures/{name}"),
-        caption: "Training loss (the game-aware loss includes gamma L_cov), validation minADE and validation \
-                  coverage KL of both predictors."
+        caption: "Training loss without the coverage term (NLL, classification, velocity), validation minADE \
+                  and validation coverage KL of both predictors."
             .into(),
     })
 }

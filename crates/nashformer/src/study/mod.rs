@@ -131,7 +131,13 @@ fn predictor_config(plan: &Plan, points: &[[f32; 4]], utility: &Path, gamma: f64
     cfg.optim.checkpoint_every = plan.validate_every.max(1);
     // Both predictors carry the utility model so that validation reports the coverage KL;
     // only the game-aware one trains with it (gamma = 0 measures it only).
-    cfg.game = Some(GameConfig { utility: utility.to_path_buf(), gamma, bandwidth: plan.bandwidth, rho: 1.0 });
+    cfg.game = Some(GameConfig {
+        utility: utility.to_path_buf(),
+        gamma,
+        bandwidth: plan.bandwidth,
+        rho: plan.rho,
+        scale: plan.scale,
+    });
     Ok(cfg)
 }
 
@@ -262,7 +268,13 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
     let device = Device::Cpu;
     let test = Dataset::load(&tfrecord_files(&[test_dir.clone()])?, &model_cfg)?;
     let labels = BenchmarkLabels::find(&[test_dir.clone()])?;
-    let game_cfg = GameConfig { utility: utility_model.clone(), gamma: 0.0, bandwidth: plan.bandwidth, rho: 1.0 };
+    let game_cfg = GameConfig {
+        utility: utility_model.clone(),
+        gamma: 0.0,
+        bandwidth: plan.bandwidth,
+        rho: plan.rho,
+        scale: plan.scale,
+    };
     let game = Coverage::load(&game_cfg, &device)?;
     let keep: Vec<usize> = (0..test.len().min(40)).collect();
     let (mut reports, mut details) = (Vec::new(), Vec::new());

@@ -33,6 +33,11 @@ pub struct Plan {
     pub gamma: f64,
     /// Mean Shift bandwidth (m), for the coverage loss and the equilibrium labels.
     pub bandwidth: f32,
+    /// Temperature of the target histogram `q* = softmax(rho A_m)` over the equilibria's
+    /// cumulative advantages.
+    pub rho: f32,
+    /// How the advantages enter `q*` (per-scene standardized by default).
+    pub scale: nashformer_game::AdvantageScale,
     /// Validate every this many steps.
     pub validate_every: usize,
     /// Test scenes drawn with their chosen modes.
@@ -56,6 +61,8 @@ impl Plan {
             learning_rate: 1e-3,
             gamma: 10.0,
             bandwidth: 10.0,
+            rho: 1.0,
+            scale: nashformer_game::AdvantageScale::Standardized,
             validate_every: 300,
             n_pictures: 3,
         }
@@ -123,6 +130,9 @@ impl Plan {
         }
         if !(self.bandwidth > 0.0 && self.bandwidth.is_finite()) {
             bail!("plan: bandwidth = {} must be positive", self.bandwidth);
+        }
+        if !(self.rho > 0.0 && self.rho.is_finite()) {
+            bail!("plan: rho = {} must be positive", self.rho);
         }
         Ok(())
     }

@@ -95,6 +95,10 @@ pub struct GameConfig {
     /// Temperature of the target histogram, `q* = softmax(rho A_m)`.
     #[serde(default = "default_rho")]
     pub rho: f32,
+    /// How the equilibria's advantages enter `q*`: `standardized` per scene (the default)
+    /// or `raw` (eq. 14 literally, one-hot in practice; see docs/game.md).
+    #[serde(default)]
+    pub scale: nashformer_game::AdvantageScale,
 }
 
 fn default_gamma() -> f64 {

@@ -9,6 +9,7 @@ use nashformer_game::{
 };
 use nashformer_model::ModelOutput;
 use nashformer_scene::{Batch, Scenario};
+use rayon::prelude::*;
 
 use super::config::GameConfig;
 use super::evaluate::JointPath;
@@ -90,14 +91,23 @@ impl Coverage {
             earlier.iter().map(|l| world_paths(batch, &l.trajectories)).collect::<anyhow::Result<_>>()?;
         let finals = world_paths(batch, &final_layer.trajectories)?;
         let f = batch.n_future;
+        // Scenes are independent: score them in parallel (results in scene order).
+        let fits: Vec<(Vec<usize>, Vec<f32>, usize)> = scenes
+            .par_iter()
+            .enumerate()
+            .map(|(s, (scenario, pair))| -> anyhow::Result<_> {
+                let candidates: Vec<JointPath> = per_layer.iter().flat_map(|l| l[s].iter().cloned()).collect();
+                let fit = self.equilibria(scenario, *pair, &candidates)?;
+                let mode_scores: Vec<f32> = fit.modes.iter().map(|m| m.score).collect();
+                let labels = nearest_modes(&fit.modes, &flatten(&finals[s]), 2, f)?;
+                Ok((labels, target_histogram(&self.cfg.scale.apply(&mode_scores), self.cfg.rho), fit.modes.len()))
+            })
+            .collect::<anyhow::Result<_>>()?;
         let (mut labels, mut targets) = (Vec::new(), Vec::new());
-        for (s, (scenario, pair)) in scenes.iter().enumerate() {
-            let candidates: Vec<JointPath> = per_layer.iter().flat_map(|l| l[s].iter().cloned()).collect();
-            let fit = self.equilibria(scenario, *pair, &candidates)?;
-            let mode_scores: Vec<f32> = fit.modes.iter().map(|m| m.score).collect();
-            n_modes += fit.modes.len();
-            labels.push(nearest_modes(&fit.modes, &flatten(&finals[s]), 2, f)?);
-            targets.push(target_histogram(&mode_scores, self.cfg.rho));
+        for (l, t, m) in fits {
+            labels.push(l);
+            targets.push(t);
+            n_modes += m;
         }
         let loss = coverage_loss(&final_layer.logits, &labels, &targets, PredictedHistogram::SummedProbabilities)?;
         Ok((loss, n_modes as f64 / scenes.len().max(1) as f64))

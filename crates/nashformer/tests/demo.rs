@@ -1,0 +1,80 @@
+//! `nashformer demo --quick` end to end on a small split, as a user runs it: every row
+//! and column of the report with finite numbers, the pictures, reuse on a rerun, and a
+//! clear error when the directory holds a different study.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn demo(dir: &Path, extra: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nashformer"))
+        .args(["demo", "--quick", "--train-scenes", "40", "--val-scenes", "6", "--test-scenes", "10"])
+        .args(["--steps", "6", "--utility-steps", "4", "--out"])
+        .arg(dir)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn is_png(path: &Path) -> bool {
+    std::fs::read(path).map(|b| b.starts_with(b"\x89PNG\r\n\x1a\n") && b.len() > 1000).unwrap_or(false)
+}
+
+#[test]
+fn quick_demo_writes_every_row_column_and_picture() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("study");
+    let out = demo(&dir, &[]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let report_md = dir.join("report.md");
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), report_md.display().to_string());
+    assert!(stderr.contains("[7/7]"), "progress through every stage: {stderr}");
+
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let columns: Vec<&str> = report["columns"].as_array().unwrap().iter().map(|c| c.as_str().unwrap()).collect();
+    for c in ["KL", "minADE", "minFDE", "miss rate", "mAP", "N_modes", "H_Util", "H_Yield", "H_Follow", "H_TTC", "recall", "weighted recall"] {
+        assert!(columns.contains(&c), "column {c} in {columns:?}");
+    }
+    let rows = report["rows"].as_array().unwrap();
+    let methods = ["FPS top 24", "FPS top 12", "NMS 2.5", "NMS 10", "NES 10"];
+    assert_eq!(rows.len(), 10);
+    for gt_loss in [false, true] {
+        for m in methods {
+            let row = rows.iter().find(|r| r["gt_loss"] == gt_loss && r["method"] == m).unwrap_or_else(|| panic!("row {gt_loss} {m}"));
+            let values = row["values"].as_array().unwrap();
+            assert_eq!(values.len(), columns.len());
+            for (c, v) in columns.iter().zip(values) {
+                let v = v.as_f64().unwrap_or_else(|| panic!("{gt_loss} {m}: {c} is {v}"));
+                assert!(v.is_finite(), "{gt_loss} {m}: {c} = {v}");
+            }
+        }
+    }
+    assert!(!report["claims"].as_array().unwrap().is_empty());
+
+    let md = std::fs::read_to_string(&report_md).unwrap();
+    for c in &columns {
+        assert!(md.contains(&format!(" {c} |")), "report.md has column {c}");
+    }
+    let pictures = report["pictures"].as_array().unwrap();
+    assert!(pictures.len() >= 3, "scenes, coverage curves, training curves: {pictures:?}");
+    for p in pictures {
+        let rel = p["path"].as_str().unwrap();
+        assert!(is_png(&dir.join(rel)), "{rel} is a PNG");
+        assert!(md.contains(rel), "report.md shows {rel}");
+    }
+    for name in ["coverage_vs_samples.png", "training_curves.png"] {
+        assert!(is_png(&dir.join("pictures").join(name)), "{name}");
+    }
+
+    // A rerun reuses the data, the utility model and both trained predictors.
+    let again = demo(&dir, &[]);
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{stderr}");
+    assert_eq!(stderr.matches("reused from an earlier run").count(), 4, "{stderr}");
+
+    // Another plan in the same directory is refused, naming the directory.
+    let other = demo(&dir, &["--seed", "9"]);
+    assert!(!other.status.success());
+    let stderr = String::from_utf8_lossy(&other.stderr);
+    assert!(stderr.contains("different plan") && stderr.contains("study"), "{stderr}");
+}
