@@ -128,3 +128,56 @@ fn bad_configs_are_named() {
         .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("has no checkpoint"));
 }
+
+/// The gamma comparison's sizes. Measured with these (release build, 2 cores, 46 s for
+/// both runs): held-out KL 2.92 with gamma = 0 (5.3 equilibria per scene) against 1.05
+/// with gamma = 10 (2.4), a ratio of 0.36.
+const COVERAGE_TRAIN_SCENES: u32 = 128;
+const COVERAGE_STEPS: usize = 200;
+const COVERAGE_BANDWIDTH: f32 = 1.0;
+const COVERAGE_MAX_RATIO: f64 = 0.7;
+
+/// The final validation's coverage KL and equilibria per scene of a run.
+fn final_validation(run: &Path) -> (f64, f64) {
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let v = text
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v.get("validation").is_some())
+        .last()
+        .expect("a validation line");
+    (v["validation"]["coverage_kl"].as_f64().unwrap(), v["validation"]["equilibria"].as_f64().unwrap())
+}
+
+#[test]
+fn the_coverage_loss_lowers_the_held_out_kl() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train_dir, val_dir) = (dir.path().join("train"), dir.path().join("val"));
+    generate(&train_dir, COVERAGE_TRAIN_SCENES, 31);
+    generate(&val_dir, 24, 32);
+    let utility = dir.path().join("utility");
+    let out = bin()
+        .args(["train-utility", "--steps", "60", "--batch-size", "1024", "--data"])
+        .arg(&train_dir)
+        .arg("--out")
+        .arg(&utility)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut kl = Vec::new();
+    for gamma in [0.0, 10.0] {
+        let path = config(dir.path(), COVERAGE_STEPS, 8, 2e-3);
+        let mut cfg: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        // A small bandwidth gives several equilibria per scene early in training.
+        cfg["game"] = json!({ "utility": utility.join("utility"), "gamma": gamma, "bandwidth": COVERAGE_BANDWIDTH });
+        std::fs::write(&path, cfg.to_string()).unwrap();
+        let run = dir.path().join(format!("gamma{gamma}"));
+        let out = train(&["--val", val_dir.to_str().unwrap()], &path, &train_dir, &run);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        kl.push(final_validation(&run));
+    }
+    let ((kl_base, modes_base), (kl_game, modes_game)) = (kl[0], kl[1]);
+    // The comparison means something only when the held-out scenes have several equilibria.
+    assert!(modes_base > 1.5 && modes_game > 1.5, "equilibria per scene {modes_base} / {modes_game}");
+    assert!(kl_game < COVERAGE_MAX_RATIO * kl_base, "held-out KL(q || q*): gamma 10 {kl_game} against gamma 0 {kl_base}");
+}

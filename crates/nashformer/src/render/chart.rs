@@ -33,6 +33,8 @@ pub struct LineChart {
     pub series: Vec<Series>,
     /// Put the legend in the lower right corner (for rising curves) instead of the upper right.
     pub legend_lower: bool,
+    /// Clip the vertical axis here (e.g. to see a loss's tail past its first steps).
+    pub y_max: Option<f64>,
 }
 
 /// Colours of the charts' lines, in order.
@@ -68,7 +70,10 @@ pub fn draw_charts(charts: &[LineChart], panel_width: u32, height: u32, path: &P
             let points =
                 || chart.series.iter().flat_map(|s| s.points.iter()).filter(|p| p.0.is_finite() && p.1.is_finite());
             let (x0, x1) = range(points().map(|p| p.0));
-            let (y0, y1) = range(points().map(|p| p.1));
+            let (y0, mut y1) = range(points().map(|p| p.1));
+            if let Some(max) = chart.y_max.filter(|m| m.is_finite() && *m > y0) {
+                y1 = y1.min(max);
+            }
             let mut builder = ChartBuilder::on(area);
             builder.margin(12 * s);
             if text {
@@ -91,8 +96,12 @@ pub fn draw_charts(charts: &[LineChart], panel_width: u32, height: u32, path: &P
             mesh.draw().map_err(|e| err(&e))?;
             for series in &chart.series {
                 let style = ShapeStyle { color: series.color.to_rgba(), filled: false, stroke_width: (2 * s) as u32 };
-                let pts: Vec<(f64, f64)> =
-                    series.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
+                let pts: Vec<(f64, f64)> = series
+                    .points
+                    .iter()
+                    .filter(|p| p.0.is_finite() && p.1.is_finite())
+                    .map(|&(x, y)| (x, y.min(y1)))
+                    .collect();
                 let drawn = if series.dashed {
                     ctx.draw_series(DashedLineSeries::new(pts.clone(), 9 * s, 5 * s, style)).map_err(|e| err(&e))?
                 } else {

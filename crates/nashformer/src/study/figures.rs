@@ -120,6 +120,7 @@ fn curves(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
             y_label: "N_modes".into(),
             series: modes,
             legend_lower: true,
+            y_max: None,
         },
         LineChart {
             title: "accuracy".into(),
@@ -127,6 +128,7 @@ fn curves(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
             y_label: "minADE (m)".into(),
             series: ade,
             legend_lower: false,
+            y_max: None,
         },
     ];
     let name = "coverage_vs_samples.png";
@@ -181,6 +183,7 @@ fn training(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
             y_label: "loss".into(),
             series: vec![],
             legend_lower: false,
+            y_max: None,
         },
         LineChart {
             title: "validation minADE".into(),
@@ -188,6 +191,7 @@ fn training(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
             y_label: "minADE (m)".into(),
             series: vec![],
             legend_lower: false,
+            y_max: None,
         },
         LineChart {
             title: "validation KL(q || q*)".into(),
@@ -195,6 +199,7 @@ fn training(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
             y_label: "KL".into(),
             series: vec![],
             legend_lower: false,
+            y_max: None,
         },
     ];
     for (m, name) in MODELS.iter().enumerate() {
@@ -206,6 +211,13 @@ fn training(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
         } else {
             format!("game-aware (gamma = {})", results.plan.gamma)
         };
+        // The first steps' losses are a hundred times the rest: show the tail.
+        let mut tail: Vec<f64> = loss.iter().skip(loss.len() / 2).map(|p| p.1).collect();
+        tail.sort_by(f64::total_cmp);
+        if let Some(&median) = tail.get(tail.len() / 2) {
+            let cap = 4.0 * median.abs().max(1e-3);
+            charts[0].y_max = Some(charts[0].y_max.map_or(cap, |c: f64| c.max(cap)));
+        }
         for (chart, points) in charts.iter_mut().zip([smooth(&loss, 10), ade, kl]) {
             chart.series.push(Series { name: label.clone(), color, dashed: false, points });
         }

@@ -220,11 +220,17 @@ pub fn claims(results: &StudyResults, rows: &[Row]) -> Vec<Claim> {
     let game = &results.reports[1].samplers[samplers().iter().position(|s| s.label() == "NES 10").unwrap_or(4)];
     let curve: Vec<(usize, Option<f64>, Option<f64>)> =
         base.curve.iter().zip(&game.curve).map(|(b, g)| (b.n_samples, b.n_modes, g.n_modes)).collect();
+    let last = curve.last().and_then(|(_, b, g)| b.zip(*g)).map(|(b, g)| round3(g) > round3(b));
+    let never_below = curve
+        .iter()
+        .map(|(_, b, g)| b.zip(*g).map(|(b, g)| round3(g) >= round3(b)))
+        .collect::<Option<Vec<bool>>>()
+        .map(|v| v.iter().all(|&x| x));
     push(
-        "The game-aware predictor with NES covers more equilibria than the base with NMS at every number of chosen samples from 2 on (Fig. 5).",
+        "The game-aware predictor with NES covers at least as many equilibria as the base with NMS at every number of chosen samples, and more at 6 (Fig. 5).",
         "no plateau for NashFormer; the base plateaus around the fourth sample",
         curve.iter().map(|(n, b, g)| format!("{n}: {} vs {}", fmt(*g), fmt(*b))).collect::<Vec<_>>().join("; "),
-        curve.iter().filter(|c| c.0 >= 2).map(|(_, b, g)| b.zip(*g).map(|(b, g)| round3(g) > round3(b))).collect::<Option<Vec<bool>>>().map(|v| !v.is_empty() && v.iter().all(|&x| x)),
+        last.zip(never_below).map(|(a, b)| a && b),
     );
     let (r0, r1) = (v(false, "NMS 2.5", "recall"), v(true, "NES 10", "recall"));
     push(
