@@ -30,9 +30,23 @@ fn quick_demo_writes_every_row_column_and_picture() {
     assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), report_md.display().to_string());
     assert!(stderr.contains("[7/7]"), "progress through every stage: {stderr}");
 
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
     let columns: Vec<&str> = report["columns"].as_array().unwrap().iter().map(|c| c.as_str().unwrap()).collect();
-    for c in ["KL", "minADE", "minFDE", "miss rate", "mAP", "N_modes", "H_Util", "H_Yield", "H_Follow", "H_TTC", "recall", "weighted recall"] {
+    for c in [
+        "KL",
+        "minADE",
+        "minFDE",
+        "miss rate",
+        "mAP",
+        "N_modes",
+        "H_Util",
+        "H_Yield",
+        "H_Follow",
+        "H_TTC",
+        "recall",
+        "weighted recall",
+    ] {
         assert!(columns.contains(&c), "column {c} in {columns:?}");
     }
     let rows = report["rows"].as_array().unwrap();
@@ -40,7 +54,10 @@ fn quick_demo_writes_every_row_column_and_picture() {
     assert_eq!(rows.len(), 10);
     for gt_loss in [false, true] {
         for m in methods {
-            let row = rows.iter().find(|r| r["gt_loss"] == gt_loss && r["method"] == m).unwrap_or_else(|| panic!("row {gt_loss} {m}"));
+            let row = rows
+                .iter()
+                .find(|r| r["gt_loss"] == gt_loss && r["method"] == m)
+                .unwrap_or_else(|| panic!("row {gt_loss} {m}"));
             let values = row["values"].as_array().unwrap();
             assert_eq!(values.len(), columns.len());
             for (c, v) in columns.iter().zip(values) {

@@ -177,7 +177,13 @@ fn the_coverage_loss_lowers_the_held_out_kl() {
         kl.push(final_validation(&run));
     }
     let ((kl_base, modes_base), (kl_game, modes_game)) = (kl[0], kl[1]);
+    eprintln!(
+        "held-out KL: gamma 0 {kl_base:.3} ({modes_base:.2} equilibria), gamma 10 {kl_game:.3} ({modes_game:.2})"
+    );
     // The comparison means something only when the held-out scenes have several equilibria.
     assert!(modes_base > 1.5 && modes_game > 1.5, "equilibria per scene {modes_base} / {modes_game}");
-    assert!(kl_game < COVERAGE_MAX_RATIO * kl_base, "held-out KL(q || q*): gamma 10 {kl_game} against gamma 0 {kl_base}");
+    assert!(
+        kl_game < COVERAGE_MAX_RATIO * kl_base,
+        "held-out KL(q || q*): gamma 10 {kl_game} against gamma 0 {kl_base}"
+    );
 }

@@ -22,7 +22,7 @@ pub fn nes(samples: &JointSamples, labels: &[usize], threshold: f32, n_select: u
         });
     }
     let order = samples.by_weight();
-    let mut chosen = Vec::with_capacity(n_select);
+    let mut chosen = Vec::with_capacity(n_select.min(samples.n_samples()));
     let mut taken_labels: Vec<usize> = Vec::new();
     for &k in &order {
         if chosen.len() >= n_select {

@@ -21,7 +21,7 @@ pub(crate) fn check_threshold(threshold: f32) -> Result<()> {
 /// Ties in weight go to the lower index.
 pub fn nms(samples: &JointSamples, threshold: f32, n_select: usize) -> Result<Selection> {
     check_threshold(threshold)?;
-    let mut chosen = Vec::with_capacity(n_select);
+    let mut chosen = Vec::with_capacity(n_select.min(samples.n_samples()));
     suppress_into(samples, &samples.by_weight(), threshold, n_select, &mut chosen);
     fill_by_weight(samples, n_select, &mut chosen);
     Ok(Selection::from_indices(samples, chosen))

@@ -80,6 +80,11 @@ fn nms_hand_example_and_fill() {
     assert_eq!(nms(&samples, 2.5, 3).unwrap().indices, vec![0, 3, 1]);
     // Exactly at the threshold is not "within" it.
     assert_eq!(nms(&samples, 2.0, 3).unwrap().indices, vec![0, 2, 3]);
+    // Asking for more than there are gives all of them (and allocates for K, not n_select:
+    // usize::MAX once aborted with a capacity overflow).
+    assert_eq!(nms(&samples, 2.5, usize::MAX).unwrap().indices.len(), 4);
+    assert_eq!(nes(&samples, &[0, 0, 1, 1], 2.5, usize::MAX).unwrap().indices.len(), 4);
+    assert_eq!(fps(&samples, usize::MAX, usize::MAX).unwrap().indices.len(), 4);
 }
 
 #[test]

@@ -55,11 +55,11 @@ fn trajectories(scene: &str, value: &Value) -> anyhow::Result<(Vec<f32>, usize, 
                 let path = || format!("trajectories[{k}][{i}][{t}]");
                 let xy = xy.as_array().filter(|a| a.len() == 2).ok_or_else(|| field(path(), "must be [x, y]"))?;
                 for v in xy {
-                    let v = v.as_f64().ok_or_else(|| field(path(), "holds a non-number"))?;
+                    let v = v.as_f64().ok_or_else(|| field(path(), "holds a non-number"))? as f32;
                     if !v.is_finite() {
-                        return Err(field(path(), "is not finite"));
+                        return Err(field(path(), "is not a finite 32-bit number"));
                     }
-                    flat.push(v as f32);
+                    flat.push(v);
                 }
             }
         }
@@ -75,9 +75,9 @@ fn numbers(scene: &str, name: &str, value: &Value, k: usize) -> anyhow::Result<V
     items
         .iter()
         .enumerate()
-        .map(|(i, v)| match v.as_f64() {
-            Some(x) if x.is_finite() => Ok(x as f32),
-            _ => Err(anyhow!("scene {scene:?}: {name}[{i}]: must be a finite number")),
+        .map(|(i, v)| match v.as_f64().map(|x| x as f32) {
+            Some(x) if x.is_finite() => Ok(x),
+            _ => Err(anyhow!("scene {scene:?}: {name}[{i}]: must be a finite 32-bit number")),
         })
         .collect()
 }
@@ -131,33 +131,50 @@ fn nested(flat: &[f32], n_steps: usize) -> Vec<Vec<[f32; 2]>> {
 pub fn run(args: AnalyzeArgs) -> anyhow::Result<ExitCode> {
     let text = std::fs::read_to_string(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
     let input: Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", args.input.display()))?;
-    let number = |key: &str, default: f64| -> anyhow::Result<f64> {
-        match input.get(key) {
-            None | Some(Value::Null) => Ok(default),
-            Some(v) => v.as_f64().ok_or_else(|| anyhow!("{}: {key} must be a number", args.input.display())),
-        }
-    };
-    let bandwidth = args.bandwidth.map_or_else(|| number("bandwidth", 10.0), |b| Ok(f64::from(b)))? as f32;
-    let rho = number("rho", 1.0)? as f32;
-    let n_select = number("n_select", 6.0)?;
-    if !(n_select >= 1.0 && n_select.fract() == 0.0) {
-        bail!("{}: n_select must be a whole number >= 1", args.input.display());
-    }
-    let mean_shift = MeanShift::params(bandwidth).check()?;
     let utility = args
         .utility
         .as_ref()
         .map(|dir| super::train_utility::load_utility(dir, &candle_core::Device::Cpu).map(|(m, _)| m))
         .transpose()?;
-    let scenes = input
-        .get("scenes")
-        .and_then(Value::as_array)
-        .ok_or_else(|| anyhow!("{}: needs a \"scenes\" array", args.input.display()))?;
+    let out = analyze(&input, &args.input.display().to_string(), args.bandwidth, utility.as_ref())?;
+    println!("{}", serde_json::to_string(&out)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The most joint samples `n_select` may ask for (more than any model emits).
+const MAX_SELECT: f64 = 1e6;
+
+/// The analysis of a parsed input (`source` names it in errors); `bandwidth` overrides the input's.
+pub fn analyze(
+    input: &Value,
+    source: &str,
+    bandwidth: Option<f32>,
+    utility: Option<&nashformer_game::UtilityModel>,
+) -> anyhow::Result<Value> {
+    let number = |key: &str, default: f64| -> anyhow::Result<f64> {
+        match input.get(key) {
+            None | Some(Value::Null) => Ok(default),
+            Some(v) => v.as_f64().ok_or_else(|| anyhow!("{source}: {key} must be a number")),
+        }
+    };
+    let bandwidth = bandwidth.map_or_else(|| number("bandwidth", 10.0), |b| Ok(f64::from(b)))? as f32;
+    let rho = number("rho", 1.0)?;
+    if !(rho as f32).is_finite() {
+        bail!("{source}: rho must be a finite number");
+    }
+    let rho = rho as f32;
+    let n_select = number("n_select", 6.0)?;
+    if !(n_select >= 1.0 && n_select.fract() == 0.0 && n_select <= MAX_SELECT) {
+        bail!("{source}: n_select must be a whole number from 1 to {MAX_SELECT}");
+    }
+    let mean_shift = MeanShift::params(bandwidth).check().with_context(|| format!("{source}: bandwidth"))?;
+    let scenes =
+        input.get("scenes").and_then(Value::as_array).ok_or_else(|| anyhow!("{source}: needs a \"scenes\" array"))?;
     let mut out = Vec::with_capacity(scenes.len());
     for (s, scene) in scenes.iter().enumerate() {
         let id = scene.get("id").and_then(Value::as_str).map_or_else(|| format!("#{s}"), str::to_string);
         let (flat, k, n_agents, n_steps) = trajectories(&id, scene.get("trajectories").unwrap_or(&Value::Null))?;
-        let scores = match (scene.get("scores"), &utility) {
+        let scores = match (scene.get("scores"), utility) {
             (Some(v), _) => numbers(&id, "scores", v, k)?,
             (None, Some(model)) => score_with_utility(model, &id, scene, &flat, k, n_agents, n_steps)?,
             (None, None) => bail!("scene {id:?}: scores: missing; give them, or --utility DIR with the scene's scenario_file and scenario_id"),
@@ -188,6 +205,132 @@ pub fn run(args: AnalyzeArgs) -> anyhow::Result<ExitCode> {
         }
         out.push(entry);
     }
-    println!("{}", serde_json::to_string(&json!({ "scenes": out }))?);
-    Ok(ExitCode::SUCCESS)
+    Ok(json!({ "scenes": out }))
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+    use serde_json::{json, Value};
+
+    use super::analyze;
+
+    /// Any JSON value, with the input format's keys more likely than others.
+    fn any_json() -> impl Strategy<Value = Value> {
+        let leaf = prop_oneof![
+            Just(Value::Null),
+            any::<bool>().prop_map(Value::from),
+            any::<f64>().prop_map(Value::from),
+            (-1.0e3f64..1.0e3).prop_map(Value::from),
+            any::<i64>().prop_map(Value::from),
+            "[a-z_]{0,6}".prop_map(Value::from),
+        ];
+        leaf.prop_recursive(5, 96, 6, |inner| {
+            prop_oneof![
+                prop::collection::vec(inner.clone(), 0..6).prop_map(Value::Array),
+                prop::collection::btree_map(
+                    "(scenes|id|trajectories|weights|scores|bandwidth|rho|n_select|x)",
+                    inner,
+                    0..5
+                )
+                .prop_map(|m| Value::Object(m.into_iter().collect())),
+            ]
+        })
+    }
+
+    /// A number as a predictor might (or should not) write it.
+    fn number() -> impl Strategy<Value = Value> {
+        prop_oneof![
+            60 => (-60.0f64..60.0).prop_map(Value::from),
+            1 => any::<f64>().prop_map(Value::from),
+            1 => Just(json!(1e300)),
+            1 => Just(json!(-0.0)),
+            1 => Just(json!("1.0")),
+        ]
+    }
+
+    /// A well-formed input of K x I x T samples (sizes from 0), then one field replaced.
+    fn near_valid() -> impl Strategy<Value = Value> {
+        (0usize..5, 0usize..3, 0usize..4).prop_flat_map(|(k, i, t)| {
+            let coordinate = prop_oneof![300 => (-60.0f64..60.0).prop_map(Value::from), 1 => number()];
+            let traj = prop::collection::vec(
+                prop::collection::vec(prop::collection::vec(prop::collection::vec(coordinate, 2), t), i),
+                k,
+            );
+            let per_k = || prop::collection::vec(number(), k);
+            let weights =
+                prop::collection::vec(prop_oneof![9 => (0.0f64..1.0).prop_map(Value::from), 1 => number()], k);
+            let bandwidth = prop_oneof![4 => (0.5f64..20.0).prop_map(Value::from), 1 => number()];
+            let rho = prop_oneof![4 => (0.0f64..3.0).prop_map(Value::from), 1 => number()];
+            let n_select = prop_oneof![4 => (1u64..10).prop_map(Value::from), 1 => number()];
+            (traj, per_k(), weights, bandwidth, rho, n_select, any::<u8>(), any_json()).prop_map(
+                |(traj, scores, weights, bandwidth, rho, n_select, which, junk)| {
+                    let mut scene = json!({ "id": "s", "trajectories": traj, "scores": scores, "weights": weights });
+                    let mut input = json!({ "bandwidth": bandwidth, "rho": rho, "n_select": n_select, "scenes": [] });
+                    match which % 16 {
+                        0 => scene["trajectories"] = junk,
+                        1 => scene["scores"] = junk,
+                        2 => scene["weights"] = junk,
+                        3 => input["n_select"] = junk,
+                        4 => input["bandwidth"] = json!(10.0),
+                        _ => {}
+                    }
+                    input["scenes"] = json!([scene]);
+                    input
+                },
+            )
+        })
+    }
+
+    /// What any successful analysis must satisfy.
+    fn check_output(input: &Value, out: &Value) {
+        let scenes = out["scenes"].as_array().unwrap();
+        assert_eq!(scenes.len(), input["scenes"].as_array().unwrap().len());
+        for (scene_in, scene) in input["scenes"].as_array().unwrap().iter().zip(scenes) {
+            let k = scene_in["trajectories"].as_array().unwrap().len();
+            let labels = scene["labels"].as_array().unwrap();
+            let modes = scene["modes"].as_array().unwrap();
+            assert_eq!(labels.len(), k);
+            assert!(labels.iter().all(|l| (l.as_u64().unwrap() as usize) < modes.len()));
+            let q: f64 = scene["target_histogram"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).sum();
+            assert!((q - 1.0).abs() < 1e-3, "target histogram sums to {q}");
+            let nes: Vec<u64> = scene["nes"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+            assert!(nes.iter().all(|&i| (i as usize) < k));
+            let mut distinct = nes.clone();
+            distinct.dedup();
+            assert_eq!(distinct.len(), nes.len());
+        }
+    }
+
+    #[test]
+    fn numbers_beyond_f32_are_named() {
+        // 1e300 is a finite JSON number but infinite as f32: it must not reach Mean Shift.
+        let input = json!({ "scenes": [{ "id": "a", "trajectories": [[[[0.0, 1e300]]]], "scores": [0.0] }] });
+        let err = format!("{:#}", analyze(&input, "in.json", None, None).unwrap_err());
+        assert!(err.contains("trajectories[0][0][0]") && err.contains("finite"), "{err}");
+        let input = json!({ "scenes": [{ "id": "a", "trajectories": [[[[0.0, 1.0]]]], "scores": [-1e300] }] });
+        let err = format!("{:#}", analyze(&input, "in.json", None, None).unwrap_err());
+        assert!(err.contains("scores[0]"), "{err}");
+        let input = json!({ "n_select": 1e300, "scenes": [] });
+        assert!(format!("{:#}", analyze(&input, "in.json", None, None).unwrap_err()).contains("n_select"));
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 2048, ..ProptestConfig::default() })]
+
+        #[test]
+        fn arbitrary_json_is_an_error_or_an_analysis(input in any_json()) {
+            if let Ok(out) = analyze(&input, "input.json", None, None) {
+                check_output(&input, &out);
+            }
+        }
+
+        #[test]
+        fn near_valid_inputs_are_an_error_or_a_consistent_analysis(input in near_valid()) {
+            match analyze(&input, "input.json", None, None) {
+                Ok(out) => check_output(&input, &out),
+                Err(e) => prop_assert!(format!("{e:#}").contains("input.json") || format!("{e:#}").contains("scene \"s\""), "{e:#}"),
+            }
+        }
+    }
 }
