@@ -39,6 +39,16 @@ pub enum Error {
         /// The value.
         value: f32,
     },
+    /// A utility-model config value breaks its rule.
+    #[error("invalid utility config {field} = {value}: {reason}")]
+    Config {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: String,
+        /// The rule.
+        reason: &'static str,
+    },
     /// There is nothing to work on.
     #[error("{0}")]
     Empty(&'static str),

@@ -47,6 +47,26 @@ impl UtilityConfig {
         (pts, (sa * sw).ln())
     }
 
+    /// Checks every value, naming the first that is wrong: a config file from elsewhere
+    /// must not ask for a grid or a width that cannot be allocated.
+    pub fn check(&self) -> crate::error::Result<()> {
+        let bad = |field: &'static str, value: String, reason: &'static str| {
+            Err(crate::error::Error::Config { field, value, reason })
+        };
+        if !(1..=4096).contains(&self.hidden) {
+            return bad("hidden", self.hidden.to_string(), "must be 1 to 4096");
+        }
+        if !(2..=201).contains(&self.grid) {
+            return bad("grid", self.grid.to_string(), "must be 2 to 201 points per dimension");
+        }
+        for (field, r) in [("accel_range", self.accel_range), ("yaw_rate_range", self.yaw_rate_range)] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
+                return bad(field, format!("{r:?}"), "must be finite with min < max");
+            }
+        }
+        Ok(())
+    }
+
     /// An action clamped into the grid's range.
     pub fn clamp(&self, u: [f32; 2]) -> [f32; 2] {
         [
@@ -69,8 +89,10 @@ pub struct UtilityModel {
 }
 
 impl UtilityModel {
-    /// Builds the model from `vb` (fresh weights or a checkpoint).
+    /// Builds the model from `vb` (fresh weights or a checkpoint); the config must pass
+    /// [`UtilityConfig::check`].
     pub fn new(cfg: &UtilityConfig, vb: VarBuilder) -> candle_core::Result<Self> {
+        cfg.check().map_err(|e| candle_core::Error::Msg(e.to_string()))?;
         let h = cfg.hidden;
         let (grid, log_cell) = cfg.grid_points();
         let n = grid.len() / 2;
@@ -118,5 +140,22 @@ impl UtilityModel {
     /// The IRL loss: minus the mean log density of the logged actions (eq. 9).
     pub fn irl_loss(&self, states: &Tensor, actions: &Tensor) -> candle_core::Result<Tensor> {
         self.advantage(states, actions)?.mean_all()?.neg()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_rules_name_the_field() {
+        UtilityConfig::default().check().unwrap();
+        let err = |cfg: UtilityConfig| cfg.check().unwrap_err().to_string();
+        // A 1e6 x 1e6 action grid would be asked for as a tensor of 2e12 numbers.
+        assert!(err(UtilityConfig { grid: 1_000_000, ..Default::default() }).contains("grid"));
+        assert!(err(UtilityConfig { grid: 1, ..Default::default() }).contains("grid"));
+        assert!(err(UtilityConfig { hidden: 0, ..Default::default() }).contains("hidden"));
+        assert!(err(UtilityConfig { accel_range: [4.0, -6.0], ..Default::default() }).contains("accel_range"));
+        assert!(err(UtilityConfig { yaw_rate_range: [f32::NAN, 1.0], ..Default::default() }).contains("yaw_rate_range"));
     }
 }

@@ -1,0 +1,19 @@
+//! `nashformer metrics` input: any bytes as JSON. Parsing, checking and scoring never
+//! panic; a report, when there is one, has only finite or missing numbers.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use nashformer_metrics::womd::{MetricsAccumulator, MetricsInput};
+
+fuzz_target!(|data: &[u8]| {
+    let Ok(input) = serde_json::from_slice::<MetricsInput>(data) else { return };
+    let Ok(mut acc) = MetricsAccumulator::new(input.config) else { return };
+    for scenario in input.scenarios {
+        let Ok(typed) = scenario.into_typed() else { continue };
+        let _ = acc.add(&typed);
+    }
+    let report = acc.report();
+    for v in [report.mean.min_ade, report.mean.min_fde, report.mean.miss_rate, report.mean.map].into_iter().flatten() {
+        assert!(v.is_finite(), "a non-finite metric {v}");
+    }
+});
