@@ -1,5 +1,6 @@
-//! `train-utility`, then `analyze --utility`: trajectories scored by the learnt utility.
+//! `train-utility` (and its resumption), then `analyze --utility`: trajectories scored by the learnt utility.
 
+use std::path::Path;
 use std::process::Command;
 
 use serde_json::{json, Value};
@@ -114,6 +115,42 @@ fn training_with_the_coverage_loss_runs_and_reports_it() {
         .unwrap());
     let report: Value = serde_json::from_str(&std::fs::read_to_string(run.join("eval.json")).unwrap()).unwrap();
     for method in ["NMS 2.5", "NES 10", "FPS top 12"] {
-        assert!(report["results"][method]["mean"]["min_ade"].as_f64().is_some(), "{method}: {report}");
+        assert!(report["results"][method]["womd"]["min_ade"].as_f64().is_some(), "{method}: {report}");
     }
+}
+
+#[test]
+fn a_resumed_utility_run_ends_with_the_same_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let out = bin().args(["generate", "--scenes", "12", "--seed", "8", "--out"]).arg(&data).output().unwrap();
+    assert!(out.status.success());
+    let run = |out_dir: &Path, extra: &[&str]| {
+        let out = bin()
+            .args(["train-utility", "--steps", "30", "--batch-size", "256", "--checkpoint-every", "7", "--data"])
+            .arg(&data)
+            .arg("--out")
+            .arg(out_dir)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    };
+    let whole = dir.path().join("whole");
+    run(&whole, &[]);
+    let parts = dir.path().join("parts");
+    run(&parts, &["--max-steps", "12"]);
+    assert!(!parts.join("utility").exists(), "no model is installed before the run completes");
+    run(&parts, &["--resume", "--max-steps", "19"]);
+    run(&parts, &["--resume"]);
+    let a = std::fs::read(whole.join("utility/weights.safetensors")).unwrap();
+    let b = std::fs::read(parts.join("utility/weights.safetensors")).unwrap();
+    assert!(a == b, "weights differ after resuming");
+    // The log holds each logged step once.
+    let steps: Vec<u64> = std::fs::read_to_string(parts.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["step"].as_u64())
+        .collect();
+    assert_eq!(steps, vec![1, 20, 30]);
 }

@@ -13,7 +13,7 @@ use nashformer_game::{UtilityConfig, UtilityModel};
 use nashformer_scene::{ReadOptions, ScenarioReader};
 
 use crate::train::data::{epoch_order, tfrecord_files};
-use crate::train::{deterministic_init, optimizer::AdamW};
+use crate::train::{checkpoint, deterministic_init, optimizer::AdamW};
 
 /// Arguments of `train-utility`.
 #[derive(Debug, clap::Args)]
@@ -39,6 +39,32 @@ pub struct TrainUtilityArgs {
     /// Seed of the initialisation and the data order.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Continue the run in --out from its checkpoint, with its saved settings.
+    #[arg(long)]
+    resume: bool,
+    /// Write a checkpoint (weights, optimizer state, step) every this many steps.
+    #[arg(long, default_value_t = 100)]
+    checkpoint_every: usize,
+    /// Stop after this many steps in all (a checkpoint is written there; no model is
+    /// installed until the run is complete).
+    #[arg(long)]
+    max_steps: Option<usize>,
+}
+
+/// The settings of a utility run, saved with its checkpoints.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UtilityRunConfig {
+    /// The model.
+    pub utility: UtilityConfig,
+    /// Optimiser steps.
+    pub steps: usize,
+    /// (state, action) pairs per step.
+    pub batch_size: usize,
+    /// AdamW learning rate.
+    pub learning_rate: f64,
+    /// Seed of the initialisation and the data order.
+    pub seed: u64,
 }
 
 fn pairs(files: &[PathBuf]) -> anyhow::Result<(Vec<f32>, Vec<f32>)> {
@@ -117,6 +143,12 @@ pub struct UtilityJob {
     pub learning_rate: f64,
     /// Seed of the initialisation and the data order.
     pub seed: u64,
+    /// Continue from the checkpoint in `out` (its saved settings replace these).
+    pub resume: bool,
+    /// Checkpoint every this many steps (and at the end).
+    pub checkpoint_every: usize,
+    /// Stop after this many steps in all (checkpoint only, no installed model).
+    pub max_steps: Option<usize>,
 }
 
 /// What a utility training run measured.
@@ -124,7 +156,7 @@ pub struct UtilityJob {
 pub struct UtilitySummary {
     /// Training (state, action) pairs.
     pub pairs: usize,
-    /// IRL loss of the first step.
+    /// IRL loss of the first step this invocation ran (after the checkpoint when resumed).
     pub first_loss: f32,
     /// IRL loss of the last step.
     pub last_loss: f32,
@@ -142,6 +174,9 @@ pub fn run(args: TrainUtilityArgs) -> anyhow::Result<ExitCode> {
         batch_size: args.batch_size,
         learning_rate: args.learning_rate,
         seed: args.seed,
+        resume: args.resume,
+        checkpoint_every: args.checkpoint_every,
+        max_steps: args.max_steps,
     };
     train_utility(&job)?;
     println!("{}", job.out.display());
@@ -150,8 +185,8 @@ pub fn run(args: TrainUtilityArgs) -> anyhow::Result<ExitCode> {
 
 /// Trains the utility model with the IRL loss and writes it atomically to `out/utility/`.
 pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
-    if job.steps == 0 || job.batch_size == 0 {
-        bail!("--steps and --batch-size must be at least 1");
+    if job.steps == 0 || job.batch_size == 0 || job.max_steps == Some(0) {
+        bail!("--steps, --batch-size and --max-steps must be at least 1");
     }
     let device = Device::Cpu;
     let (x, u) = pairs(&job.data)?;
@@ -159,26 +194,53 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
     if n == 0 {
         bail!("no vehicle with three consecutive observed steps in the data");
     }
-    eprintln!("training the utility model on {n} logged (state, action) pairs");
     std::fs::create_dir_all(&job.out).with_context(|| format!("creating {}", job.out.display()))?;
-    let cfg = UtilityConfig::default();
-    let map = VarMap::new();
+    let resume_from = if job.resume {
+        Some(checkpoint::latest(&job.out).with_context(|| format!("--resume: {} has no checkpoint", job.out.display()))?)
+    } else {
+        None
+    };
+    let run_cfg = match &resume_from {
+        Some(found) => checkpoint::load_any_config::<UtilityRunConfig>(found)?,
+        None => UtilityRunConfig {
+            utility: UtilityConfig::default(),
+            steps: job.steps,
+            batch_size: job.batch_size,
+            learning_rate: job.learning_rate,
+            seed: job.seed,
+        },
+    };
+    let cfg = run_cfg.utility.clone();
+    eprintln!("training the utility model on {n} logged (state, action) pairs");
+    let mut map = VarMap::new();
     let model = UtilityModel::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &device))?;
-    deterministic_init(&map, job.seed)?;
+    deterministic_init(&map, run_cfg.seed)?;
     let mut optimizer = AdamW::new(&map, 0.0)?;
     let clamped: Vec<f32> = u.chunks(2).flat_map(|a| cfg.clamp([a[0], a[1]])).collect();
-    let bs = job.batch_size.min(n);
+    let bs = run_cfg.batch_size.min(n);
     let per_epoch = (n / bs).max(1);
     let metrics = job.out.join("metrics.jsonl");
-    let _ = std::fs::remove_file(&metrics);
+    let mut first_step = 1;
+    match &resume_from {
+        Some(found) => {
+            let state = checkpoint::load(found, &mut map, Some(&mut optimizer), &device)?;
+            checkpoint::truncate_log(&metrics, state.step)?;
+            eprintln!("resumed from {} at step {}", found.display(), state.step);
+            first_step = state.step + 1;
+        }
+        None => {
+            let _ = std::fs::remove_file(&metrics);
+        }
+    }
     let started = Instant::now();
     let mut order = Vec::new();
     let (mut first_loss, mut last_loss) = (f32::NAN, f32::NAN);
-    for step in 1..=job.steps {
-        let pos = (step - 1) % per_epoch;
-        if pos == 0 {
-            order = epoch_order(n, job.seed, ((step - 1) / per_epoch) as u64);
+    let last_step = job.max_steps.map_or(run_cfg.steps, |m| m.min(run_cfg.steps));
+    for step in first_step..=last_step {
+        if order.is_empty() || (step - 1) % per_epoch == 0 {
+            order = epoch_order(n, run_cfg.seed, ((step - 1) / per_epoch) as u64);
         }
+        let pos = (step - 1) % per_epoch;
         let rows = &order[pos * bs..(pos + 1) * bs];
         let bx: Vec<f32> = rows.iter().flat_map(|&r| x[r * STATE_DIM..(r + 1) * STATE_DIM].iter().copied()).collect();
         let bu: Vec<f32> = rows.iter().flat_map(|&r| clamped[2 * r..2 * r + 2].iter().copied()).collect();
@@ -188,22 +250,30 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
         if !value.is_finite() {
             bail!("non-finite IRL loss at step {step}; no model was written for it");
         }
-        optimizer.step(&loss, job.learning_rate, 1.0)?;
-        if step == 1 {
+        optimizer.step(&loss, run_cfg.learning_rate, 1.0)?;
+        if step == first_step {
             first_loss = value;
         }
         last_loss = value;
-        if step % 20 == 0 || step == job.steps {
-            let line = serde_json::json!({ "step": step, "irl_loss": value, "pairs_per_s": (step * bs) as f64 / started.elapsed().as_secs_f64() });
+        if step == 1 || step % 20 == 0 || step == run_cfg.steps {
+            let done = (step + 1 - first_step) * bs;
+            let line = serde_json::json!({ "step": step, "irl_loss": value, "pairs_per_s": done as f64 / started.elapsed().as_secs_f64() });
             std::fs::OpenOptions::new()
                 .create(true)
                 .append(true)
                 .open(&metrics)
                 .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{line}\n").as_bytes()))?;
-            eprint!("\r  step {step}/{}  IRL loss {value:.3}   ", job.steps);
+            eprint!("\r  step {step}/{}  IRL loss {value:.3}   ", run_cfg.steps);
+        }
+        if step % job.checkpoint_every.max(1) == 0 || step == last_step {
+            checkpoint::save(&job.out, &map, &optimizer, &run_cfg, checkpoint::RunState { step })?;
         }
     }
     eprintln!();
+    if last_step < run_cfg.steps {
+        eprintln!("stopped at step {last_step} of {} (--max-steps); continue with --resume", run_cfg.steps);
+        return Ok(UtilitySummary { pairs: n, first_loss, last_loss, held_out: None });
+    }
     let mut held_out = None;
     if !job.val.is_empty() {
         let (vx, vu) = pairs(&job.val)?;

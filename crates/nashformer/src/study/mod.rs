@@ -240,6 +240,9 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
                 batch_size: 2048,
                 learning_rate: 3e-3,
                 seed: plan.seed,
+                resume: false,
+                checkpoint_every: 100,
+                max_steps: None,
             };
             let s = train_utility(&job)?;
             let text = serde_json::to_string_pretty(&s)?;

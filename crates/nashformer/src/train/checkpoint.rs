@@ -23,8 +23,8 @@ fn dir(run: &Path) -> PathBuf {
     run.join("checkpoint")
 }
 
-/// Writes a checkpoint of the run.
-pub fn save(run: &Path, map: &VarMap, optimizer: &AdamW, cfg: &TrainConfig, state: RunState) -> anyhow::Result<()> {
+/// Writes a checkpoint of the run (`cfg`: the run's resolved config, saved beside the weights).
+pub fn save(run: &Path, map: &VarMap, optimizer: &AdamW, cfg: &impl Serialize, state: RunState) -> anyhow::Result<()> {
     let tmp = run.join(".checkpoint.tmp");
     let old = run.join("checkpoint.old");
     let _ = std::fs::remove_dir_all(&tmp);
@@ -60,11 +60,34 @@ pub fn latest(run: &Path) -> Option<PathBuf> {
         .find(|d| d.join("state.json").is_file() && d.join("weights.safetensors").is_file())
 }
 
-/// The config saved with a checkpoint.
+/// The training config saved with a checkpoint.
 pub fn load_config(checkpoint: &Path) -> anyhow::Result<TrainConfig> {
+    load_any_config(checkpoint)
+}
+
+/// The config (of any run kind) saved with a checkpoint.
+pub fn load_any_config<T: serde::de::DeserializeOwned>(checkpoint: &Path) -> anyhow::Result<T> {
     let path = checkpoint.join("config.json");
     let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not a training config", path.display()))
+    serde_json::from_str(&text).with_context(|| format!("{}: not this run's config", path.display()))
+}
+
+/// Drops the lines of a `metrics.jsonl` logged after `step` (by a run that died before its
+/// next checkpoint), so that a resumed run does not log them twice.
+pub fn truncate_log(path: &Path, step: usize) -> anyhow::Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
+    let kept: String = text
+        .lines()
+        .filter(|l| {
+            serde_json::from_str::<serde_json::Value>(l)
+                .ok()
+                .and_then(|v| v["step"].as_u64())
+                .is_some_and(|s| s as usize <= step)
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    nashformer_scene::write_atomically(path, |mut f| std::io::Write::write_all(&mut f, kept.as_bytes()))?;
+    Ok(())
 }
 
 /// Loads weights (into an already-built model's `map`), optimizer state and run state.

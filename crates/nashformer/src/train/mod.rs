@@ -207,6 +207,11 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
         eprintln!("resumed from {} at step {}", found.display(), state.step);
     }
     let metrics_path = job.out.join("metrics.jsonl");
+    if resume_from.is_some() {
+        checkpoint::truncate_log(&metrics_path, state.step)?;
+    } else {
+        let _ = std::fs::remove_file(&metrics_path);
+    }
     let bs = cfg.optim.batch_size.min(train.len());
     let per_epoch = (train.len() / bs).max(1);
     let last_step = job.max_steps.map_or(cfg.optim.steps, |m| m.min(cfg.optim.steps));
