@@ -142,9 +142,9 @@ fn final_validation(run: &Path) -> (f64, f64) {
     let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
     let v = text
         .lines()
+        .rev()
         .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
-        .filter(|v| v.get("validation").is_some())
-        .last()
+        .find(|v| v.get("validation").is_some())
         .expect("a validation line");
     (v["validation"]["coverage_kl"].as_f64().unwrap(), v["validation"]["equilibria"].as_f64().unwrap())
 }

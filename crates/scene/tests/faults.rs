@@ -142,7 +142,8 @@ fn damaged_file(dir: &Path, damage: impl Fn(&mut Scenario)) -> PathBuf {
 #[test]
 fn non_finite_values_in_states_and_maps_are_named() {
     let dir = tempfile::tempdir().unwrap();
-    let cases: Vec<(&str, Box<dyn Fn(&mut Scenario)>)> = vec![
+    type Damage = Box<dyn Fn(&mut Scenario)>;
+    let cases: Vec<(&str, Damage)> = vec![
         ("NaN x", Box::new(|s: &mut Scenario| s.tracks[0].states[3].x = f64::NAN)),
         ("infinite heading", Box::new(|s: &mut Scenario| s.tracks[1].states[10].heading = f32::INFINITY)),
         ("-inf speed", Box::new(|s: &mut Scenario| s.tracks[0].states[20].vx = f32::NEG_INFINITY)),

@@ -196,7 +196,10 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
     }
     std::fs::create_dir_all(&job.out).with_context(|| format!("creating {}", job.out.display()))?;
     let resume_from = if job.resume {
-        Some(checkpoint::latest(&job.out).with_context(|| format!("--resume: {} has no checkpoint", job.out.display()))?)
+        Some(
+            checkpoint::latest(&job.out)
+                .with_context(|| format!("--resume: {} has no checkpoint", job.out.display()))?,
+        )
     } else {
         None
     };

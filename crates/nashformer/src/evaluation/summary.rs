@@ -120,7 +120,7 @@ impl SamplerTotals {
         let womd = self.womd.report();
         SamplerReport {
             sampler: sampler.label(),
-            womd: womd.mean.clone(),
+            womd: womd.mean,
             womd_breakdown: womd,
             coverage: CoverageMeans {
                 n_modes: lne(0),

@@ -208,7 +208,7 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
 
     let t = stages.start("joint intention points (k-means over the training endpoints)");
     let model_cfg = TrainConfig::preset(&plan.preset)?.model;
-    let train = Dataset::load(&tfrecord_files(&[train_dir.clone()])?, &model_cfg)?;
+    let train = Dataset::load(&tfrecord_files(std::slice::from_ref(&train_dir))?, &model_cfg)?;
     let pairs: Vec<[f32; 4]> = train.tokens.iter().filter_map(endpoint_pair).collect();
     if pairs.is_empty() {
         bail!("{}: no scene with a target pair to compute intention points from", train_dir.display());
@@ -233,8 +233,8 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
         Some(s) => (s, true),
         None => {
             let job = UtilityJob {
-                data: tfrecord_files(&[train_dir.clone()])?,
-                val: tfrecord_files(&[val_dir.clone()])?,
+                data: tfrecord_files(std::slice::from_ref(&train_dir))?,
+                val: tfrecord_files(std::slice::from_ref(&val_dir))?,
                 out: utility_dir.clone(),
                 steps: plan.utility_steps,
                 batch_size: 2048,
@@ -269,8 +269,8 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
 
     let t = stages.start("evaluating both predictors on the test split");
     let device = Device::Cpu;
-    let test = Dataset::load(&tfrecord_files(&[test_dir.clone()])?, &model_cfg)?;
-    let labels = BenchmarkLabels::find(&[test_dir.clone()])?;
+    let test = Dataset::load(&tfrecord_files(std::slice::from_ref(&test_dir))?, &model_cfg)?;
+    let labels = BenchmarkLabels::find(std::slice::from_ref(&test_dir))?;
     let game_cfg = GameConfig {
         utility: utility_model.clone(),
         gamma: 0.0,
