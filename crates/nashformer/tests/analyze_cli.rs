@@ -48,7 +48,7 @@ fn bad_input_names_the_scene_and_field() {
     check(json!({ "scenes": [{ "id": "k", "trajectories": [], "scores": [] }] }), "K = 0");
     check(
         json!({ "scenes": [{ "id": "n", "trajectories": [[[[0, 0]]]], "scores": ["x"] }] }),
-        "scene \"n\": scores[0]: must be a finite number",
+        "scene \"n\": scores[0]: must be a finite 32-bit number",
     );
     check(json!({ "bandwidth": -1, "scenes": [] }), "bandwidth = -1");
     check(json!({ "scenes": [{ "id": "u", "trajectories": [[[[0, 0]]]] }] }), "scene \"u\": scores: missing");

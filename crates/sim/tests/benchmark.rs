@@ -34,7 +34,8 @@ fn files_read_back_with_the_expected_structure() {
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
     assert_eq!(labels.len(), 30);
-    // Each line reads back into the typed labels unchanged (the evaluation reads them so).
+    // Each line reads back into the typed labels unchanged (the evaluation reads them so;
+    // exact floats need serde_json's float_roundtrip, which the workspace enables).
     let again = scenes(30, 3);
     for (line, scene) in std::fs::read_to_string(&summary.labels_path).unwrap().lines().zip(&again) {
         let typed: nashformer_sim::SceneLabels = serde_json::from_str(line).unwrap();
