@@ -30,6 +30,12 @@ pub struct PlanOverrides {
     /// Seed of the data and both predictors.
     #[arg(long)]
     seed: Option<u64>,
+    /// Weight of the coverage loss in the game-aware predictor (10, the paper's, by default).
+    #[arg(long)]
+    gamma: Option<f64>,
+    /// Mean Shift bandwidth in metres (10 by default).
+    #[arg(long)]
+    bandwidth: Option<f32>,
 }
 
 impl PlanOverrides {
@@ -44,6 +50,8 @@ impl PlanOverrides {
         plan.utility_steps = self.utility_steps.unwrap_or(plan.utility_steps);
         plan.n_queries = self.queries.unwrap_or(plan.n_queries);
         plan.seed = self.seed.unwrap_or(plan.seed);
+        plan.gamma = self.gamma.unwrap_or(plan.gamma);
+        plan.bandwidth = self.bandwidth.unwrap_or(plan.bandwidth);
         plan
     }
 }
