@@ -131,7 +131,7 @@ fn a_diverging_run_stops_at_the_non_finite_step_and_keeps_its_checkpoint() {
     assert_eq!(checkpoint_step(&run), step - 1);
     assert!(msg.contains("checkpoint"), "{msg}");
     let out = bin().args(["eval", "--checkpoint"]).arg(&run).arg("--data").arg(&data).output().unwrap();
-    assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"), "{}", stderr(&out));
+    assert!(out.status.success(), "the kept checkpoint loads and predicts: {}", stderr(&out));
 }
 
 #[test]

@@ -13,7 +13,7 @@ use nashformer_game::{UtilityConfig, UtilityModel};
 use nashformer_scene::{ReadOptions, ScenarioReader};
 
 use crate::train::data::{epoch_order, tfrecord_files};
-use crate::train::{checkpoint, deterministic_init, optimizer::AdamW};
+use crate::train::{checkpoint, deterministic_init, log_line, optimizer::AdamW};
 
 /// Arguments of `train-utility`.
 #[derive(Debug, clap::Args)]
@@ -261,11 +261,7 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
         if step == 1 || step % 20 == 0 || step == run_cfg.steps {
             let done = (step + 1 - first_step) * bs;
             let line = serde_json::json!({ "step": step, "irl_loss": value, "pairs_per_s": done as f64 / started.elapsed().as_secs_f64() });
-            std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(&metrics)
-                .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{line}\n").as_bytes()))?;
+            log_line(&metrics, &line)?;
             eprint!("\r  step {step}/{}  IRL loss {value:.3}   ", run_cfg.steps);
         }
         if step % job.checkpoint_every.max(1) == 0 || step == last_step {
@@ -284,11 +280,7 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
             let logged = mean_log_likelihood(&model, &vx, &vu, [0.0, 0.0], &device)?;
             let perturbed = mean_log_likelihood(&model, &vx, &vu, [1.5, 0.0], &device)?;
             let line = serde_json::json!({ "validation": { "pairs": vu.len() / 2, "logged_log_likelihood": logged, "perturbed_log_likelihood": perturbed } });
-            std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(&metrics)
-                .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{line}\n").as_bytes()))?;
+            log_line(&metrics, &line)?;
             eprintln!("held-out log-likelihood: logged {logged:.3}, accel +1.5 m/s^2 {perturbed:.3}");
             held_out = Some([logged, perturbed]);
         }

@@ -7,12 +7,15 @@
 pub mod labels;
 mod summary;
 
+use anyhow::Context;
 use candle_core::Device;
 use nashformer_game::MeanShiftResult;
-use nashformer_metrics::coverage::{coverage, InteractionConfig};
-use nashformer_metrics::womd::MotionMetricsConfig;
+use nashformer_metrics::coverage::{coverage, distinct_labels, InteractionConfig};
+use nashformer_metrics::womd::{MetricsAccumulator, MotionMetricsConfig, ScenarioPredictions};
 use nashformer_model::NashFormer;
 use nashformer_sampling::{JointSamples, Sampler};
+use nashformer_scene::Scenario;
+use nashformer_sim::SceneLabels;
 use rayon::prelude::*;
 
 use crate::train::coverage::{world_paths, Coverage};
@@ -70,11 +73,13 @@ pub fn evaluate(
         anyhow::bail!("the evaluation batch size must be at least 1");
     }
     let cfg = model.config();
-    let metrics_cfg = MotionMetricsConfig::default;
-    let mut totals: Vec<SamplerTotals> =
-        settings.samplers.iter().map(|_| SamplerTotals::new(metrics_cfg(), N_PREDICTIONS)).collect::<Result<_, _>>()?;
+    let has_lne = settings.game.is_some();
+    let mut totals: Vec<SamplerTotals> = settings
+        .samplers
+        .iter()
+        .map(|_| SamplerTotals::new(MotionMetricsConfig::default(), N_PREDICTIONS, has_lne))
+        .collect::<Result<_, _>>()?;
     let (mut kl_sum, mut equilibria_sum, mut n_kl) = (0.0f64, 0.0f64, 0usize);
-    let interaction = InteractionConfig::default();
     let mut details = Vec::new();
     for start in (0..data.len()).step_by(settings.batch_size) {
         let indices: Vec<usize> = (start..(start + settings.batch_size).min(data.len())).collect();
@@ -99,46 +104,29 @@ pub fn evaluate(
             .collect::<anyhow::Result<_>>()?;
         for (j, (((modes, probs), paths), fit)) in coarse.into_iter().zip(full).zip(fits).enumerate() {
             let (scenario, pair) = scenes[j];
-            let n_coarse = modes[0][0].len();
             let flat: Vec<f32> =
                 modes.iter().flat_map(|m| m.iter().flat_map(|a| a.iter().flatten().copied())).collect();
-            let samples = JointSamples::new(&flat, &probs, 2, n_coarse)?;
-            let lne = fit.as_ref().map(|f| f.labels.as_slice());
-            let scene_labels = settings.labels.and_then(|l| l.get(&scenario.id));
-            let mut chosen_all = Vec::new();
-            for (sampler, total) in settings.samplers.iter().zip(&mut totals) {
-                for n in 1..=N_PREDICTIONS {
-                    let chosen = sampler.select(&samples, lne, n)?;
-                    let picked: Vec<JointPath> = chosen.indices.iter().map(|&k| modes[k].clone()).collect();
-                    evaluate::add_scene(&mut total.curve[n - 1], scenario, pair, &picked, &chosen.weights)?;
-                    if let Some(lne) = lne {
-                        let distinct = nashformer_metrics::coverage::distinct_labels(
-                            &chosen.indices.iter().map(|&k| lne[k]).collect::<Vec<_>>(),
-                        );
-                        total.curve_modes[n - 1] += distinct as f64;
-                    }
-                    if n < N_PREDICTIONS {
-                        continue;
-                    }
-                    evaluate::add_scene(&mut total.womd, scenario, pair, &picked, &chosen.weights)?;
-                    let fine: Vec<&JointPath> = chosen.indices.iter().map(|&k| &paths[k]).collect();
-                    let values: Vec<f32> =
-                        fine.iter().flat_map(|p| p.iter().flat_map(|a| a.iter().flatten().copied())).collect();
-                    let labels: Vec<usize> = match lne {
-                        Some(l) => chosen.indices.iter().map(|&k| l[k]).collect(),
-                        None => vec![0; chosen.indices.len()],
-                    };
-                    let c = coverage(&values, &chosen.weights, &labels, paths[0][0].len(), DT, &interaction)?;
-                    total.add_coverage(&c, lne.is_some());
-                    if let Some(l) = scene_labels {
-                        if let Some(r) = labels::scene_recall(l, scenario, &fine, DT) {
-                            total.add_recall(&r);
-                        }
-                    }
-                    chosen_all.push(chosen.indices.clone());
-                }
-            }
-            total_scenes(&mut totals);
+            let scene = Scene {
+                scenario,
+                pair,
+                modes: &modes,
+                samples: JointSamples::new(&flat, &probs, 2, modes[0][0].len())?,
+                paths: &paths,
+                lne: fit.as_ref().map(|f| f.labels.as_slice()),
+                labels: settings.labels.and_then(|l| l.get(&scenario.id)),
+            };
+            // The ground truth once per scene; each selection only replaces the prediction.
+            let mut truth = ScenarioPredictions {
+                scenario_id: scenario.id.clone(),
+                objects: evaluate::ground_truth(scenario),
+                predictions: Vec::new(),
+            };
+            let chosen: Vec<Vec<usize>> = settings
+                .samplers
+                .iter()
+                .zip(&mut totals)
+                .map(|(sampler, total)| score_sampler(sampler, &scene, &mut truth, total))
+                .collect::<anyhow::Result<_>>()?;
             let index = indices[j];
             if settings.keep.contains(&index) {
                 details.push(SceneDetail {
@@ -146,7 +134,7 @@ pub fn evaluate(
                     labels: fit.as_ref().map_or_else(|| vec![0; paths.len()], |f| f.labels.clone()),
                     n_equilibria: fit.as_ref().map_or(1, |f| f.modes.len()),
                     samples: paths,
-                    chosen: chosen_all,
+                    chosen,
                 });
             }
         }
@@ -161,8 +149,59 @@ pub fn evaluate(
     Ok((report, details))
 }
 
-fn total_scenes(totals: &mut [SamplerTotals]) {
-    for t in totals {
-        t.n_scenes += 1;
+/// One scene as the samplers and the metrics read it.
+struct Scene<'a> {
+    scenario: &'a Scenario,
+    pair: [usize; 2],
+    /// The K samples at the 2 Hz prediction steps (what the samplers and WOMD metrics read).
+    modes: &'a [JointPath],
+    samples: JointSamples<'a>,
+    /// The K samples at every future step (what the coverage labelers and recall read).
+    paths: &'a [JointPath],
+    /// Each sample's equilibrium label, with a utility model.
+    lne: Option<&'a [usize]>,
+    /// The benchmark's labels of the scene, if known.
+    labels: Option<&'a SceneLabels>,
+}
+
+/// Scores one sampler's choices of 1..=N_PREDICTIONS samples of a scene into `total`
+/// (`truth` holds the scene's ground truth); returns the indices of the full choice.
+fn score_sampler(
+    sampler: &Sampler,
+    scene: &Scene,
+    truth: &mut ScenarioPredictions,
+    total: &mut SamplerTotals,
+) -> anyhow::Result<Vec<usize>> {
+    let context = || evaluate::score_context(scene.scenario);
+    let mut add = |acc: &mut MetricsAccumulator, indices: &[usize], weights: &[f32]| -> anyhow::Result<()> {
+        let picked: Vec<JointPath> = indices.iter().map(|&k| scene.modes[k].clone()).collect();
+        truth.predictions = vec![evaluate::joint_prediction(scene.scenario, scene.pair, &picked, weights)];
+        acc.add(truth).with_context(context)
+    };
+    for n in 1..N_PREDICTIONS {
+        let chosen = sampler.select(&scene.samples, scene.lne, n)?;
+        add(&mut total.curve[n - 1], &chosen.indices, &chosen.weights)?;
+        if let Some(lne) = scene.lne {
+            total.curve_modes[n - 1] +=
+                distinct_labels(&chosen.indices.iter().map(|&k| lne[k]).collect::<Vec<_>>()) as f64;
+        }
     }
+    let chosen = sampler.select(&scene.samples, scene.lne, N_PREDICTIONS)?;
+    add(&mut total.curve[N_PREDICTIONS - 1], &chosen.indices, &chosen.weights)?;
+    add(&mut total.womd, &chosen.indices, &chosen.weights)?;
+    let lne: Vec<usize> = match scene.lne {
+        Some(l) => chosen.indices.iter().map(|&k| l[k]).collect(),
+        None => vec![0; chosen.indices.len()],
+    };
+    if scene.lne.is_some() {
+        total.curve_modes[N_PREDICTIONS - 1] += distinct_labels(&lne) as f64;
+    }
+    let fine: Vec<&JointPath> = chosen.indices.iter().map(|&k| &scene.paths[k]).collect();
+    let values: Vec<f32> = fine.iter().flat_map(|p| p.iter().flat_map(|a| a.iter().flatten().copied())).collect();
+    let n_steps = scene.paths[0][0].len();
+    total.add_coverage(&coverage(&values, &chosen.weights, &lne, n_steps, DT, &InteractionConfig::default())?);
+    if let Some(r) = scene.labels.and_then(|l| labels::scene_recall(l, scene.scenario, &fine, DT)) {
+        total.add_recall(&r);
+    }
+    Ok(chosen.indices)
 }

@@ -79,7 +79,7 @@ pub(super) struct SamplerTotals {
     pub womd: MetricsAccumulator,
     pub curve: Vec<MetricsAccumulator>,
     pub curve_modes: Vec<f64>,
-    pub n_scenes: usize,
+    n_scenes: usize,
     coverage_sum: [f64; 5],
     has_lne: bool,
     recall_sum: [f64; 2],
@@ -87,21 +87,23 @@ pub(super) struct SamplerTotals {
 }
 
 impl SamplerTotals {
-    pub fn new(cfg: MotionMetricsConfig, n_select: usize) -> nashformer_metrics::Result<Self> {
+    /// `has_lne`: whether the scenes come with equilibrium labels (N_modes, H_Util).
+    pub fn new(cfg: MotionMetricsConfig, n_select: usize, has_lne: bool) -> nashformer_metrics::Result<Self> {
         Ok(Self {
             womd: MetricsAccumulator::new(cfg.clone())?,
             curve: (0..n_select).map(|_| MetricsAccumulator::new(cfg.clone())).collect::<Result<_, _>>()?,
             curve_modes: vec![0.0; n_select],
             n_scenes: 0,
             coverage_sum: [0.0; 5],
-            has_lne: false,
+            has_lne,
             recall_sum: [0.0; 2],
             n_recall: 0,
         })
     }
 
-    pub fn add_coverage(&mut self, c: &Coverage, has_lne: bool) {
-        self.has_lne = has_lne;
+    /// Adds one scene's coverage (once per scene).
+    pub fn add_coverage(&mut self, c: &Coverage) {
+        self.n_scenes += 1;
         for (sum, v) in self.coverage_sum.iter_mut().zip([c.n_modes as f32, c.h_util, c.h_yield, c.h_follow, c.h_ttc]) {
             *sum += f64::from(v);
         }

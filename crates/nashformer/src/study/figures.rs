@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use super::{samplers, StudyResults, MODELS};
+use super::{sampler_index, samplers, StudyResults, MODELS};
 use crate::evaluation::SceneDetail;
 use crate::render::{
     draw_charts, render_scenario_with, side_by_side, LineChart, PlotOptions, SampleOverlay, Series, SERIES_COLORS,
@@ -19,11 +19,6 @@ pub struct Picture {
     pub path: String,
     /// What it shows.
     pub caption: String,
-}
-
-/// Index of a sampler (by label) in the study's sampler list.
-fn sampler_index(label: &str) -> usize {
-    samplers().iter().position(|s| s.label() == label).expect("the study's sampler list has it")
 }
 
 /// Scenes worth drawing: Mean Shift found several equilibria and NMS and NES chose differently.

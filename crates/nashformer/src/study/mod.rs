@@ -44,6 +44,11 @@ pub fn samplers() -> Vec<Sampler> {
     ]
 }
 
+/// Index of a sampler (by label, e.g. `NMS 2.5`) in [`samplers`].
+pub fn sampler_index(label: &str) -> usize {
+    samplers().iter().position(|s| s.label() == label).expect("the study's sampler list has it")
+}
+
 /// Wall time of one stage.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct StageTime {
@@ -149,8 +154,7 @@ fn train_predictor(cfg: TrainConfig, data: [&Path; 2], out: &Path) -> anyhow::Re
         if saved != cfg {
             bail!("{} holds a run with a different config; remove it or choose another --out", out.display());
         }
-        let (_, _, step) = load_trained(out, &Device::Cpu)?;
-        if step >= cfg.optim.steps {
+        if checkpoint::load_state(&found)?.step >= cfg.optim.steps {
             return Ok(true);
         }
         resume = true;

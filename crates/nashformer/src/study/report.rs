@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::figures::Picture;
-use super::{samplers, StudyResults, MODELS};
+use super::{sampler_index, StudyResults, MODELS};
 use crate::evaluation::SamplerReport;
 
 /// The report's columns, in order.
@@ -216,8 +216,8 @@ pub fn claims(results: &StudyResults, rows: &[Row]) -> Vec<Claim> {
         format!("minADE {} against {} m", fmt(nes0), fmt(nms)),
         nes0.zip(nms).map(|(a, b)| a <= b),
     );
-    let base = &results.reports[0].samplers[samplers().iter().position(|s| s.label() == "NMS 2.5").unwrap_or(2)];
-    let game = &results.reports[1].samplers[samplers().iter().position(|s| s.label() == "NES 10").unwrap_or(4)];
+    let base = &results.reports[0].samplers[sampler_index("NMS 2.5")];
+    let game = &results.reports[1].samplers[sampler_index("NES 10")];
     let curve: Vec<(usize, Option<f64>, Option<f64>)> =
         base.curve.iter().zip(&game.curve).map(|(b, g)| (b.n_samples, b.n_modes, g.n_modes)).collect();
     let last = curve.last().and_then(|(_, b, g)| b.zip(*g)).map(|(b, g)| round3(g) > round3(b));
@@ -356,12 +356,17 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
          (checkpoints, `metrics.jsonl`), `report.json`, `pictures/`."
     );
     let dir = &results.dir;
+    let evaluations = MODELS
+        .iter()
+        .zip(&results.reports)
+        .map(|(m, r)| Ok((m.to_string(), serde_json::to_value(r)?)))
+        .collect::<serde_json::Result<serde_json::Map<_, _>>>()?;
     let json = serde_json::json!({
         "plan": plan,
         "columns": COLUMNS,
         "rows": rows,
         "claims": claims,
-        "evaluations": MODELS.iter().zip(&results.reports).map(|(m, r)| (m.to_string(), serde_json::to_value(r).unwrap_or_default())).collect::<serde_json::Map<_, _>>(),
+        "evaluations": evaluations,
         "utility": results.utility,
         "stages": results.times,
         "total_seconds": results.total_seconds,

@@ -90,6 +90,13 @@ pub fn truncate_log(path: &Path, step: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The run state (the step) saved with a checkpoint.
+pub fn load_state(checkpoint: &Path) -> anyhow::Result<RunState> {
+    let path = checkpoint.join("state.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: bad state.json", checkpoint.display()))
+}
+
 /// Loads weights (into an already-built model's `map`), optimizer state and run state.
 pub fn load(
     checkpoint: &Path,
@@ -99,8 +106,7 @@ pub fn load(
 ) -> anyhow::Result<RunState> {
     map.load(checkpoint.join("weights.safetensors"))
         .with_context(|| format!("loading weights from {}", checkpoint.display()))?;
-    let state: RunState = serde_json::from_str(&std::fs::read_to_string(checkpoint.join("state.json"))?)
-        .with_context(|| format!("{}: bad state.json", checkpoint.display()))?;
+    let state = load_state(checkpoint)?;
     if let Some(opt) = optimizer {
         let tensors = candle_core::safetensors::load(checkpoint.join("optimizer.safetensors"), device)
             .with_context(|| format!("loading optimizer state from {}", checkpoint.display()))?;

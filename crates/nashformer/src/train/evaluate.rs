@@ -90,14 +90,24 @@ pub fn scenario_predictions(
     ScenarioPredictions {
         scenario_id: scenario.id.clone(),
         objects: ground_truth(scenario),
-        predictions: vec![JointPrediction {
-            object_ids: pair.iter().map(|&i| i64::from(scenario.tracks[i].id)).collect(),
-            modes: modes
-                .iter()
-                .zip(weights)
-                .map(|(m, &w)| JointMode { confidence: w, trajectories: vec![m[0].clone(), m[1].clone()] })
-                .collect(),
-        }],
+        predictions: vec![joint_prediction(scenario, pair, modes, weights)],
+    }
+}
+
+/// The target pair's joint prediction from chosen modes and their weights.
+pub fn joint_prediction(
+    scenario: &Scenario,
+    pair: [usize; 2],
+    modes: &[JointPath],
+    weights: &[f32],
+) -> JointPrediction {
+    JointPrediction {
+        object_ids: pair.iter().map(|&i| i64::from(scenario.tracks[i].id)).collect(),
+        modes: modes
+            .iter()
+            .zip(weights)
+            .map(|(m, &w)| JointMode { confidence: w, trajectories: vec![m[0].clone(), m[1].clone()] })
+            .collect(),
     }
 }
 

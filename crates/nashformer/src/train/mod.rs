@@ -104,7 +104,8 @@ pub fn parse_device(spec: &str) -> anyhow::Result<Device> {
     }
 }
 
-fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
+/// Appends one JSON line to a run's `metrics.jsonl`.
+pub fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
     let mut f = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
