@@ -18,7 +18,7 @@ use nashformer_scene::Scenario;
 use nashformer_sim::SceneLabels;
 use rayon::prelude::*;
 
-use crate::train::coverage::{world_paths, Coverage};
+use crate::train::coverage::{world_paths, Coverage, CoverageMeans};
 use crate::train::data::Dataset;
 use crate::train::evaluate::{self, JointPath, N_PREDICTIONS};
 
@@ -79,7 +79,7 @@ pub fn evaluate(
         .iter()
         .map(|_| SamplerTotals::new(MotionMetricsConfig::default(), N_PREDICTIONS, has_lne))
         .collect::<Result<_, _>>()?;
-    let (mut kl_sum, mut equilibria_sum, mut n_kl) = (0.0f64, 0.0f64, 0usize);
+    let mut means = CoverageMeans::default();
     let mut details = Vec::new();
     for start in (0..data.len()).step_by(settings.batch_size) {
         let indices: Vec<usize> = (start..(start + settings.batch_size).min(data.len())).collect();
@@ -88,10 +88,7 @@ pub fn evaluate(
         let scenes: Vec<_> =
             indices.iter().map(|&i| (&data.scenarios[i], data.tokens[i].target_track_indices)).collect();
         if let Some(game) = settings.game {
-            let (kl, equilibria) = game.loss_and_modes(&out, &batch, &scenes)?;
-            kl_sum += f64::from(kl.to_scalar::<f32>()?) * indices.len() as f64;
-            equilibria_sum += equilibria * indices.len() as f64;
-            n_kl += indices.len();
+            means.add(game, &out, &batch, &scenes)?;
         }
         let pred = out.prediction();
         let coarse = evaluate::world_modes(&batch, &pred.trajectories, &pred.logits)?;
@@ -142,8 +139,8 @@ pub fn evaluate(
     }
     let report = EvalReport {
         n_scenes: data.len(),
-        coverage_kl: (n_kl > 0).then(|| kl_sum / n_kl as f64),
-        equilibria: (n_kl > 0).then(|| equilibria_sum / n_kl as f64),
+        coverage_kl: means.kl(),
+        equilibria: means.equilibria(),
         samplers: settings.samplers.iter().zip(&totals).map(|(s, t)| t.report(s)).collect(),
     };
     Ok((report, details))

@@ -22,6 +22,42 @@ pub struct Coverage {
     pub cfg: GameConfig,
 }
 
+/// Scene-weighted means over batches of the coverage KL and of the equilibria per scene.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct CoverageMeans {
+    kl_sum: f64,
+    equilibria_sum: f64,
+    n_scenes: usize,
+}
+
+impl CoverageMeans {
+    /// Adds a batch of `scenes`.
+    pub fn add(
+        &mut self,
+        coverage: &Coverage,
+        out: &ModelOutput,
+        batch: &Batch,
+        scenes: &[(&Scenario, [usize; 2])],
+    ) -> anyhow::Result<()> {
+        let (kl, equilibria) = coverage.loss_and_modes(out, batch, scenes)?;
+        let n = scenes.len() as f64;
+        self.kl_sum += f64::from(kl.to_scalar::<f32>()?) * n;
+        self.equilibria_sum += equilibria * n;
+        self.n_scenes += scenes.len();
+        Ok(())
+    }
+
+    /// The mean KL(q || q*), if any scene was added.
+    pub fn kl(&self) -> Option<f64> {
+        (self.n_scenes > 0).then(|| self.kl_sum / self.n_scenes as f64)
+    }
+
+    /// The mean number of equilibria per scene, if any scene was added.
+    pub fn equilibria(&self) -> Option<f64> {
+        (self.n_scenes > 0).then(|| self.equilibria_sum / self.n_scenes as f64)
+    }
+}
+
 /// Every mode of one layer in world coordinates at every future step, per scene: `[K][2][F]`.
 pub fn world_paths(batch: &Batch, trajectories: &Tensor) -> anyhow::Result<Vec<Vec<JointPath>>> {
     let (b, _, k, f, c) = trajectories.dims5()?;

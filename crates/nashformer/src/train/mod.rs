@@ -125,7 +125,7 @@ pub fn validate(
     coverage: Option<&coverage::Coverage>,
 ) -> anyhow::Result<serde_json::Value> {
     let mut acc = MetricsAccumulator::new(MotionMetricsConfig::default())?;
-    let (mut kl_sum, mut kl_n, mut modes_sum) = (0.0f64, 0usize, 0.0f64);
+    let mut means = coverage::CoverageMeans::default();
     let cfg = model.config();
     for start in (0..data.len()).step_by(batch_size) {
         let indices: Vec<usize> = (start..(start + batch_size).min(data.len())).collect();
@@ -134,10 +134,7 @@ pub fn validate(
         if let Some(cov) = coverage {
             let scenes: Vec<_> =
                 indices.iter().map(|&i| (&data.scenarios[i], data.tokens[i].target_track_indices)).collect();
-            let (kl, modes) = cov.loss_and_modes(&out, &batch, &scenes)?;
-            kl_sum += f64::from(kl.to_scalar::<f32>()?) * indices.len() as f64;
-            modes_sum += modes * indices.len() as f64;
-            kl_n += indices.len();
+            means.add(cov, &out, &batch, &scenes)?;
         }
         let pred = out.prediction();
         let modes = evaluate::world_modes(&batch, &pred.trajectories, &pred.logits)?;
@@ -151,9 +148,9 @@ pub fn validate(
         }
     }
     let mut metrics = evaluate::headline(&acc.report());
-    if kl_n > 0 {
-        metrics["coverage_kl"] = serde_json::json!(kl_sum / kl_n as f64);
-        metrics["equilibria"] = serde_json::json!(modes_sum / kl_n as f64);
+    if let (Some(kl), Some(equilibria)) = (means.kl(), means.equilibria()) {
+        metrics["coverage_kl"] = serde_json::json!(kl);
+        metrics["equilibria"] = serde_json::json!(equilibria);
     }
     Ok(metrics)
 }
