@@ -46,6 +46,9 @@ fn per_scene(c: &mut Criterion) {
             group.bench_with_input(BenchmarkId::new("fast", &id), &id, |b, _| {
                 b.iter(|| black_box(ms.fit(&traj, &scores, agents, T).expect("fit")))
             });
+            group.bench_with_input(BenchmarkId::new("fast_baseline", &id), &id, |b, _| {
+                b.iter(|| black_box(ms.fit_baseline(&traj, &scores, agents, T).expect("fit")))
+            });
             group.bench_with_input(BenchmarkId::new("reference", &id), &id, |b, _| {
                 b.iter(|| black_box(reference_fit(&ms, &traj, &scores, agents, T).expect("fit")))
             });

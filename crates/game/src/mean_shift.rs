@@ -6,10 +6,19 @@
 //! `I x 2` endpoint numbers; a mode's full trajectory is formed once, from the weights
 //! at its converged point. Converged points closer than the merge radius are one mode;
 //! its score is the largest member score (the max-pooling of eq. 13).
+//!
+//! [`MeanShift::fit`] detects the CPU's vector instructions at run time (AVX-512, AVX2
+//! or the baseline) and runs the whole fit compiled for them; the result is bitwise the
+//! same on every path ([`MeanShift::fit_baseline`] runs the baseline one).
+
+mod kernel;
+mod walkers;
 
 use serde::Serialize;
 
 use crate::error::{Error, Result};
+use kernel::{Kernel, LANES};
+use walkers::PointTable;
 
 /// Mean Shift parameters, checked by [`MeanShiftParams::check`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,8 +103,8 @@ pub struct MeanShiftResult {
     pub modes: Vec<Mode>,
     /// Each candidate's mode index, `[K]`.
     pub labels: Vec<usize>,
-    /// Each seed's converged endpoints, `[K][I * 2]`.
-    pub converged: Vec<Vec<f32>>,
+    /// Each seed's converged endpoints, `[K, I * 2]`.
+    pub converged: Vec<f32>,
 }
 
 impl MeanShift {
@@ -131,9 +140,23 @@ impl MeanShift {
         n_agents: usize,
         n_steps: usize,
     ) -> Result<MeanShiftResult> {
-        check_inputs(trajectories, scores, n_agents, n_steps)?;
-        let converged = self.converge(&endpoints(trajectories, scores.len(), n_agents, n_steps), scores, n_agents);
-        self.modes_from(trajectories, scores, n_agents, n_steps, converged)
+        pulp::Arch::new().dispatch(Fit { ms: self, trajectories, scores, n_agents, n_steps })
+    }
+
+    /// [`MeanShift::fit`] compiled for the baseline target only, without run-time
+    /// dispatch: bitwise the same result, for tests and for measuring what the wider
+    /// vector instructions bring.
+    ///
+    /// # Shapes
+    /// - `trajectories`: `[K, I, T, 2]`; `scores`: `[K]`.
+    pub fn fit_baseline(
+        &self,
+        trajectories: &[f32],
+        scores: &[f32],
+        n_agents: usize,
+        n_steps: usize,
+    ) -> Result<MeanShiftResult> {
+        Fit { ms: self, trajectories, scores, n_agents, n_steps }.run()
     }
 
     /// Runs Mean Shift on many scenes in parallel (rayon), one result per scene.
@@ -147,169 +170,154 @@ impl MeanShift {
         scenes.par_iter().map(|(t, s)| self.fit(t, s, n_agents, n_steps)).collect()
     }
 
-    /// The hot loop: every seed climbs on the endpoints (`[K, I * 2]`), all seeds together;
-    /// converged seeds are frozen. Endpoints are laid out per agent and coordinate
-    /// (structure of arrays), scores exponentiated once, and no allocation happens inside
-    /// the iterations. Returns each seed's converged endpoint `[K][I * 2]`.
-    pub(crate) fn converge(&self, e: &[f32], scores: &[f32], n_agents: usize) -> Vec<Vec<f32>> {
-        let k = scores.len();
-        let dim = n_agents * 2;
-        let kernel = Kernel::new(e, scores, n_agents, self.bandwidth);
-        let mut x: Vec<f32> = e.to_vec();
-        let mut active: Vec<usize> = (0..k).collect();
-        let (mut dist, mut w) = (vec![0f32; k], vec![0f32; k]);
-        let mut next = vec![0f32; dim];
-        for _ in 0..self.max_iters {
-            if active.is_empty() {
-                break;
-            }
-            let mut still = 0;
-            for idx in 0..active.len() {
-                let s = active[idx];
-                let xs = &mut x[s * dim..(s + 1) * dim];
-                let total = kernel.weights(xs, &mut dist, &mut w);
-                if total <= 0.0 {
-                    continue;
-                }
-                kernel.mean(&w, total, &mut next);
-                let shift = distance(xs, &next, n_agents);
-                xs.copy_from_slice(&next);
-                if shift >= self.tol {
-                    active[still] = s;
-                    still += 1;
-                }
-            }
-            active.truncate(still);
-        }
-        x.chunks(dim).map(<[f32]>::to_vec).collect()
-    }
-
-    /// Groups converged points into modes (see the module doc) and forms each mode's
-    /// full trajectory once from the weights at its point.
-    pub(crate) fn modes_from(
+    /// Groups converged points (`[K, I * 2]`, checked inputs) into modes as [`MeanShift::fit`]
+    /// does; for the reference implementation.
+    pub(crate) fn group(
         &self,
         trajectories: &[f32],
         scores: &[f32],
         n_agents: usize,
         n_steps: usize,
-        converged: Vec<Vec<f32>>,
-    ) -> Result<MeanShiftResult> {
-        let k = scores.len();
-        let kernel = Kernel::new(&endpoints(trajectories, k, n_agents, n_steps), scores, n_agents, self.bandwidth);
-        let (mut dist, mut w) = (vec![0f32; k], vec![0f32; k]);
-        let mass: Vec<f32> = converged.iter().map(|x| kernel.weights(x, &mut dist, &mut w)).collect();
-        // Merge, densest converged points first (ties by coordinates): order-independent.
-        let mut order: Vec<usize> = (0..k).collect();
-        order.sort_by(|&a, &b| mass[b].total_cmp(&mass[a]).then_with(|| lexicographic(&converged[a], &converged[b])));
-        let mut reps: Vec<usize> = Vec::new();
-        let mut seed_mode = vec![0usize; k];
-        for &s in &order {
-            match reps.iter().position(|&r| distance(&converged[r], &converged[s], n_agents) < self.merge_radius) {
-                Some(m) => seed_mode[s] = m,
-                None => {
-                    seed_mode[s] = reps.len();
-                    reps.push(s);
-                }
-            }
-        }
-        let len = n_agents * n_steps * 2;
-        let mut modes: Vec<Mode> = reps
-            .iter()
-            .enumerate()
-            .map(|(m, &r)| {
-                let total = kernel.weights(&converged[r], &mut dist, &mut w).max(f32::MIN_POSITIVE);
-                let mut trajectory = vec![0f32; len];
-                for (j, &wj) in w.iter().enumerate().filter(|(_, &wj)| wj > 0.0) {
-                    for (t, v) in trajectory.iter_mut().zip(&trajectories[j * len..(j + 1) * len]) {
-                        *t += wj * v / total;
-                    }
-                }
-                let members: Vec<usize> = (0..k).filter(|&s| seed_mode[s] == m).collect();
-                let score = members.iter().map(|&s| scores[s]).fold(f32::NEG_INFINITY, f32::max);
-                Mode { trajectory, endpoint: converged[r].clone(), members, score }
-            })
-            .collect();
-        // Modes by score, then endpoint; relabel the candidates to match.
-        let mut mode_order: Vec<usize> = (0..modes.len()).collect();
-        mode_order.sort_by(|&a, &b| {
-            modes[b]
-                .score
-                .total_cmp(&modes[a].score)
-                .then_with(|| lexicographic(&modes[a].endpoint, &modes[b].endpoint))
-        });
-        let mut new_index = vec![0usize; modes.len()];
-        for (new, &old) in mode_order.iter().enumerate() {
-            new_index[old] = new;
-        }
-        let labels = seed_mode.iter().map(|&m| new_index[m]).collect();
-        let mut sorted = Vec::with_capacity(modes.len());
-        for &old in &mode_order {
-            sorted.push(std::mem::replace(
-                &mut modes[old],
-                Mode { trajectory: vec![], endpoint: vec![], members: vec![], score: 0.0 },
-            ));
-        }
-        Ok(MeanShiftResult { modes: sorted, labels, converged })
+        converged: Vec<f32>,
+    ) -> MeanShiftResult {
+        let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, self.bandwidth);
+        self.modes_from(&kernel, trajectories, scores, n_agents, n_steps, converged)
     }
-}
 
-/// The Boltzmann-weighted flat kernel over K candidates' endpoints, laid out as a
-/// structure of arrays for the inner loops.
-pub(crate) struct Kernel {
-    /// Coordinate `c` of agent `a` of candidate `j` at `soa[(2 a + c) k + j]`.
-    soa: Vec<f32>,
-    boltzmann: Vec<f32>,
-    k: usize,
-    n_agents: usize,
-    /// The bandwidth times I: sums of per-agent distances are compared, no division.
-    limit: f32,
-}
-
-impl Kernel {
-    pub(crate) fn new(e: &[f32], scores: &[f32], n_agents: usize, bandwidth: f32) -> Self {
+    /// Groups converged points into modes (see the module doc) and forms each mode's
+    /// full trajectory once from the weights at its point. Bit-identical converged
+    /// points are always one mode; distinct ones merge when closer than the merge radius.
+    #[inline(always)]
+    fn modes_from(
+        &self,
+        kernel: &Kernel,
+        trajectories: &[f32],
+        scores: &[f32],
+        n_agents: usize,
+        n_steps: usize,
+        converged: Vec<f32>,
+    ) -> MeanShiftResult {
         let k = scores.len();
         let dim = n_agents * 2;
-        let mut soa = vec![0f32; dim * k];
+        let point = |p: usize| &converged[p * dim..(p + 1) * dim];
+        // The distinct converged points (each named by its first seed) and each seed's.
+        let mut table = PointTable::new(k);
+        let mut distinct: Vec<usize> = Vec::new();
+        let mut seed_point = vec![0usize; k];
+        for seed in 0..k {
+            let first = table.insert(seed, &converged, dim);
+            seed_point[seed] = if first == seed {
+                distinct.push(seed);
+                distinct.len() - 1
+            } else {
+                seed_point[first]
+            };
+        }
+        // Every distinct point's weights: its mass orders the merge, and a mode's
+        // trajectory is formed from its representative's.
+        let padded = kernel.padded();
+        let mut weights = vec![0f32; distinct.len() * padded];
+        let mut mass = vec![0f32; distinct.len()];
+        for (p, &seed) in distinct.iter().enumerate() {
+            mass[p] = kernel.weights(point(seed), &mut weights[p * padded..(p + 1) * padded]);
+        }
+        // Merge, densest points first (ties by coordinates): order-independent.
+        let mut order: Vec<usize> = (0..distinct.len()).collect();
+        order.sort_by(|&a, &b| {
+            mass[b].total_cmp(&mass[a]).then_with(|| lexicographic(point(distinct[a]), point(distinct[b])))
+        });
+        let mut reps: Vec<usize> = Vec::new();
+        let mut point_mode = vec![0usize; distinct.len()];
+        for &p in &order {
+            let here = point(distinct[p]);
+            match reps.iter().position(|&r| distance(point(distinct[r]), here, n_agents) < self.merge_radius) {
+                Some(m) => point_mode[p] = m,
+                None => {
+                    point_mode[p] = reps.len();
+                    reps.push(p);
+                }
+            }
+        }
+        // Each mode's score is its best member's; modes by score, then endpoint.
+        let mut merged_score = vec![f32::NEG_INFINITY; reps.len()];
+        for seed in 0..k {
+            let m = point_mode[seed_point[seed]];
+            merged_score[m] = merged_score[m].max(scores[seed]);
+        }
+        let mut by_score: Vec<usize> = (0..reps.len()).collect();
+        by_score.sort_by(|&a, &b| {
+            merged_score[b]
+                .total_cmp(&merged_score[a])
+                .then_with(|| lexicographic(point(distinct[reps[a]]), point(distinct[reps[b]])))
+        });
+        let mut rank = vec![0usize; reps.len()];
+        for (new, &old) in by_score.iter().enumerate() {
+            rank[old] = new;
+        }
+        let labels: Vec<usize> = seed_point.iter().map(|&p| rank[point_mode[p]]).collect();
+        // The modes' full trajectories in one pass over the candidates, each read once.
+        let len = n_agents * n_steps * 2;
+        let n_modes = reps.len();
+        let mut formed = vec![0f32; n_modes * len];
         for j in 0..k {
-            for d in 0..dim {
-                soa[d * k + j] = e[j * dim + d];
+            let source = &trajectories[j * len..(j + 1) * len];
+            for (m, out) in formed.chunks_exact_mut(len).enumerate() {
+                let rep = reps[by_score[m]];
+                let wj = weights[rep * padded + j];
+                if wj > 0.0 {
+                    let share = wj / mass[rep].max(f32::MIN_POSITIVE);
+                    for (t, v) in out.iter_mut().zip(source) {
+                        *t += share * v;
+                    }
+                }
             }
         }
-        let best = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        let boltzmann = scores.iter().map(|&a| (a - best).exp()).collect();
-        Self { soa, boltzmann, k, n_agents, limit: bandwidth * n_agents as f32 }
+        let mut members = vec![Vec::new(); n_modes];
+        for (seed, &label) in labels.iter().enumerate() {
+            members[label].push(seed);
+        }
+        let modes = formed
+            .chunks_exact(len)
+            .zip(members)
+            .enumerate()
+            .map(|(m, (trajectory, members))| Mode {
+                trajectory: trajectory.to_vec(),
+                endpoint: point(distinct[reps[by_score[m]]]).to_vec(),
+                members,
+                score: merged_score[by_score[m]],
+            })
+            .collect();
+        MeanShiftResult { modes, labels, converged }
     }
+}
 
-    /// The weights at point `x` (`[I * 2]`) into `w` (`[K]`, `dist` is scratch); returns their sum.
-    #[inline]
-    pub(crate) fn weights(&self, x: &[f32], dist: &mut [f32], w: &mut [f32]) -> f32 {
-        let k = self.k;
-        dist.fill(0.0);
-        for a in 0..self.n_agents {
-            let (px, py) = (x[2 * a], x[2 * a + 1]);
-            let (cx, cy) = (&self.soa[(2 * a) * k..(2 * a + 1) * k], &self.soa[(2 * a + 1) * k..(2 * a + 2) * k]);
-            for ((d, &qx), &qy) in dist.iter_mut().zip(cx).zip(cy) {
-                let (dx, dy) = (qx - px, qy - py);
-                *d += (dx * dx + dy * dy).sqrt();
-            }
-        }
-        let limit = self.limit;
-        let mut total = 0f32;
-        for ((wj, &d), &b) in w.iter_mut().zip(dist.iter()).zip(&self.boltzmann) {
-            *wj = if d < limit { b } else { 0.0 };
-            total += *wj;
-        }
-        total
+/// One fit, run inside [`pulp::Arch::dispatch`] so that everything it inlines is
+/// compiled for the detected vector instructions.
+struct Fit<'a> {
+    ms: &'a MeanShift,
+    trajectories: &'a [f32],
+    scores: &'a [f32],
+    n_agents: usize,
+    n_steps: usize,
+}
+
+impl pulp::WithSimd for Fit<'_> {
+    type Output = Result<MeanShiftResult>;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
+        self.run()
     }
+}
 
-    /// The weighted mean of the endpoints under `w` into `out` (`[I * 2]`).
-    #[inline]
-    pub(crate) fn mean(&self, w: &[f32], total: f32, out: &mut [f32]) {
-        let k = self.k;
-        for (c, o) in out.iter_mut().enumerate() {
-            let coords = &self.soa[c * k..(c + 1) * k];
-            *o = coords.iter().zip(w).map(|(v, wj)| v * wj).sum::<f32>() / total;
-        }
+impl Fit<'_> {
+    #[inline(always)]
+    fn run(self) -> Result<MeanShiftResult> {
+        let Fit { ms, trajectories, scores, n_agents, n_steps } = self;
+        check_inputs(trajectories, scores, n_agents, n_steps)?;
+        let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, ms.bandwidth);
+        let converged = ms.converge(&kernel, n_agents);
+        Ok(ms.modes_from(&kernel, trajectories, scores, n_agents, n_steps, converged))
     }
 }
 
@@ -318,6 +326,7 @@ fn lexicographic(a: &[f32], b: &[f32]) -> std::cmp::Ordering {
 }
 
 /// Checks shapes and values of Mean Shift or labelling inputs.
+#[inline(always)]
 pub(crate) fn check_inputs(trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: usize) -> Result<()> {
     let k = scores.len();
     if k == 0 {
@@ -332,13 +341,36 @@ pub(crate) fn check_inputs(trajectories: &[f32], scores: &[f32], n_agents: usize
             shape: format!("[{k} candidates, {n_agents} agents, {n_steps} steps, 2]"),
         });
     }
-    if let Some((index, &value)) = trajectories.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(Error::NotFinite { what: "trajectories", index, value });
+    if let Some(index) = first_non_finite(trajectories) {
+        return Err(Error::NotFinite { what: "trajectories", index, value: trajectories[index] });
     }
     if let Some((index, &value)) = scores.iter().enumerate().find(|(_, v)| !v.is_finite()) {
         return Err(Error::NotFinite { what: "scores", index, value });
     }
     Ok(())
+}
+
+/// The index of the first NaN or infinity in `v`. The scan sums the values in lanes
+/// (a NaN or infinity makes its lane's sum non-finite), which vectorises; only when a
+/// sum is not finite (bad input, or finite values overflowing) are the values searched.
+#[inline(always)]
+fn first_non_finite(v: &[f32]) -> Option<usize> {
+    let mut acc = [[0f32; LANES]; 4];
+    let blocks = v.chunks_exact(4 * LANES);
+    let rest = blocks.remainder();
+    for block in blocks {
+        for (q, acc_q) in acc.iter_mut().enumerate() {
+            for l in 0..LANES {
+                acc_q[l] += block[q * LANES + l];
+            }
+        }
+    }
+    let clean = acc.iter().flatten().chain(rest).all(|x| x.is_finite());
+    if clean {
+        None
+    } else {
+        v.iter().position(|x| !x.is_finite())
+    }
 }
 
 /// Endpoints of every candidate, `[K, I * 2]`.
@@ -354,6 +386,7 @@ pub(crate) fn endpoints(trajectories: &[f32], k: usize, n_agents: usize, n_steps
 }
 
 /// DESIGN's distance: the mean over agents of the Euclidean distance between endpoints.
+#[inline]
 pub fn distance(a: &[f32], b: &[f32], n_agents: usize) -> f32 {
     let sum: f32 = (0..n_agents)
         .map(|i| {

@@ -69,5 +69,5 @@ pub fn reference_fit(
     n_steps: usize,
 ) -> Result<MeanShiftResult> {
     let converged = reference_converged(ms, trajectories, scores, n_agents, n_steps)?;
-    ms.modes_from(trajectories, scores, n_agents, n_steps, converged)
+    Ok(ms.group(trajectories, scores, n_agents, n_steps, converged.concat()))
 }

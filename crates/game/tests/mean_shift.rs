@@ -46,7 +46,7 @@ fn flat_kernel_matches_scikit_learn() {
         [-4.0, -4.0],
     ];
     let fit = MeanShift::params(2.5).check().unwrap().fit(&flat(&points), &[0.0; 14], 1, 1).unwrap();
-    for (i, (got, want)) in fit.converged.iter().zip(&expected).enumerate() {
+    for (i, (got, want)) in fit.converged.chunks(2).zip(&expected).enumerate() {
         assert!((got[0] - want[0]).abs() < 1e-3 && (got[1] - want[1]).abs() < 1e-3, "seed {i}: {got:?} vs {want:?}");
     }
 }
@@ -239,4 +239,104 @@ fn fast_path_matches_the_reference() {
         let many = ms.fit_many(&[(&traj, &scores), (&traj, &scores)], 2, 4);
         assert_eq!(many[1].as_ref().unwrap().labels, fast.labels);
     }
+}
+
+/// `n_agents` agents, 3 steps, clustered endpoints (clusters 12 m apart, 8 m wide) and
+/// random scores; some candidates repeated exactly.
+fn agents_case(seed: u64, k: usize, n_agents: usize) -> (Vec<f32>, Vec<f32>) {
+    let mut s = seed;
+    let len = n_agents * 3 * 2;
+    let mut traj: Vec<f32> = Vec::with_capacity(k * len);
+    for c in 0..k {
+        if c % 7 == 6 {
+            let copy = traj[(c - 3) * len..(c - 2) * len].to_vec();
+            traj.extend(copy);
+            continue;
+        }
+        let cluster = (c % 3) as f32;
+        for a in 0..n_agents {
+            let end = [12.0 * cluster + 8.0 * (lcg(&mut s) - 0.5), 3.0 * a as f32 + 8.0 * (lcg(&mut s) - 0.5)];
+            for t in 1..=3 {
+                let f = t as f32 / 3.0;
+                traj.extend_from_slice(&[f * end[0], f * end[1]]);
+            }
+        }
+    }
+    let scores = (0..k).map(|_| 3.0 * lcg(&mut s)).collect();
+    (traj, scores)
+}
+
+/// One, two and three agents exercise the three window tests (squared distance, the
+/// two-agent test without square roots, the sum of square roots), and K from 3 to 70
+/// both the blocks of 16 walkers and the one-at-a-time tail.
+#[test]
+fn fast_path_matches_the_reference_for_one_to_three_agents() {
+    let ms = MeanShift::params(6.0).check().unwrap();
+    for n_agents in 1..=3 {
+        for case in 0..24 {
+            let k = 3 + case * 3;
+            let (traj, scores) = agents_case(7 * case as u64 + n_agents as u64, k, n_agents);
+            let fast = ms.fit(&traj, &scores, n_agents, 3).unwrap();
+            let slow = reference_fit(&ms, &traj, &scores, n_agents, 3).unwrap();
+            assert_eq!(fast.labels, slow.labels, "{n_agents} agents, case {case}");
+            for (a, b) in fast.modes.iter().zip(&slow.modes) {
+                assert!(a.endpoint.iter().zip(&b.endpoint).all(|(x, y)| (x - y).abs() < 1e-3), "case {case}");
+                assert_eq!(a.members, b.members);
+            }
+            for (a, b) in fast.converged.iter().zip(&slow.converged) {
+                assert!((a - b).abs() < 1e-3, "{n_agents} agents, case {case}: {a} vs {b}");
+            }
+        }
+    }
+}
+
+/// The dispatched fit (AVX-512 or AVX2 where the CPU has them) and the baseline build
+/// do the same arithmetic in the same order: bitwise the same result.
+#[test]
+fn every_instruction_set_gives_the_same_bits() {
+    let ms = MeanShift::params(6.0).check().unwrap();
+    for n_agents in 1..=3 {
+        for case in 0..12 {
+            let (traj, scores) = agents_case(100 + case as u64, 5 + case * 6, n_agents);
+            let dispatched = ms.fit(&traj, &scores, n_agents, 3).unwrap();
+            let baseline = ms.fit_baseline(&traj, &scores, n_agents, 3).unwrap();
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&dispatched.converged), bits(&baseline.converged), "{n_agents} agents, case {case}");
+            assert_eq!(dispatched.labels, baseline.labels);
+            for (a, b) in dispatched.modes.iter().zip(&baseline.modes) {
+                assert_eq!(bits(&a.trajectory), bits(&b.trajectory));
+                assert_eq!(a.score.to_bits(), b.score.to_bits());
+            }
+        }
+    }
+}
+
+#[test]
+fn identical_candidates_share_a_mode_even_with_no_merge_radius() {
+    // Two copies of (0, 0) and two of (30, 0): merge radius 0 merges nothing, but
+    // bit-identical converged points are one mode.
+    let traj = flat(&[[0.0, 0.0], [30.0, 0.0], [0.0, 0.0], [30.0, 0.0]]);
+    let fit =
+        MeanShift::params(5.0).merge_radius(0.0).check().unwrap().fit(&traj, &[0.0, 1.0, 0.5, 0.0], 1, 1).unwrap();
+    assert_eq!(fit.modes.len(), 2);
+    assert_eq!(fit.labels, vec![1, 0, 1, 0]);
+    assert_eq!(fit.modes[0].members, vec![1, 3]);
+    assert_eq!(fit.modes[0].score, 1.0);
+}
+
+#[test]
+fn a_bad_value_is_named_wherever_it_is() {
+    let ms = MeanShift::params(10.0).check().unwrap();
+    // 37 candidates of 2 agents x 5 steps: 740 values, so some lie past the last full
+    // block of the vectorised scan.
+    let (k, len) = (37, 2 * 5 * 2);
+    for index in [0, 17, 64 * 5 + 3, 700, k * len - 1] {
+        let mut traj: Vec<f32> = (0..k * len).map(|i| (i % 13) as f32).collect();
+        traj[index] = if index % 2 == 0 { f32::NAN } else { f32::NEG_INFINITY };
+        let err = ms.fit(&traj, &vec![0.0; k], 2, 5).unwrap_err();
+        assert!(matches!(err, Error::NotFinite { what: "trajectories", index: i, .. } if i == index), "{err}");
+    }
+    // Huge but finite values overflow the scan's sums; they are still accepted.
+    let traj = vec![3.0e38f32; k * len];
+    assert!(ms.fit(&traj, &vec![0.0; k], 2, 5).is_ok());
 }

@@ -1,0 +1,315 @@
+//! The Boltzmann-weighted flat kernel over K candidates' endpoints: the hot loop.
+//!
+//! Two loop orders over the same window test:
+//! - [`Kernel::step_block`] moves up to [`LANES`] walkers at once, one walker per lane,
+//!   over every candidate in turn (its coordinates broadcast): each lane accumulates
+//!   its own walker's sums, so there is no horizontal reduction. This is the climb.
+//! - [`Kernel::weights`] evaluates one point against [`LANES`] candidates at a time
+//!   (a structure of arrays padded to a multiple of [`LANES`], padding weight 0), and
+//!   writes every candidate's weight: for mode masses and trajectories.
+//!
+//! Every loop runs over fixed `[f32; LANES]` arrays, so the compiler vectorises it at
+//! whatever width the dispatching caller enables (SSE2, AVX2 or AVX-512); the
+//! arithmetic (no fused multiply-adds, fixed summation order) is the same on every
+//! path, and so is the result, bit for bit.
+//!
+//! The window test avoids square roots where it can (`d` is the sum over agents of
+//! per-agent Euclidean distances, `L = I b`):
+//! - one agent: `s < b^2` with `s` the squared distance;
+//! - two agents: `sqrt(s1) + sqrt(s2) < L` exactly when `r = L^2 - s1 - s2 > 0` and
+//!   `4 s1 s2 < r^2` (square both sides twice; both sides are non-negative);
+//! - more agents: the sum of square roots.
+
+/// Walkers per block and candidates per chunk: one AVX-512 register of f32, two AVX2 or
+/// four SSE registers.
+pub(crate) const LANES: usize = 16;
+
+/// One lane's worth of f32.
+pub(crate) type Lanes = [f32; LANES];
+
+/// The kernel's candidates and weights.
+pub(crate) struct Kernel {
+    /// Candidates, `K`.
+    k: usize,
+    /// `K` rounded up to a multiple of [`LANES`].
+    padded: usize,
+    n_agents: usize,
+    /// Coordinate `c` of agent `a` of candidate `j` at `soa[(2 a + c) padded + j]`.
+    soa: Vec<f32>,
+    /// Candidate `j`'s `I * 2` coordinates then its Boltzmann weight, at `aos[j (2 I + 1)..]`.
+    aos: Vec<f32>,
+    /// Candidate `j`'s coordinates, its weight `w_j`, then the terms `w_j e_j` of the
+    /// window's sums, at `terms[j (4 I + 1)..]`.
+    terms: Vec<f32>,
+    /// `exp(A_j - max A)`, 0 for padding, `[padded]`.
+    boltzmann: Vec<f32>,
+    /// `b^2` (one agent), `(2 b)^2` (two agents) or `I b` (more).
+    limit: f32,
+}
+
+/// `v[at..at + LANES]` as an array (one bounds check per chunk, none per lane).
+#[inline(always)]
+fn chunk(v: &[f32], at: usize) -> &Lanes {
+    v[at..at + LANES].try_into().expect("chunks lie inside the padded arrays")
+}
+
+/// The sum of a chunk's lanes in a fixed order (a pairwise tree).
+#[inline(always)]
+pub(crate) fn lane_sum(v: &Lanes) -> f32 {
+    let mut half = *v;
+    let mut width = LANES / 2;
+    while width > 0 {
+        for l in 0..width {
+            half[l] += half[l + width];
+        }
+        width /= 2;
+    }
+    half[0]
+}
+
+/// The squared distance of a coordinate difference.
+#[inline(always)]
+fn squared(dx: f32, dy: f32) -> f32 {
+    dx * dx + dy * dy
+}
+
+/// Two agents: whether `sqrt(s1) + sqrt(s2) < L` (`limit = L^2`), without square roots.
+#[inline(always)]
+fn inside_two(s1: f32, s2: f32, limit: f32) -> bool {
+    let r = limit - (s1 + s2);
+    (r > 0.0) & (4.0 * (s1 * s2) < r * r)
+}
+
+impl Kernel {
+    /// The kernel over the endpoints of `trajectories` (`[K, I, T, 2]`) with `scores` `[K]`.
+    #[inline(always)]
+    pub(crate) fn new(trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: usize, bandwidth: f32) -> Self {
+        let k = scores.len();
+        let dim = 2 * n_agents;
+        let padded = k.div_ceil(LANES) * LANES;
+        let best = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let mut boltzmann = vec![0f32; padded];
+        for (b, &a) in boltzmann.iter_mut().zip(scores) {
+            *b = (a - best).exp();
+        }
+        let mut soa = vec![0f32; dim * padded];
+        let mut aos = vec![0f32; (dim + 1) * k];
+        for j in 0..k {
+            for a in 0..n_agents {
+                let at = ((j * n_agents + a) * n_steps + n_steps - 1) * 2;
+                for c in 0..2 {
+                    soa[(2 * a + c) * padded + j] = trajectories[at + c];
+                    aos[j * (dim + 1) + 2 * a + c] = trajectories[at + c];
+                }
+            }
+            aos[j * (dim + 1) + dim] = boltzmann[j];
+        }
+        let limit = match n_agents {
+            1 => bandwidth * bandwidth,
+            2 => (2.0 * bandwidth) * (2.0 * bandwidth),
+            n => n as f32 * bandwidth,
+        };
+        let mut terms = Vec::with_capacity((2 * dim + 1) * k);
+        for e in aos.chunks_exact(dim + 1) {
+            terms.extend_from_slice(e);
+            terms.extend(e[..dim].iter().map(|v| v * e[dim]));
+        }
+        Self { k, padded, n_agents, soa, aos, terms, boltzmann, limit }
+    }
+
+    /// Candidates, `K`.
+    pub(crate) fn len(&self) -> usize {
+        self.k
+    }
+
+    /// `K` rounded up to a multiple of [`LANES`].
+    pub(crate) fn padded(&self) -> usize {
+        self.padded
+    }
+
+    /// Candidate `j`'s endpoint, `[I * 2]`.
+    pub(crate) fn endpoint(&self, j: usize) -> &[f32] {
+        let dim = 2 * self.n_agents;
+        &self.aos[j * (dim + 1)..j * (dim + 1) + dim]
+    }
+
+    /// The windows of up to [`LANES`] walkers, one per lane: `x[c]` holds coordinate `c`
+    /// (`I * 2` of them) of every lane's point; the weighted sums of the candidates'
+    /// coordinates go to `sums[c]` (not yet divided) and the total weights to `mass`.
+    #[inline(always)]
+    pub(crate) fn step_block(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
+        match self.n_agents {
+            1 => self.step_block_one(x, sums, mass),
+            2 => self.step_block_two(x, sums, mass),
+            _ => self.step_block_many(x, sums, mass),
+        }
+    }
+
+    #[inline(always)]
+    fn step_block_one(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
+        let (x0, x1) = (x[0], x[1]);
+        let (mut m, mut a0, mut a1) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+        for e in self.aos.chunks_exact(3) {
+            let (e0, e1, b) = (e[0], e[1], e[2]);
+            for l in 0..LANES {
+                let w = if squared(x0[l] - e0, x1[l] - e1) < self.limit { b } else { 0.0 };
+                m[l] += w;
+                a0[l] += w * e0;
+                a1[l] += w * e1;
+            }
+        }
+        (sums[0], sums[1], *mass) = (a0, a1, m);
+    }
+
+    #[inline(always)]
+    fn step_block_two(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
+        let (x0, x1, x2, x3) = (x[0], x[1], x[2], x[3]);
+        let mut m = [0f32; LANES];
+        let (mut a0, mut a1, mut a2, mut a3) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
+        for e in self.terms.chunks_exact(9) {
+            let (e0, e1, e2, e3) = (e[0], e[1], e[2], e[3]);
+            let mut inside = [false; LANES];
+            for l in 0..LANES {
+                let s1 = squared(x0[l] - e0, x1[l] - e1);
+                let s2 = squared(x2[l] - e2, x3[l] - e3);
+                inside[l] = inside_two(s1, s2, self.limit);
+            }
+            let pick = |v: f32| inside.map(|i| if i { v } else { 0.0 });
+            let (w, w0, w1, w2, w3) = (pick(e[4]), pick(e[5]), pick(e[6]), pick(e[7]), pick(e[8]));
+            for l in 0..LANES {
+                m[l] += w[l];
+                a0[l] += w0[l];
+                a1[l] += w1[l];
+                a2[l] += w2[l];
+                a3[l] += w3[l];
+            }
+        }
+        (sums[0], sums[1], sums[2], sums[3], *mass) = (a0, a1, a2, a3, m);
+    }
+
+    #[inline(always)]
+    fn step_block_many(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
+        let dim = 2 * self.n_agents;
+        sums.iter_mut().for_each(|s| *s = [0.0; LANES]);
+        *mass = [0.0; LANES];
+        for e in self.aos.chunks_exact(dim + 1) {
+            let mut d = [0f32; LANES];
+            for a in 0..self.n_agents {
+                for l in 0..LANES {
+                    d[l] += squared(x[2 * a][l] - e[2 * a], x[2 * a + 1][l] - e[2 * a + 1]).sqrt();
+                }
+            }
+            let mut w = [0f32; LANES];
+            for l in 0..LANES {
+                w[l] = if d[l] < self.limit { e[dim] } else { 0.0 };
+                mass[l] += w[l];
+            }
+            for (c, sum) in sums.iter_mut().enumerate().take(dim) {
+                for l in 0..LANES {
+                    sum[l] += w[l] * e[c];
+                }
+            }
+        }
+    }
+
+    /// The window of one point `x` (`[I * 2]`), a chunk of candidates at a time: the
+    /// weighted sums of the candidates' coordinates into `sums` (`[I * 2]`, not yet
+    /// divided); returns the total weight.
+    #[inline(always)]
+    pub(crate) fn window(&self, x: &[f32], sums: &mut [f32]) -> f32 {
+        let dim = 2 * self.n_agents;
+        let mut total = 0.0;
+        // Four coordinates at a time in registers: all of them for one or two agents.
+        for group in (0..dim).step_by(4) {
+            let width = (dim - group).min(4);
+            let (mut a0, mut a1, mut a2, mut a3) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
+            let mut mass = [0f32; LANES];
+            for c in 0..self.padded / LANES {
+                let w = match self.n_agents {
+                    1 => self.chunk_one(c, x),
+                    2 => self.chunk_two(c, x),
+                    _ => self.chunk_many(c, x),
+                };
+                let row = |d: usize| if d < width { *self.row(group + d, c) } else { [0f32; LANES] };
+                let (e0, e1, e2, e3) = (row(0), row(1), row(2), row(3));
+                for l in 0..LANES {
+                    mass[l] += w[l];
+                    a0[l] += w[l] * e0[l];
+                    a1[l] += w[l] * e1[l];
+                    a2[l] += w[l] * e2[l];
+                    a3[l] += w[l] * e3[l];
+                }
+            }
+            for (d, acc) in [a0, a1, a2, a3].iter().enumerate().take(width) {
+                sums[group + d] = lane_sum(acc);
+            }
+            total = lane_sum(&mass);
+        }
+        total
+    }
+
+    /// Each candidate's weight at `x` (`[I * 2]`) into `w` (`[K]` rounded up to
+    /// [`Kernel::padded`], padding weights 0); returns their sum.
+    #[inline(always)]
+    pub(crate) fn weights(&self, x: &[f32], w: &mut [f32]) -> f32 {
+        let mut total = [0f32; LANES];
+        for (c, out) in w.chunks_exact_mut(LANES).enumerate().take(self.padded / LANES) {
+            let wc = match self.n_agents {
+                1 => self.chunk_one(c, x),
+                2 => self.chunk_two(c, x),
+                _ => self.chunk_many(c, x),
+            };
+            for l in 0..LANES {
+                total[l] += wc[l];
+            }
+            out.copy_from_slice(&wc);
+        }
+        lane_sum(&total)
+    }
+
+    /// The rows of chunk `c`: coordinate `d` of candidates `c LANES..(c + 1) LANES`.
+    #[inline(always)]
+    fn row(&self, d: usize, c: usize) -> &Lanes {
+        chunk(&self.soa, d * self.padded + c * LANES)
+    }
+
+    #[inline(always)]
+    fn chunk_one(&self, c: usize, x: &[f32]) -> Lanes {
+        let (b, e0, e1) = (chunk(&self.boltzmann, c * LANES), self.row(0, c), self.row(1, c));
+        let mut w = [0f32; LANES];
+        for l in 0..LANES {
+            w[l] = if squared(x[0] - e0[l], x[1] - e1[l]) < self.limit { b[l] } else { 0.0 };
+        }
+        w
+    }
+
+    #[inline(always)]
+    fn chunk_two(&self, c: usize, x: &[f32]) -> Lanes {
+        let b = chunk(&self.boltzmann, c * LANES);
+        let (e0, e1, e2, e3) = (self.row(0, c), self.row(1, c), self.row(2, c), self.row(3, c));
+        let mut w = [0f32; LANES];
+        for l in 0..LANES {
+            let s1 = squared(x[0] - e0[l], x[1] - e1[l]);
+            let s2 = squared(x[2] - e2[l], x[3] - e3[l]);
+            w[l] = if inside_two(s1, s2, self.limit) { b[l] } else { 0.0 };
+        }
+        w
+    }
+
+    #[inline(always)]
+    fn chunk_many(&self, c: usize, x: &[f32]) -> Lanes {
+        let b = chunk(&self.boltzmann, c * LANES);
+        let mut d = [0f32; LANES];
+        for a in 0..self.n_agents {
+            let (ex, ey) = (self.row(2 * a, c), self.row(2 * a + 1, c));
+            for l in 0..LANES {
+                d[l] += squared(x[2 * a] - ex[l], x[2 * a + 1] - ey[l]).sqrt();
+            }
+        }
+        let mut w = [0f32; LANES];
+        for l in 0..LANES {
+            w[l] = if d[l] < self.limit { b[l] } else { 0.0 };
+        }
+        w
+    }
+}

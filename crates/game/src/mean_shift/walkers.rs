@@ -1,0 +1,168 @@
+//! The seeds' climb: every candidate starts a walker at its endpoint; all walkers step
+//! together and converged ones are frozen.
+//!
+//! Walkers that stand on bit-identical points are merged: the same point gives the same
+//! window, the same next point and the same shift, so from then on one walker does the
+//! work of all of them and the result is exactly what each would have reached alone.
+//! With a flat kernel this happens after one step for every seed whose window holds the
+//! same candidates, so after the first step only a handful of walkers remain.
+
+use super::kernel::{Kernel, LANES};
+use super::MeanShift;
+
+/// Blocks of at most this many walkers step one walker at a time.
+const FEW: usize = LANES / 4;
+
+/// Walker slots that are free in a [`PointTable`].
+const EMPTY: u32 = u32::MAX;
+
+/// An open-addressing set of points (`[I * 2]` f32, compared by bits), for merging
+/// walkers and grouping converged points. Allocated once per scene.
+pub(crate) struct PointTable {
+    slots: Vec<u32>,
+    mask: usize,
+}
+
+impl PointTable {
+    /// A table for up to `n` points.
+    pub(crate) fn new(n: usize) -> Self {
+        let size = (2 * n).next_power_of_two().max(16);
+        Self { slots: vec![EMPTY; size], mask: size - 1 }
+    }
+
+    /// Empties the table.
+    #[inline(always)]
+    pub(crate) fn clear(&mut self) {
+        self.slots.fill(EMPTY);
+    }
+
+    /// Inserts point `id` (at `points[id * dim..]`): returns the id of a bit-identical
+    /// point already in the table, or `id` itself when it is new.
+    #[inline(always)]
+    pub(crate) fn insert(&mut self, id: usize, points: &[f32], dim: usize) -> usize {
+        let key = &points[id * dim..(id + 1) * dim];
+        let mut hash: u64 = 0;
+        for v in key {
+            hash = (hash.rotate_left(5) ^ u64::from(v.to_bits())).wrapping_mul(0x517c_c1b7_2722_0a95);
+        }
+        let mut slot = (hash >> 32) as usize & self.mask;
+        loop {
+            let there = self.slots[slot];
+            if there == EMPTY {
+                self.slots[slot] = id as u32;
+                return id;
+            }
+            let other = &points[there as usize * dim..(there as usize + 1) * dim];
+            if other.iter().zip(key).all(|(a, b)| a.to_bits() == b.to_bits()) {
+                return there as usize;
+            }
+            slot = (slot + 1) & self.mask;
+        }
+    }
+}
+
+impl MeanShift {
+    /// Climbs every seed to its converged point: `[K, I * 2]`.
+    #[inline(always)]
+    pub(crate) fn converge(&self, kernel: &Kernel, n_agents: usize) -> Vec<f32> {
+        let k = kernel.len();
+        let dim = n_agents * 2;
+        let mut x = vec![0f32; k * dim];
+        for (j, point) in x.chunks_exact_mut(dim).enumerate() {
+            point.copy_from_slice(kernel.endpoint(j));
+        }
+        // A merged walker follows the one it merged into.
+        let mut parent: Vec<u32> = (0..k as u32).collect();
+        let mut active: Vec<u32> = (0..k as u32).collect();
+        let mut table = PointTable::new(k);
+        let (mut block, mut sums) = (vec![[0f32; LANES]; dim], vec![[0f32; LANES]; dim]);
+        let mut mass = [0f32; LANES];
+        let mut next = vec![0f32; dim];
+        for _ in 0..self.max_iters {
+            if active.is_empty() {
+                break;
+            }
+            // Walkers still moving are packed to the front of `active` as they are seen
+            // (never past the block being read).
+            let mut still = 0;
+            for start in (0..active.len()).step_by(LANES) {
+                let lanes = (active.len() - start).min(LANES);
+                if lanes <= FEW {
+                    // A few walkers: each against the candidates a chunk at a time, so
+                    // that no lanes are wasted.
+                    for idx in start..start + lanes {
+                        let walker = active[idx] as usize;
+                        let here = &mut x[walker * dim..(walker + 1) * dim];
+                        let total = kernel.window(here, &mut next);
+                        if total <= 0.0 {
+                            continue;
+                        }
+                        next.iter_mut().for_each(|v| *v /= total);
+                        let shift = super::distance(here, &next, n_agents);
+                        here.copy_from_slice(&next);
+                        if shift >= self.tol {
+                            active[still] = walker as u32;
+                            still += 1;
+                        }
+                    }
+                    continue;
+                }
+                for l in 0..LANES {
+                    // Spare lanes repeat the last walker; their results are not read.
+                    let walker = active[start + l.min(lanes - 1)] as usize;
+                    for (c, row) in block.iter_mut().enumerate() {
+                        row[l] = x[walker * dim + c];
+                    }
+                }
+                kernel.step_block(&block, &mut sums, &mut mass);
+                // Next points and shifts for the whole block at once (lanes with an
+                // empty window are skipped below).
+                let mut shift = [0f32; LANES];
+                for a in 0..n_agents {
+                    for l in 0..LANES {
+                        let (nx, ny) = (sums[2 * a][l] / mass[l], sums[2 * a + 1][l] / mass[l]);
+                        let (dx, dy) = (block[2 * a][l] - nx, block[2 * a + 1][l] - ny);
+                        shift[l] += (dx * dx + dy * dy).sqrt();
+                        (sums[2 * a][l], sums[2 * a + 1][l]) = (nx, ny);
+                    }
+                }
+                for l in 0..lanes {
+                    let walker = active[start + l] as usize;
+                    if mass[l] <= 0.0 {
+                        continue;
+                    }
+                    for (c, v) in x[walker * dim..(walker + 1) * dim].iter_mut().enumerate() {
+                        *v = sums[c][l];
+                    }
+                    if shift[l] / n_agents as f32 >= self.tol {
+                        active[still] = walker as u32;
+                        still += 1;
+                    }
+                }
+            }
+            active.truncate(still);
+            table.clear();
+            let mut kept = 0;
+            for idx in 0..active.len() {
+                let walker = active[idx] as usize;
+                let first = table.insert(walker, &x, dim);
+                parent[walker] = first as u32;
+                if first == walker {
+                    active[kept] = walker as u32;
+                    kept += 1;
+                }
+            }
+            active.truncate(kept);
+        }
+        for seed in 0..k {
+            let mut root = seed;
+            while parent[root] as usize != root {
+                root = parent[root] as usize;
+            }
+            if root != seed {
+                x.copy_within(root * dim..(root + 1) * dim, seed * dim);
+            }
+        }
+        x
+    }
+}
