@@ -18,7 +18,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use kernel::{Kernel, LANES};
-use walkers::PointTable;
+use walkers::{Climb, PointTable};
 
 /// Mean Shift parameters, checked by [`MeanShiftParams::check`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,6 +105,9 @@ pub struct MeanShiftResult {
     pub labels: Vec<usize>,
     /// Each seed's converged endpoints, `[K, I * 2]`.
     pub converged: Vec<f32>,
+    /// Window evaluations the climb made, each against all K candidates: K in the
+    /// first iteration, then one per distinct moving point (the cost of the fit).
+    pub window_evaluations: usize,
 }
 
 impl MeanShift {
@@ -179,14 +182,24 @@ impl MeanShift {
         n_agents: usize,
         n_steps: usize,
         converged: Vec<f32>,
+        evaluations: usize,
     ) -> MeanShiftResult {
         let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, self.bandwidth);
-        self.modes_from(&kernel, trajectories, scores, n_agents, n_steps, converged)
+        let roots = (0..scores.len() as u32).collect();
+        self.modes_from(
+            &kernel,
+            trajectories,
+            scores,
+            n_agents,
+            n_steps,
+            Climb { points: converged, roots, evaluations },
+        )
     }
 
     /// Groups converged points into modes (see the module doc) and forms each mode's
     /// full trajectory once from the weights at its point. Bit-identical converged
     /// points are always one mode; distinct ones merge when closer than the merge radius.
+    /// Only the climb's roots need comparing.
     #[inline(always)]
     fn modes_from(
         &self,
@@ -195,8 +208,9 @@ impl MeanShift {
         scores: &[f32],
         n_agents: usize,
         n_steps: usize,
-        converged: Vec<f32>,
+        climb: Climb,
     ) -> MeanShiftResult {
+        let Climb { points: converged, roots, evaluations } = climb;
         let k = scores.len();
         let dim = n_agents * 2;
         let point = |p: usize| &converged[p * dim..(p + 1) * dim];
@@ -204,7 +218,7 @@ impl MeanShift {
         let mut table = PointTable::new(k);
         let mut distinct: Vec<usize> = Vec::new();
         let mut seed_point = vec![0usize; k];
-        for seed in 0..k {
+        for seed in (0..k).filter(|&s| roots[s] as usize == s) {
             let first = table.insert(seed, &converged, dim);
             seed_point[seed] = if first == seed {
                 distinct.push(seed);
@@ -212,6 +226,9 @@ impl MeanShift {
             } else {
                 seed_point[first]
             };
+        }
+        for seed in (0..k).filter(|&s| roots[s] as usize != s) {
+            seed_point[seed] = seed_point[roots[seed] as usize];
         }
         // Every distinct point's weights: its mass orders the merge, and a mode's
         // trajectory is formed from its representative's.
@@ -257,37 +274,32 @@ impl MeanShift {
         let labels: Vec<usize> = seed_point.iter().map(|&p| rank[point_mode[p]]).collect();
         // The modes' full trajectories in one pass over the candidates, each read once.
         let len = n_agents * n_steps * 2;
-        let n_modes = reps.len();
-        let mut formed = vec![0f32; n_modes * len];
+        let mut modes: Vec<Mode> = by_score
+            .iter()
+            .map(|&m| Mode {
+                trajectory: vec![0f32; len],
+                endpoint: point(distinct[reps[m]]).to_vec(),
+                members: Vec::new(),
+                score: merged_score[m],
+            })
+            .collect();
         for j in 0..k {
             let source = &trajectories[j * len..(j + 1) * len];
-            for (m, out) in formed.chunks_exact_mut(len).enumerate() {
-                let rep = reps[by_score[m]];
+            for (mode, &m) in modes.iter_mut().zip(&by_score) {
+                let rep = reps[m];
                 let wj = weights[rep * padded + j];
                 if wj > 0.0 {
                     let share = wj / mass[rep].max(f32::MIN_POSITIVE);
-                    for (t, v) in out.iter_mut().zip(source) {
+                    for (t, v) in mode.trajectory.iter_mut().zip(source) {
                         *t += share * v;
                     }
                 }
             }
         }
-        let mut members = vec![Vec::new(); n_modes];
         for (seed, &label) in labels.iter().enumerate() {
-            members[label].push(seed);
+            modes[label].members.push(seed);
         }
-        let modes = formed
-            .chunks_exact(len)
-            .zip(members)
-            .enumerate()
-            .map(|(m, (trajectory, members))| Mode {
-                trajectory: trajectory.to_vec(),
-                endpoint: point(distinct[reps[by_score[m]]]).to_vec(),
-                members,
-                score: merged_score[by_score[m]],
-            })
-            .collect();
-        MeanShiftResult { modes, labels, converged }
+        MeanShiftResult { modes, labels, converged, window_evaluations: evaluations }
     }
 }
 
@@ -316,8 +328,8 @@ impl Fit<'_> {
         let Fit { ms, trajectories, scores, n_agents, n_steps } = self;
         check_inputs(trajectories, scores, n_agents, n_steps)?;
         let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, ms.bandwidth);
-        let converged = ms.converge(&kernel, n_agents);
-        Ok(ms.modes_from(&kernel, trajectories, scores, n_agents, n_steps, converged))
+        let climb = ms.converge(&kernel, n_agents);
+        Ok(ms.modes_from(&kernel, trajectories, scores, n_agents, n_steps, climb))
     }
 }
 
@@ -351,21 +363,26 @@ pub(crate) fn check_inputs(trajectories: &[f32], scores: &[f32], n_agents: usize
 }
 
 /// The index of the first NaN or infinity in `v`. The scan sums the values in lanes
-/// (a NaN or infinity makes its lane's sum non-finite), which vectorises; only when a
-/// sum is not finite (bad input, or finite values overflowing) are the values searched.
+/// (a NaN or infinity makes the sum non-finite), which vectorises; only when the sum is
+/// not finite (bad input, or finite values overflowing) are the values searched.
 #[inline(always)]
 fn first_non_finite(v: &[f32]) -> Option<usize> {
-    let mut acc = [[0f32; LANES]; 4];
+    let (mut a0, mut a1, mut a2, mut a3) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
     let blocks = v.chunks_exact(4 * LANES);
     let rest = blocks.remainder();
     for block in blocks {
-        for (q, acc_q) in acc.iter_mut().enumerate() {
-            for l in 0..LANES {
-                acc_q[l] += block[q * LANES + l];
-            }
+        for l in 0..LANES {
+            a0[l] += block[l];
+            a1[l] += block[LANES + l];
+            a2[l] += block[2 * LANES + l];
+            a3[l] += block[3 * LANES + l];
         }
     }
-    let clean = acc.iter().flatten().chain(rest).all(|x| x.is_finite());
+    let mut sum = 0f32;
+    for l in 0..LANES {
+        sum += (a0[l] + a1[l]) + (a2[l] + a3[l]);
+    }
+    let clean = sum.is_finite() && rest.iter().all(|x| x.is_finite());
     if clean {
         None
     } else {

@@ -16,7 +16,19 @@ pub fn reference_converged(
     n_agents: usize,
     n_steps: usize,
 ) -> Result<Vec<Vec<f32>>> {
+    Ok(climb(ms, trajectories, scores, n_agents, n_steps)?.0)
+}
+
+/// The converged endpoints and the number of window evaluations made.
+fn climb(
+    ms: &MeanShift,
+    trajectories: &[f32],
+    scores: &[f32],
+    n_agents: usize,
+    n_steps: usize,
+) -> Result<(Vec<Vec<f32>>, usize)> {
     check_inputs(trajectories, scores, n_agents, n_steps)?;
+    let mut evaluations = 0;
     let k = scores.len();
     let len = n_agents * n_steps * 2;
     let end = |traj: &[f32]| -> Vec<f32> {
@@ -32,6 +44,7 @@ pub fn reference_converged(
     for seed in 0..k {
         let mut x = trajectories[seed * len..(seed + 1) * len].to_vec();
         for _ in 0..ms.max_iters() {
+            evaluations += 1;
             let ex = end(&x);
             let mut next = vec![0f32; len];
             let mut total = 0f32;
@@ -57,7 +70,7 @@ pub fn reference_converged(
         }
         out.push(end(&x));
     }
-    Ok(out)
+    Ok((out, evaluations))
 }
 
 /// The reference converged points grouped into modes as [`MeanShift::fit`] does.
@@ -68,6 +81,6 @@ pub fn reference_fit(
     n_agents: usize,
     n_steps: usize,
 ) -> Result<MeanShiftResult> {
-    let converged = reference_converged(ms, trajectories, scores, n_agents, n_steps)?;
-    Ok(ms.group(trajectories, scores, n_agents, n_steps, converged.concat()))
+    let (converged, evaluations) = climb(ms, trajectories, scores, n_agents, n_steps)?;
+    Ok(ms.group(trajectories, scores, n_agents, n_steps, converged.concat(), evaluations))
 }

@@ -230,6 +230,8 @@ fn fast_path_matches_the_reference() {
         let slow = reference_fit(&ms, &traj, &scores, 2, 4).unwrap();
         assert_eq!(fast.labels, slow.labels, "case {case}");
         assert_eq!(fast.modes.len(), slow.modes.len());
+        // Every seed is evaluated at least once; merged walkers save the rest.
+        assert!(fast.window_evaluations >= k && fast.window_evaluations <= slow.window_evaluations, "case {case}");
         for (a, b) in fast.modes.iter().zip(&slow.modes) {
             assert_eq!(a.members, b.members);
             assert!(a.endpoint.iter().zip(&b.endpoint).all(|(x, y)| (x - y).abs() < 1e-3), "case {case}");

@@ -41,11 +41,12 @@ impl PointTable {
     #[inline(always)]
     pub(crate) fn insert(&mut self, id: usize, points: &[f32], dim: usize) -> usize {
         let key = &points[id * dim..(id + 1) * dim];
-        let mut hash: u64 = 0;
-        for v in key {
-            hash = (hash.rotate_left(5) ^ u64::from(v.to_bits())).wrapping_mul(0x517c_c1b7_2722_0a95);
+        // Coordinates mixed by rotations (independent, so they overlap), then one multiply.
+        let mut mixed: u64 = 0;
+        for (i, v) in key.iter().enumerate() {
+            mixed ^= u64::from(v.to_bits()).rotate_left(17 * i as u32);
         }
-        let mut slot = (hash >> 32) as usize & self.mask;
+        let mut slot = (mixed.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 32) as usize & self.mask;
         loop {
             let there = self.slots[slot];
             if there == EMPTY {
@@ -61,15 +62,29 @@ impl PointTable {
     }
 }
 
+/// Where the seeds climbed to.
+pub(crate) struct Climb {
+    /// Each seed's converged point, `[K, I * 2]`.
+    pub(crate) points: Vec<f32>,
+    /// A seed whose point is bitwise seed `s`'s (the walker `s` followed; `s` itself
+    /// when never merged or not known), `[K]`.
+    pub(crate) roots: Vec<u32>,
+    /// Window evaluations made (each against all K candidates).
+    pub(crate) evaluations: usize,
+}
+
 impl MeanShift {
-    /// Climbs every seed to its converged point: `[K, I * 2]`.
+    /// Climbs every seed to its converged point.
     #[inline(always)]
-    pub(crate) fn converge(&self, kernel: &Kernel, n_agents: usize) -> Vec<f32> {
+    pub(crate) fn converge(&self, kernel: &Kernel, n_agents: usize) -> Climb {
         let k = kernel.len();
         let dim = n_agents * 2;
         let mut x = vec![0f32; k * dim];
+        // Element loops rather than slice copies: these points are a few floats each.
         for (j, point) in x.chunks_exact_mut(dim).enumerate() {
-            point.copy_from_slice(kernel.endpoint(j));
+            for (v, &e) in point.iter_mut().zip(kernel.endpoint(j)) {
+                *v = e;
+            }
         }
         // A merged walker follows the one it merged into.
         let mut parent: Vec<u32> = (0..k as u32).collect();
@@ -78,10 +93,12 @@ impl MeanShift {
         let (mut block, mut sums) = (vec![[0f32; LANES]; dim], vec![[0f32; LANES]; dim]);
         let mut mass = [0f32; LANES];
         let mut next = vec![0f32; dim];
+        let mut evaluations = 0;
         for _ in 0..self.max_iters {
             if active.is_empty() {
                 break;
             }
+            evaluations += active.len();
             // Walkers still moving are packed to the front of `active` as they are seen
             // (never past the block being read).
             let mut still = 0;
@@ -99,7 +116,9 @@ impl MeanShift {
                         }
                         next.iter_mut().for_each(|v| *v /= total);
                         let shift = super::distance(here, &next, n_agents);
-                        here.copy_from_slice(&next);
+                        for (v, &n) in here.iter_mut().zip(&next) {
+                            *v = n;
+                        }
                         if shift >= self.tol {
                             active[still] = walker as u32;
                             still += 1;
@@ -160,9 +179,12 @@ impl MeanShift {
                 root = parent[root] as usize;
             }
             if root != seed {
-                x.copy_within(root * dim..(root + 1) * dim, seed * dim);
+                for c in 0..dim {
+                    x[seed * dim + c] = x[root * dim + c];
+                }
+                parent[seed] = root as u32;
             }
         }
-        x
+        Climb { points: x, roots: parent, evaluations }
     }
 }
