@@ -1,6 +1,8 @@
-//! Mean Shift per scene: the fast path against the straightforward reference, for K in
-//! {16, 32, 64, 100, 256} joint samples of I in {1, 2} agents over T = 80 steps, and a
-//! batch of 1,024 scenes across threads.
+//! Mean Shift per scene: the fast path (dispatched to the CPU's widest vector
+//! instructions, and its baseline build) against the straightforward reference, for K in
+//! {16, 32, 64, 100, 256} joint samples of I in {1, 2} agents over T = 80 steps; a batch
+//! of 1,024 scenes across threads; and the machine's peaks that the cost model in
+//! docs/performance.md divides by.
 //!
 //! Inputs look like a predictor's: endpoints in 4 clusters with 3 m spread, paths
 //! straight-ish towards them, scores spread over 4 units. Fixed seed.
@@ -69,5 +71,62 @@ fn batch(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, per_scene, batch);
+/// Twelve independent chains of `x = x a + b` (a multiply and an add, not fused, as in
+/// the kernel): the rate of vector floating-point operations one core sustains.
+struct FpChains(usize);
+
+impl pulp::WithSimd for FpChains {
+    type Output = f32;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> f32 {
+        let (a, b) = (simd.splat_f32s(black_box(0.999)), simd.splat_f32s(black_box(0.001)));
+        let mut x = [simd.splat_f32s(1.0); 12];
+        for _ in 0..self.0 {
+            for v in x.iter_mut() {
+                *v = simd.add_f32s(simd.mul_f32s(*v, a), b);
+            }
+        }
+        x.iter().map(|v| simd.reduce_sum_f32s(*v)).sum()
+    }
+}
+
+/// A lane-wise sum over a buffer (four 16-lane accumulators, the input scan's loop):
+/// the rate at which one core streams data that sits in its L2 cache.
+struct Stream<'a>(&'a [f32]);
+
+impl pulp::WithSimd for Stream<'_> {
+    type Output = f32;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> f32 {
+        let (mut a0, mut a1, mut a2, mut a3) = ([0f32; 16], [0f32; 16], [0f32; 16], [0f32; 16]);
+        for block in self.0.chunks_exact(64) {
+            for l in 0..16 {
+                a0[l] += block[l];
+                a1[l] += block[16 + l];
+                a2[l] += block[32 + l];
+                a3[l] += block[48 + l];
+            }
+        }
+        (0..16).map(|l| (a0[l] + a1[l]) + (a2[l] + a3[l])).sum()
+    }
+}
+
+fn machine(c: &mut Criterion) {
+    let arch = pulp::Arch::new();
+    let mut group = c.benchmark_group("machine");
+    group.sample_size(20);
+    let iterations = 10_000;
+    // Two vector operations per chain and iteration.
+    group.throughput(Throughput::Elements(2 * 12 * iterations as u64));
+    group.bench_function("fp_vector_ops", |b| b.iter(|| black_box(arch.dispatch(FpChains(iterations)))));
+    // The input of one K = 100, I = 2, T = 80 scene: 128,000 bytes.
+    let input = vec![1.0f32; 100 * 2 * T * 2];
+    group.throughput(Throughput::Bytes(4 * input.len() as u64));
+    group.bench_function("stream_128KB", |b| b.iter(|| black_box(arch.dispatch(Stream(black_box(&input))))));
+    group.finish();
+}
+
+criterion_group!(benches, per_scene, batch, machine);
 criterion_main!(benches);

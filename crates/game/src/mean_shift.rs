@@ -12,12 +12,14 @@
 //! same on every path ([`MeanShift::fit_baseline`] runs the baseline one).
 
 mod kernel;
+mod pool;
 mod walkers;
 
 use serde::Serialize;
 
 use crate::error::{Error, Result};
 use kernel::{Kernel, LANES};
+use pool::Scratch;
 use walkers::{Climb, PointTable};
 
 /// Mean Shift parameters, checked by [`MeanShiftParams::check`].
@@ -185,7 +187,7 @@ impl MeanShift {
         evaluations: usize,
     ) -> MeanShiftResult {
         let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, self.bandwidth);
-        let roots = (0..scores.len() as u32).collect();
+        let roots = Scratch::from_iter(0..scores.len() as u32);
         self.modes_from(
             &kernel,
             trajectories,
@@ -216,8 +218,8 @@ impl MeanShift {
         let point = |p: usize| &converged[p * dim..(p + 1) * dim];
         // The distinct converged points (each named by its first seed) and each seed's.
         let mut table = PointTable::new(k);
-        let mut distinct: Vec<usize> = Vec::new();
-        let mut seed_point = vec![0usize; k];
+        let mut distinct = Scratch::with_capacity(k);
+        let mut seed_point = Scratch::filled(k, 0usize);
         for seed in (0..k).filter(|&s| roots[s] as usize == s) {
             let first = table.insert(seed, &converged, dim);
             seed_point[seed] = if first == seed {
@@ -233,18 +235,18 @@ impl MeanShift {
         // Every distinct point's weights: its mass orders the merge, and a mode's
         // trajectory is formed from its representative's.
         let padded = kernel.padded();
-        let mut weights = vec![0f32; distinct.len() * padded];
-        let mut mass = vec![0f32; distinct.len()];
+        let mut weights = Scratch::filled(distinct.len() * padded, 0f32);
+        let mut mass = Scratch::filled(distinct.len(), 0f32);
         for (p, &seed) in distinct.iter().enumerate() {
             mass[p] = kernel.weights(point(seed), &mut weights[p * padded..(p + 1) * padded]);
         }
         // Merge, densest points first (ties by coordinates): order-independent.
-        let mut order: Vec<usize> = (0..distinct.len()).collect();
+        let mut order = Scratch::from_iter(0..distinct.len());
         order.sort_by(|&a, &b| {
             mass[b].total_cmp(&mass[a]).then_with(|| lexicographic(point(distinct[a]), point(distinct[b])))
         });
-        let mut reps: Vec<usize> = Vec::new();
-        let mut point_mode = vec![0usize; distinct.len()];
+        let mut reps = Scratch::with_capacity(distinct.len());
+        let mut point_mode = Scratch::filled(distinct.len(), 0usize);
         for &p in &order {
             let here = point(distinct[p]);
             match reps.iter().position(|&r| distance(point(distinct[r]), here, n_agents) < self.merge_radius) {
@@ -256,45 +258,47 @@ impl MeanShift {
             }
         }
         // Each mode's score is its best member's; modes by score, then endpoint.
-        let mut merged_score = vec![f32::NEG_INFINITY; reps.len()];
+        let mut merged_score = Scratch::filled(reps.len(), f32::NEG_INFINITY);
         for seed in 0..k {
             let m = point_mode[seed_point[seed]];
             merged_score[m] = merged_score[m].max(scores[seed]);
         }
-        let mut by_score: Vec<usize> = (0..reps.len()).collect();
+        let mut by_score = Scratch::from_iter(0..reps.len());
         by_score.sort_by(|&a, &b| {
             merged_score[b]
                 .total_cmp(&merged_score[a])
                 .then_with(|| lexicographic(point(distinct[reps[a]]), point(distinct[reps[b]])))
         });
-        let mut rank = vec![0usize; reps.len()];
+        let mut rank = Scratch::filled(reps.len(), 0usize);
         for (new, &old) in by_score.iter().enumerate() {
             rank[old] = new;
         }
         let labels: Vec<usize> = seed_point.iter().map(|&p| rank[point_mode[p]]).collect();
         // The modes' full trajectories in one pass over the candidates, each read once.
         let len = n_agents * n_steps * 2;
-        let mut modes: Vec<Mode> = by_score
-            .iter()
-            .map(|&m| Mode {
-                trajectory: vec![0f32; len],
-                endpoint: point(distinct[reps[m]]).to_vec(),
-                members: Vec::new(),
-                score: merged_score[m],
-            })
-            .collect();
-        for j in 0..k {
-            let source = &trajectories[j * len..(j + 1) * len];
-            for (mode, &m) in modes.iter_mut().zip(&by_score) {
-                let rep = reps[m];
-                let wj = weights[rep * padded + j];
-                if wj > 0.0 {
-                    let share = wj / mass[rep].max(f32::MIN_POSITIVE);
-                    for (t, v) in mode.trajectory.iter_mut().zip(source) {
-                        *t += share * v;
-                    }
-                }
+        let mut sizes = Scratch::filled(reps.len(), 0usize);
+        for &label in &labels {
+            sizes[label] += 1;
+        }
+        // Each mode's window as (candidate, share) pairs, compacted without branches.
+        let mut window = Scratch::filled(k, (0u32, 0f32));
+        let mut modes = Vec::with_capacity(reps.len());
+        for (&m, &size) in by_score.iter().zip(&sizes) {
+            let rep = reps[m];
+            let total = mass[rep].max(f32::MIN_POSITIVE);
+            let mut n = 0;
+            for (j, &wj) in weights[rep * padded..rep * padded + k].iter().enumerate() {
+                window[n] = (j as u32, wj / total);
+                n += usize::from(wj > 0.0);
             }
+            let mut trajectory = vec![0f32; len];
+            weighted_sum(trajectories, len, &window[..n], &mut trajectory);
+            modes.push(Mode {
+                trajectory,
+                endpoint: point(distinct[rep]).to_vec(),
+                members: Vec::with_capacity(size),
+                score: merged_score[m],
+            });
         }
         for (seed, &label) in labels.iter().enumerate() {
             modes[label].members.push(seed);
@@ -330,6 +334,39 @@ impl Fit<'_> {
         let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, ms.bandwidth);
         let climb = ms.converge(&kernel, n_agents);
         Ok(ms.modes_from(&kernel, trajectories, scores, n_agents, n_steps, climb))
+    }
+}
+
+/// `out += sum of share_j trajectory_j` over a window of `(j, share_j)` (each
+/// trajectory `len` values), 64 outputs at a time kept in registers while the window's
+/// trajectories stream past; every output sums its terms in window order.
+#[inline(always)]
+fn weighted_sum(trajectories: &[f32], len: usize, window: &[(u32, f32)], out: &mut [f32]) {
+    const SLAB: usize = 4 * LANES;
+    let full = len / SLAB * SLAB;
+    for start in (0..full).step_by(SLAB) {
+        let (mut a0, mut a1, mut a2, mut a3) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
+        for &(j, share) in window {
+            let at = j as usize * len + start;
+            let v: &[f32; SLAB] = trajectories[at..at + SLAB].try_into().expect("a slab inside the trajectory");
+            for l in 0..LANES {
+                a0[l] += share * v[l];
+                a1[l] += share * v[LANES + l];
+                a2[l] += share * v[2 * LANES + l];
+                a3[l] += share * v[3 * LANES + l];
+            }
+        }
+        for (o, acc) in out[start..start + SLAB].chunks_exact_mut(LANES).zip([a0, a1, a2, a3]) {
+            for (t, a) in o.iter_mut().zip(acc) {
+                *t += a;
+            }
+        }
+    }
+    for &(j, share) in window {
+        let at = j as usize * len;
+        for (t, v) in out[full..].iter_mut().zip(&trajectories[at + full..at + len]) {
+            *t += share * v;
+        }
     }
 }
 

@@ -20,6 +20,8 @@
 //!   `4 s1 s2 < r^2` (square both sides twice; both sides are non-negative);
 //! - more agents: the sum of square roots.
 
+use super::pool::Scratch;
+
 /// Walkers per block and candidates per chunk: one AVX-512 register of f32, two AVX2 or
 /// four SSE registers.
 pub(crate) const LANES: usize = 16;
@@ -35,14 +37,14 @@ pub(crate) struct Kernel {
     padded: usize,
     n_agents: usize,
     /// Coordinate `c` of agent `a` of candidate `j` at `soa[(2 a + c) padded + j]`.
-    soa: Vec<f32>,
+    soa: Scratch<f32>,
     /// Candidate `j`'s `I * 2` coordinates then its Boltzmann weight, at `aos[j (2 I + 1)..]`.
-    aos: Vec<f32>,
+    aos: Scratch<f32>,
     /// Candidate `j`'s coordinates, its weight `w_j`, then the terms `w_j e_j` of the
     /// window's sums, at `terms[j (4 I + 1)..]`.
-    terms: Vec<f32>,
+    terms: Scratch<f32>,
     /// `exp(A_j - max A)`, 0 for padding, `[padded]`.
-    boltzmann: Vec<f32>,
+    boltzmann: Scratch<f32>,
     /// `b^2` (one agent), `(2 b)^2` (two agents) or `I b` (more).
     limit: f32,
 }
@@ -88,12 +90,12 @@ impl Kernel {
         let dim = 2 * n_agents;
         let padded = k.div_ceil(LANES) * LANES;
         let best = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        let mut boltzmann = vec![0f32; padded];
+        let mut boltzmann = Scratch::filled(padded, 0f32);
         for (b, &a) in boltzmann.iter_mut().zip(scores) {
             *b = (a - best).exp();
         }
-        let mut soa = vec![0f32; dim * padded];
-        let mut aos = vec![0f32; (dim + 1) * k];
+        let mut soa = Scratch::filled(dim * padded, 0f32);
+        let mut aos = Scratch::filled((dim + 1) * k, 0f32);
         for j in 0..k {
             for a in 0..n_agents {
                 let at = ((j * n_agents + a) * n_steps + n_steps - 1) * 2;
@@ -109,7 +111,7 @@ impl Kernel {
             2 => (2.0 * bandwidth) * (2.0 * bandwidth),
             n => n as f32 * bandwidth,
         };
-        let mut terms = Vec::with_capacity((2 * dim + 1) * k);
+        let mut terms = Scratch::with_capacity((2 * dim + 1) * k);
         for e in aos.chunks_exact(dim + 1) {
             terms.extend_from_slice(e);
             terms.extend(e[..dim].iter().map(|v| v * e[dim]));

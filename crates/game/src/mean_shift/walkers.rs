@@ -8,6 +8,7 @@
 //! same candidates, so after the first step only a handful of walkers remain.
 
 use super::kernel::{Kernel, LANES};
+use super::pool::Scratch;
 use super::MeanShift;
 
 /// Blocks of at most this many walkers step one walker at a time.
@@ -19,7 +20,7 @@ const EMPTY: u32 = u32::MAX;
 /// An open-addressing set of points (`[I * 2]` f32, compared by bits), for merging
 /// walkers and grouping converged points. Allocated once per scene.
 pub(crate) struct PointTable {
-    slots: Vec<u32>,
+    slots: Scratch<u32>,
     mask: usize,
 }
 
@@ -27,7 +28,7 @@ impl PointTable {
     /// A table for up to `n` points.
     pub(crate) fn new(n: usize) -> Self {
         let size = (2 * n).next_power_of_two().max(16);
-        Self { slots: vec![EMPTY; size], mask: size - 1 }
+        Self { slots: Scratch::filled(size, EMPTY), mask: size - 1 }
     }
 
     /// Empties the table.
@@ -68,7 +69,7 @@ pub(crate) struct Climb {
     pub(crate) points: Vec<f32>,
     /// A seed whose point is bitwise seed `s`'s (the walker `s` followed; `s` itself
     /// when never merged or not known), `[K]`.
-    pub(crate) roots: Vec<u32>,
+    pub(crate) roots: Scratch<u32>,
     /// Window evaluations made (each against all K candidates).
     pub(crate) evaluations: usize,
 }
@@ -87,12 +88,12 @@ impl MeanShift {
             }
         }
         // A merged walker follows the one it merged into.
-        let mut parent: Vec<u32> = (0..k as u32).collect();
-        let mut active: Vec<u32> = (0..k as u32).collect();
+        let mut parent = Scratch::from_iter(0..k as u32);
+        let mut active = Scratch::from_iter(0..k as u32);
         let mut table = PointTable::new(k);
-        let (mut block, mut sums) = (vec![[0f32; LANES]; dim], vec![[0f32; LANES]; dim]);
+        let (mut block, mut sums) = (Scratch::filled(dim, [0f32; LANES]), Scratch::filled(dim, [0f32; LANES]));
         let mut mass = [0f32; LANES];
-        let mut next = vec![0f32; dim];
+        let mut next = Scratch::filled(dim, 0f32);
         let mut evaluations = 0;
         for _ in 0..self.max_iters {
             if active.is_empty() {
@@ -138,12 +139,15 @@ impl MeanShift {
                 // empty window are skipped below).
                 let mut shift = [0f32; LANES];
                 for a in 0..n_agents {
+                    // Local copies of the rows, so that the lanes vectorise.
+                    let (sx, sy, bx, by) = (sums[2 * a], sums[2 * a + 1], block[2 * a], block[2 * a + 1]);
+                    let (mut nx, mut ny) = ([0f32; LANES], [0f32; LANES]);
                     for l in 0..LANES {
-                        let (nx, ny) = (sums[2 * a][l] / mass[l], sums[2 * a + 1][l] / mass[l]);
-                        let (dx, dy) = (block[2 * a][l] - nx, block[2 * a + 1][l] - ny);
+                        (nx[l], ny[l]) = (sx[l] / mass[l], sy[l] / mass[l]);
+                        let (dx, dy) = (bx[l] - nx[l], by[l] - ny[l]);
                         shift[l] += (dx * dx + dy * dy).sqrt();
-                        (sums[2 * a][l], sums[2 * a + 1][l]) = (nx, ny);
                     }
+                    (sums[2 * a], sums[2 * a + 1]) = (nx, ny);
                 }
                 for l in 0..lanes {
                     let walker = active[start + l] as usize;
