@@ -111,10 +111,16 @@ impl Kernel {
             2 => (2.0 * bandwidth) * (2.0 * bandwidth),
             n => n as f32 * bandwidth,
         };
-        let mut terms = Scratch::with_capacity((2 * dim + 1) * k);
-        for e in aos.chunks_exact(dim + 1) {
-            terms.extend_from_slice(e);
-            terms.extend(e[..dim].iter().map(|v| v * e[dim]));
+        // Only the two-agent climb reads the terms.
+        let stride = if n_agents == 2 { 2 * dim + 1 } else { 0 };
+        let mut terms = Scratch::filled(stride * k, 0f32);
+        for (t, e) in terms.chunks_exact_mut(stride.max(1)).zip(aos.chunks_exact(dim + 1)) {
+            for c in 0..=dim {
+                t[c] = e[c];
+            }
+            for c in 0..dim {
+                t[dim + 1 + c] = e[c] * e[dim];
+            }
         }
         Self { k, padded, n_agents, soa, aos, terms, boltzmann, limit }
     }
