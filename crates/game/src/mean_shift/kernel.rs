@@ -115,9 +115,7 @@ impl Kernel {
         let stride = if n_agents == 2 { 2 * dim + 1 } else { 0 };
         let mut terms = Scratch::filled(stride * k, 0f32);
         for (t, e) in terms.chunks_exact_mut(stride.max(1)).zip(aos.chunks_exact(dim + 1)) {
-            for c in 0..=dim {
-                t[c] = e[c];
-            }
+            t[..=dim].copy_from_slice(e);
             for c in 0..dim {
                 t[dim + 1 + c] = e[c] * e[dim];
             }
