@@ -18,7 +18,7 @@ mod walkers;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use kernel::{Kernel, LANES};
+use kernel::{Kernel, Lanes, LANES};
 use pool::Scratch;
 use walkers::{Climb, PointTable};
 
@@ -343,8 +343,11 @@ impl Fit<'_> {
 #[inline(always)]
 fn weighted_sum(trajectories: &[f32], len: usize, window: &[(u32, f32)], out: &mut [f32]) {
     const SLAB: usize = 4 * LANES;
-    let full = len / SLAB * SLAB;
-    for start in (0..full).step_by(SLAB) {
+    // Slabs on 64-byte boundaries when every trajectory starts at the same offset in
+    // its cache line (a vector load that straddles two lines costs two).
+    let head = if (len * 4) % 64 == 0 { trajectories.as_ptr().align_offset(64).min(len) } else { 0 };
+    let full = head + (len - head) / SLAB * SLAB;
+    for start in (head..full).step_by(SLAB) {
         let (mut a0, mut a1, mut a2, mut a3) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
         for &(j, share) in window {
             let at = j as usize * len + start;
@@ -362,10 +365,27 @@ fn weighted_sum(trajectories: &[f32], len: usize, window: &[(u32, f32)], out: &m
             }
         }
     }
+    // Then 16 at a time, then one at a time at both ends.
+    let lanes_end = full + (len - full) / LANES * LANES;
+    for start in (full..lanes_end).step_by(LANES) {
+        let mut acc = [0f32; LANES];
+        for &(j, share) in window {
+            let at = j as usize * len + start;
+            let v: &[f32; LANES] = trajectories[at..at + LANES].try_into().expect("a chunk inside the trajectory");
+            for l in 0..LANES {
+                acc[l] += share * v[l];
+            }
+        }
+        for (t, a) in out[start..start + LANES].iter_mut().zip(acc) {
+            *t += a;
+        }
+    }
     for &(j, share) in window {
         let at = j as usize * len;
-        for (t, v) in out[full..].iter_mut().zip(&trajectories[at + full..at + len]) {
-            *t += share * v;
+        for range in [0..head, lanes_end..len] {
+            for (t, v) in out[range.clone()].iter_mut().zip(&trajectories[at + range.start..at + range.end]) {
+                *t += share * v;
+            }
         }
     }
 }
@@ -404,10 +424,29 @@ pub(crate) fn check_inputs(trajectories: &[f32], scores: &[f32], n_agents: usize
 /// not finite (bad input, or finite values overflowing) are the values searched.
 #[inline(always)]
 fn first_non_finite(v: &[f32]) -> Option<usize> {
+    // Whole cache lines from the first 64-byte boundary on: a vector load that straddles
+    // two lines costs two.
+    let head = v.as_ptr().align_offset(64).min(v.len());
+    let (a0, a1, a2, a3) = lane_sums(&v[head..]);
+    let mut sum = 0f32;
+    for l in 0..LANES {
+        sum += (a0[l] + a1[l]) + (a2[l] + a3[l]);
+    }
+    let rest = v[head..].len() % (4 * LANES);
+    let clean =
+        sum.is_finite() && v[..head].iter().all(|x| x.is_finite()) && v[v.len() - rest..].iter().all(|x| x.is_finite());
+    if clean {
+        None
+    } else {
+        v.iter().position(|x| !x.is_finite())
+    }
+}
+
+/// Lane-wise sums of the whole 64-value blocks of `v` in four accumulators.
+#[inline(always)]
+fn lane_sums(v: &[f32]) -> (Lanes, Lanes, Lanes, Lanes) {
     let (mut a0, mut a1, mut a2, mut a3) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
-    let blocks = v.chunks_exact(4 * LANES);
-    let rest = blocks.remainder();
-    for block in blocks {
+    for block in v.chunks_exact(4 * LANES) {
         for l in 0..LANES {
             a0[l] += block[l];
             a1[l] += block[LANES + l];
@@ -415,16 +454,7 @@ fn first_non_finite(v: &[f32]) -> Option<usize> {
             a3[l] += block[3 * LANES + l];
         }
     }
-    let mut sum = 0f32;
-    for l in 0..LANES {
-        sum += (a0[l] + a1[l]) + (a2[l] + a3[l]);
-    }
-    let clean = sum.is_finite() && rest.iter().all(|x| x.is_finite());
-    if clean {
-        None
-    } else {
-        v.iter().position(|x| !x.is_finite())
-    }
+    (a0, a1, a2, a3)
 }
 
 /// Endpoints of every candidate, `[K, I * 2]`.

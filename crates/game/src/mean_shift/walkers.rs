@@ -11,8 +11,9 @@ use super::kernel::{Kernel, LANES};
 use super::pool::Scratch;
 use super::MeanShift;
 
-/// Blocks of at most this many walkers step one walker at a time.
-const FEW: usize = LANES / 4;
+/// Blocks of at most this many walkers step one walker at a time: a block costs K
+/// candidates whatever its lanes, one walker about K / 16 plus its reductions.
+const FEW: usize = LANES * 3 / 4;
 
 /// Walker slots that are free in a [`PointTable`].
 const EMPTY: u32 = u32::MAX;
