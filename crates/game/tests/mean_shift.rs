@@ -313,6 +313,40 @@ fn every_instruction_set_gives_the_same_bits() {
     }
 }
 
+/// Where the input lies in memory changes which values the vector loops take at a time,
+/// never the order of any sum: bitwise the same result.
+#[test]
+fn the_input_s_place_in_memory_does_not_change_the_bits() {
+    let ms = MeanShift::params(6.0).check().unwrap();
+    // T = 8 steps of 2 agents: 32 values per candidate, a multiple of a cache line.
+    let (traj, scores) = {
+        let mut s = 9;
+        let k = 40;
+        let mut t = Vec::new();
+        for c in 0..k {
+            let cluster = (c % 3) as f32;
+            for _ in 0..2 {
+                let end = [12.0 * cluster + 8.0 * (lcg(&mut s) - 0.5), 8.0 * (lcg(&mut s) - 0.5)];
+                for step in 1..=8 {
+                    let f = step as f32 / 8.0;
+                    t.extend_from_slice(&[f * end[0], f * end[1] + lcg(&mut s)]);
+                }
+            }
+        }
+        (t, (0..k).map(|_| lcg(&mut s)).collect::<Vec<f32>>())
+    };
+    let first = ms.fit(&traj, &scores, 2, 8).unwrap();
+    for shift in 1..16 {
+        let mut buffer = vec![0f32; shift];
+        buffer.extend_from_slice(&traj);
+        let moved = ms.fit(&buffer[shift..], &scores, 2, 8).unwrap();
+        for (a, b) in first.modes.iter().zip(&moved.modes) {
+            assert!(a.trajectory.iter().zip(&b.trajectory).all(|(x, y)| x.to_bits() == y.to_bits()), "shift {shift}");
+        }
+        assert_eq!(first.labels, moved.labels);
+    }
+}
+
 #[test]
 fn identical_candidates_share_a_mode_even_with_no_merge_radius() {
     // Two copies of (0, 0) and two of (30, 0): merge radius 0 merges nothing, but
@@ -332,11 +366,15 @@ fn a_bad_value_is_named_wherever_it_is() {
     // 37 candidates of 2 agents x 5 steps: 740 values, so some lie past the last full
     // block of the vectorised scan.
     let (k, len) = (37, 2 * 5 * 2);
-    for index in [0, 17, 64 * 5 + 3, 700, k * len - 1] {
-        let mut traj: Vec<f32> = (0..k * len).map(|i| (i % 13) as f32).collect();
-        traj[index] = if index % 2 == 0 { f32::NAN } else { f32::NEG_INFINITY };
-        let err = ms.fit(&traj, &vec![0.0; k], 2, 5).unwrap_err();
-        assert!(matches!(err, Error::NotFinite { what: "trajectories", index: i, .. } if i == index), "{err}");
+    // The scan starts on a cache-line boundary: shifting the input in memory moves
+    // that boundary through every position.
+    for shift in 0..16 {
+        for index in [0, 3, 17, 64 * 5 + 3, 700, k * len - 1] {
+            let mut buffer: Vec<f32> = (0..k * len + 16).map(|i| (i % 13) as f32).collect();
+            buffer[shift + index] = if index % 2 == 0 { f32::NAN } else { f32::NEG_INFINITY };
+            let err = ms.fit(&buffer[shift..shift + k * len], &vec![0.0; k], 2, 5).unwrap_err();
+            assert!(matches!(err, Error::NotFinite { what: "trajectories", index: i, .. } if i == index), "{err}");
+        }
     }
     // Huge but finite values overflow the scan's sums; they are still accepted.
     let traj = vec![3.0e38f32; k * len];
