@@ -380,3 +380,25 @@ fn a_bad_value_is_named_wherever_it_is() {
     let traj = vec![3.0e38f32; k * len];
     assert!(ms.fit(&traj, &vec![0.0; k], 2, 5).is_ok());
 }
+
+/// 35 candidates step as two blocks of 16 walkers and three single walkers; the last
+/// three are copies of the first three, so the same point is moved once by each loop
+/// and must land on the same bits (otherwise walkers that should merge would not).
+#[test]
+fn a_point_moves_to_the_same_bits_whichever_loop_moves_it() {
+    for n_agents in 1..=3 {
+        let (mut traj, mut scores) = agents_case(77 + n_agents as u64, 32, n_agents);
+        let len = n_agents * 3 * 2;
+        for c in 0..3 {
+            traj.extend_from_slice(&traj[c * len..(c + 1) * len].to_vec());
+            scores.push(scores[c]);
+        }
+        let dim = 2 * n_agents;
+        let fit = MeanShift::params(6.0).check().unwrap().fit(&traj, &scores, n_agents, 3).unwrap();
+        for c in 0..3 {
+            let bits = |s: usize| fit.converged[s * dim..(s + 1) * dim].iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(c), bits(32 + c), "{n_agents} agents, candidate {c}");
+            assert_eq!(fit.labels[c], fit.labels[32 + c]);
+        }
+    }
+}

@@ -218,38 +218,34 @@ impl Kernel {
         }
     }
 
-    /// The window of one point `x` (`[I * 2]`), a chunk of candidates at a time: the
-    /// weighted sums of the candidates' coordinates into `sums` (`[I * 2]`, not yet
-    /// divided); returns the total weight.
+    /// The window of one point `x` (`[I * 2]`): the weighted sums of the candidates'
+    /// coordinates into `sums` (`[I * 2]`, not yet divided); returns the total weight.
+    /// `w` (`[Kernel::padded]`) is scratch. The window test runs a chunk of candidates
+    /// at a time; the sums add the candidates one after another, exactly as one lane of
+    /// [`Kernel::step_block`] does, so a walker moves to the same bits on either path
+    /// (and walkers on the same point stay mergeable).
     #[inline(always)]
-    pub(crate) fn window(&self, x: &[f32], sums: &mut [f32]) -> f32 {
+    pub(crate) fn window(&self, x: &[f32], w: &mut [f32], sums: &mut [f32]) -> f32 {
+        self.weights(x, w);
         let dim = 2 * self.n_agents;
-        let mut total = 0.0;
-        // Four coordinates at a time in registers: all of them for one or two agents.
-        for group in (0..dim).step_by(4) {
-            let width = (dim - group).min(4);
-            let (mut a0, mut a1, mut a2, mut a3) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
-            let mut mass = [0f32; LANES];
-            for c in 0..self.padded / LANES {
-                let w = match self.n_agents {
-                    1 => self.chunk_one(c, x),
-                    2 => self.chunk_two(c, x),
-                    _ => self.chunk_many(c, x),
-                };
-                let row = |d: usize| if d < width { *self.row(group + d, c) } else { [0f32; LANES] };
-                let (e0, e1, e2, e3) = (row(0), row(1), row(2), row(3));
-                for l in 0..LANES {
-                    mass[l] += w[l];
-                    a0[l] += w[l] * e0[l];
-                    a1[l] += w[l] * e1[l];
-                    a2[l] += w[l] * e2[l];
-                    a3[l] += w[l] * e3[l];
+        let mut total = 0f32;
+        if dim <= 4 {
+            let mut acc = [0f32; 4];
+            for (e, &wj) in self.aos.chunks_exact(dim + 1).zip(w.iter()) {
+                total += wj;
+                for c in 0..dim {
+                    acc[c] += wj * e[c];
                 }
             }
-            for (d, acc) in [a0, a1, a2, a3].iter().enumerate().take(width) {
-                sums[group + d] = lane_sum(acc);
+            sums.copy_from_slice(&acc[..dim]);
+        } else {
+            sums.fill(0.0);
+            for (e, &wj) in self.aos.chunks_exact(dim + 1).zip(w.iter()) {
+                total += wj;
+                for (sum, &v) in sums.iter_mut().zip(e) {
+                    *sum += wj * v;
+                }
             }
-            total = lane_sum(&mass);
         }
         total
     }

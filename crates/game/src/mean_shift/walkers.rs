@@ -12,8 +12,9 @@ use super::pool::Scratch;
 use super::MeanShift;
 
 /// Blocks of at most this many walkers step one walker at a time: a block costs K
-/// candidates whatever its lanes, one walker about K / 16 plus its reductions.
-const FEW: usize = LANES * 3 / 4;
+/// vector steps whatever its lanes, one walker K / 16 vector steps for the window test
+/// and K scalar steps for the sums.
+const FEW: usize = 3;
 
 /// Walker slots that are free in a [`PointTable`].
 const EMPTY: u32 = u32::MAX;
@@ -95,6 +96,7 @@ impl MeanShift {
         let (mut block, mut sums) = (Scratch::filled(dim, [0f32; LANES]), Scratch::filled(dim, [0f32; LANES]));
         let mut mass = [0f32; LANES];
         let mut next = Scratch::filled(dim, 0f32);
+        let mut weights = Scratch::filled(kernel.padded(), 0f32);
         let mut evaluations = 0;
         for _ in 0..self.max_iters {
             if active.is_empty() {
@@ -112,7 +114,7 @@ impl MeanShift {
                     for idx in start..start + lanes {
                         let walker = active[idx] as usize;
                         let here = &mut x[walker * dim..(walker + 1) * dim];
-                        let total = kernel.window(here, &mut next);
+                        let total = kernel.window(here, &mut weights, &mut next);
                         if total <= 0.0 {
                             continue;
                         }
