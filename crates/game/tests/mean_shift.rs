@@ -390,7 +390,7 @@ fn a_point_moves_to_the_same_bits_whichever_loop_moves_it() {
         let (mut traj, mut scores) = agents_case(77 + n_agents as u64, 32, n_agents);
         let len = n_agents * 3 * 2;
         for c in 0..3 {
-            traj.extend_from_slice(&traj[c * len..(c + 1) * len].to_vec());
+            traj.extend_from_within(c * len..(c + 1) * len);
             scores.push(scores[c]);
         }
         let dim = 2 * n_agents;
