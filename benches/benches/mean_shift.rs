@@ -121,10 +121,13 @@ fn machine(c: &mut Criterion) {
     // Two vector operations per chain and iteration.
     group.throughput(Throughput::Elements(2 * 12 * iterations as u64));
     group.bench_function("fp_vector_ops", |b| b.iter(|| black_box(arch.dispatch(FpChains(iterations)))));
-    // The input of one K = 100, I = 2, T = 80 scene: 128,000 bytes.
-    let input = vec![1.0f32; 100 * 2 * T * 2];
+    // The input of one K = 100, I = 2, T = 80 scene: 128,000 bytes, from a 64-byte
+    // boundary as the fit's scan reads it (a load across two cache lines costs two).
+    let buffer = vec![1.0f32; 100 * 2 * T * 2 + 16];
+    let head = buffer.as_ptr().align_offset(64);
+    let input = &buffer[head..head + 100 * 2 * T * 2];
     group.throughput(Throughput::Bytes(4 * input.len() as u64));
-    group.bench_function("stream_128KB", |b| b.iter(|| black_box(arch.dispatch(Stream(black_box(&input))))));
+    group.bench_function("stream_128KB", |b| b.iter(|| black_box(arch.dispatch(Stream(black_box(input))))));
     group.finish();
 }
 
