@@ -220,17 +220,29 @@ impl MeanShift {
         let mut table = PointTable::new(k);
         let mut distinct = Scratch::with_capacity(k);
         let mut seed_point = Scratch::filled(k, 0usize);
-        for seed in (0..k).filter(|&s| roots[s] as usize == s) {
-            let first = table.insert(seed, &converged, dim);
-            seed_point[seed] = if first == seed {
-                distinct.push(seed);
-                distinct.len() - 1
+        // Per distinct point: how many seeds end there, and their best score.
+        let mut point_size = Scratch::with_capacity(k);
+        let mut point_score = Scratch::with_capacity(k);
+        for seed in 0..k {
+            // A seed's root comes before it (walkers merge into earlier ones).
+            let root = roots[seed] as usize;
+            debug_assert!(root <= seed);
+            let p = if root != seed {
+                seed_point[root]
             } else {
-                seed_point[first]
+                let first = table.insert(seed, &converged, dim);
+                if first == seed {
+                    distinct.push(seed);
+                    point_size.push(0usize);
+                    point_score.push(f32::NEG_INFINITY);
+                    distinct.len() - 1
+                } else {
+                    seed_point[first]
+                }
             };
-        }
-        for seed in (0..k).filter(|&s| roots[s] as usize != s) {
-            seed_point[seed] = seed_point[roots[seed] as usize];
+            seed_point[seed] = p;
+            point_size[p] += 1;
+            point_score[p] = point_score[p].max(scores[seed]);
         }
         // Every distinct point's weights: its mass orders the merge, and a mode's
         // trajectory is formed from its representative's.
@@ -259,9 +271,10 @@ impl MeanShift {
         }
         // Each mode's score is its best member's; modes by score, then endpoint.
         let mut merged_score = Scratch::filled(reps.len(), f32::NEG_INFINITY);
-        for seed in 0..k {
-            let m = point_mode[seed_point[seed]];
-            merged_score[m] = merged_score[m].max(scores[seed]);
+        let mut merged_size = Scratch::filled(reps.len(), 0usize);
+        for (p, &m) in point_mode.iter().enumerate() {
+            merged_score[m] = merged_score[m].max(point_score[p]);
+            merged_size[m] += point_size[p];
         }
         let mut by_score = Scratch::from_iter(0..reps.len());
         by_score.sort_by(|&a, &b| {
@@ -273,34 +286,39 @@ impl MeanShift {
         for (new, &old) in by_score.iter().enumerate() {
             rank[old] = new;
         }
-        let labels: Vec<usize> = seed_point.iter().map(|&p| rank[point_mode[p]]).collect();
-        // The modes' full trajectories in one pass over the candidates, each read once.
+        // Each mode's trajectory from its window as (candidate, share) pairs, compacted
+        // without branches.
         let len = n_agents * n_steps * 2;
-        let mut sizes = Scratch::filled(reps.len(), 0usize);
-        for &label in &labels {
-            sizes[label] += 1;
-        }
-        // Each mode's window as (candidate, share) pairs, compacted without branches.
+        let mut shares = Scratch::filled(padded, 0f32);
         let mut window = Scratch::filled(k, (0u32, 0f32));
         let mut modes = Vec::with_capacity(reps.len());
-        for (&m, &size) in by_score.iter().zip(&sizes) {
+        for &m in by_score.iter() {
             let rep = reps[m];
             let total = mass[rep].max(f32::MIN_POSITIVE);
+            let w = &weights[rep * padded..(rep + 1) * padded];
+            for (share_chunk, w_chunk) in shares.chunks_exact_mut(LANES).zip(w.chunks_exact(LANES)) {
+                for l in 0..LANES {
+                    share_chunk[l] = w_chunk[l] / total;
+                }
+            }
             let mut n = 0;
-            for (j, &wj) in weights[rep * padded..rep * padded + k].iter().enumerate() {
-                window[n] = (j as u32, wj / total);
-                n += usize::from(wj > 0.0);
+            for j in 0..k {
+                window[n] = (j as u32, shares[j]);
+                n += usize::from(w[j] > 0.0);
             }
             let mut trajectory = vec![0f32; len];
             weighted_sum(trajectories, len, &window[..n], &mut trajectory);
             modes.push(Mode {
                 trajectory,
                 endpoint: point(distinct[rep]).to_vec(),
-                members: Vec::with_capacity(size),
+                members: Vec::with_capacity(merged_size[m]),
                 score: merged_score[m],
             });
         }
-        for (seed, &label) in labels.iter().enumerate() {
+        let mut labels = Vec::with_capacity(k);
+        for (seed, &p) in seed_point.iter().enumerate() {
+            let label = rank[point_mode[p]];
+            labels.push(label);
             modes[label].members.push(seed);
         }
         MeanShiftResult { modes, labels, converged, window_evaluations: evaluations }

@@ -89,7 +89,14 @@ impl Kernel {
         let k = scores.len();
         let dim = 2 * n_agents;
         let padded = k.div_ceil(LANES) * LANES;
-        let best = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        // The best score, lane-wise (a plain fold is a chain of NaN-aware compares).
+        let mut lanes = [f32::NEG_INFINITY; LANES];
+        for chunk in scores.chunks(LANES) {
+            for (b, &a) in lanes.iter_mut().zip(chunk) {
+                *b = if a > *b { a } else { *b };
+            }
+        }
+        let best = lanes.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let mut boltzmann = Scratch::filled(padded, 0f32);
         for (b, &a) in boltzmann.iter_mut().zip(scores) {
             *b = (a - best).exp();
