@@ -242,7 +242,10 @@ impl MeanShift {
             };
             seed_point[seed] = p;
             point_size[p] += 1;
-            point_score[p] = point_score[p].max(scores[seed]);
+            // Scores are finite (checked), so a plain comparison is the maximum.
+            if scores[seed] > point_score[p] {
+                point_score[p] = scores[seed];
+            }
         }
         // Every distinct point's weights: its mass orders the merge, and a mode's
         // trajectory is formed from its representative's.
@@ -398,10 +401,28 @@ fn weighted_sum(trajectories: &[f32], len: usize, window: &[(u32, f32)], out: &m
             *t += a;
         }
     }
-    for &(j, share) in window {
-        let at = j as usize * len;
-        for range in [0..head, lanes_end..len] {
-            for (t, v) in out[range.clone()].iter_mut().zip(&trajectories[at + range.start..at + range.end]) {
+    // The ends: one chunk over each, of which only the lanes outside the slabs are kept.
+    if len >= LANES {
+        for (chunk_start, ends) in [(0, 0..head), (len - LANES, lanes_end..len)] {
+            if ends.is_empty() {
+                continue;
+            }
+            let mut acc = [0f32; LANES];
+            for &(j, share) in window {
+                let at = j as usize * len + chunk_start;
+                let v: &[f32; LANES] = trajectories[at..at + LANES].try_into().expect("a chunk inside the trajectory");
+                for l in 0..LANES {
+                    acc[l] += share * v[l];
+                }
+            }
+            for t in ends {
+                out[t] += acc[t - chunk_start];
+            }
+        }
+    } else {
+        for &(j, share) in window {
+            let at = j as usize * len;
+            for (t, v) in out.iter_mut().zip(&trajectories[at..at + len]) {
                 *t += share * v;
             }
         }

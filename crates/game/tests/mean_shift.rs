@@ -381,11 +381,11 @@ fn a_bad_value_is_named_wherever_it_is() {
     assert!(ms.fit(&traj, &vec![0.0; k], 2, 5).is_ok());
 }
 
-/// 35 candidates step as two blocks of 16 walkers and three single walkers; the last
-/// three are copies of the first three, so the same point is moved once by each loop
-/// and must land on the same bits (otherwise walkers that should merge would not).
+/// 35 candidates step as two blocks of 16 walkers and a half-width block of three; the
+/// last three are copies of the first three, so the same point is moved once by each
+/// width and must land on the same bits (otherwise walkers that should merge would not).
 #[test]
-fn a_point_moves_to_the_same_bits_whichever_loop_moves_it() {
+fn a_point_moves_to_the_same_bits_whichever_block_moves_it() {
     for n_agents in 1..=3 {
         let (mut traj, mut scores) = agents_case(77 + n_agents as u64, 32, n_agents);
         let len = n_agents * 3 * 2;

@@ -1,7 +1,8 @@
 //! The Boltzmann-weighted flat kernel over K candidates' endpoints: the hot loop.
 //!
 //! Two loop orders over the same window test:
-//! - [`Kernel::step_block`] moves up to [`LANES`] walkers at once, one walker per lane,
+//! - [`Kernel::step_block`] moves up to [`LANES`] walkers at once (half as many in a
+//!   half-width block, when no more are left), one walker per lane,
 //!   over every candidate in turn (its coordinates broadcast): each lane accumulates
 //!   its own walker's sums, so there is no horizontal reduction. This is the climb.
 //! - [`Kernel::weights`] evaluates one point against [`LANES`] candidates at a time
@@ -53,6 +54,12 @@ pub(crate) struct Kernel {
 #[inline(always)]
 fn chunk(v: &[f32], at: usize) -> &Lanes {
     v[at..at + LANES].try_into().expect("chunks lie inside the padded arrays")
+}
+
+/// The first `N` lanes of a row.
+#[inline(always)]
+fn first<const N: usize>(row: &Lanes) -> [f32; N] {
+    row[..N].try_into().expect("N is at most LANES")
 }
 
 /// The sum of a chunk's lanes in a fixed order (a pairwise tree).
@@ -150,46 +157,53 @@ impl Kernel {
     /// (`I * 2` of them) of every lane's point; the weighted sums of the candidates'
     /// coordinates go to `sums[c]` (not yet divided) and the total weights to `mass`.
     #[inline(always)]
-    pub(crate) fn step_block(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
-        match self.n_agents {
-            1 => self.step_block_one(x, sums, mass),
-            2 => self.step_block_two(x, sums, mass),
-            _ => self.step_block_many(x, sums, mass),
+    pub(crate) fn step_block(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes, walkers: usize) {
+        // Up to 8 walkers take half-width registers (measured faster than a full-width
+        // block); each lane's arithmetic is the same at either width.
+        match (self.n_agents, walkers <= LANES / 2) {
+            (1, true) => self.step_block_one::<{ LANES / 2 }>(x, sums, mass),
+            (1, false) => self.step_block_one::<LANES>(x, sums, mass),
+            (2, true) => self.step_block_two::<{ LANES / 2 }>(x, sums, mass),
+            (2, false) => self.step_block_two::<LANES>(x, sums, mass),
+            (_, true) => self.step_block_many::<{ LANES / 2 }>(x, sums, mass),
+            (_, false) => self.step_block_many::<LANES>(x, sums, mass),
         }
     }
 
     #[inline(always)]
-    fn step_block_one(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
-        let (x0, x1) = (x[0], x[1]);
-        let (mut m, mut a0, mut a1) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
+    fn step_block_one<const N: usize>(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
+        let (x0, x1) = (first::<N>(&x[0]), first::<N>(&x[1]));
+        let (mut m, mut a0, mut a1) = ([0f32; N], [0f32; N], [0f32; N]);
         for e in self.aos.chunks_exact(3) {
             let (e0, e1, b) = (e[0], e[1], e[2]);
-            for l in 0..LANES {
+            for l in 0..N {
                 let w = if squared(x0[l] - e0, x1[l] - e1) < self.limit { b } else { 0.0 };
                 m[l] += w;
                 a0[l] += w * e0;
                 a1[l] += w * e1;
             }
         }
-        (sums[0], sums[1], *mass) = (a0, a1, m);
+        sums[0][..N].copy_from_slice(&a0);
+        sums[1][..N].copy_from_slice(&a1);
+        mass[..N].copy_from_slice(&m);
     }
 
     #[inline(always)]
-    fn step_block_two(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
-        let (x0, x1, x2, x3) = (x[0], x[1], x[2], x[3]);
-        let mut m = [0f32; LANES];
-        let (mut a0, mut a1, mut a2, mut a3) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
+    fn step_block_two<const N: usize>(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
+        let (x0, x1, x2, x3) = (first::<N>(&x[0]), first::<N>(&x[1]), first::<N>(&x[2]), first::<N>(&x[3]));
+        let mut m = [0f32; N];
+        let (mut a0, mut a1, mut a2, mut a3) = ([0f32; N], [0f32; N], [0f32; N], [0f32; N]);
         for e in self.terms.chunks_exact(9) {
             let (e0, e1, e2, e3) = (e[0], e[1], e[2], e[3]);
-            let mut inside = [false; LANES];
-            for l in 0..LANES {
+            let mut inside = [false; N];
+            for l in 0..N {
                 let s1 = squared(x0[l] - e0, x1[l] - e1);
                 let s2 = squared(x2[l] - e2, x3[l] - e3);
                 inside[l] = inside_two(s1, s2, self.limit);
             }
             let pick = |v: f32| inside.map(|i| if i { v } else { 0.0 });
             let (w, w0, w1, w2, w3) = (pick(e[4]), pick(e[5]), pick(e[6]), pick(e[7]), pick(e[8]));
-            for l in 0..LANES {
+            for l in 0..N {
                 m[l] += w[l];
                 a0[l] += w0[l];
                 a1[l] += w1[l];
@@ -197,64 +211,35 @@ impl Kernel {
                 a3[l] += w3[l];
             }
         }
-        (sums[0], sums[1], sums[2], sums[3], *mass) = (a0, a1, a2, a3, m);
+        for (row, acc) in sums.iter_mut().zip([a0, a1, a2, a3]) {
+            row[..N].copy_from_slice(&acc);
+        }
+        mass[..N].copy_from_slice(&m);
     }
 
     #[inline(always)]
-    fn step_block_many(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
+    fn step_block_many<const N: usize>(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
         let dim = 2 * self.n_agents;
         sums.iter_mut().for_each(|s| *s = [0.0; LANES]);
         *mass = [0.0; LANES];
         for e in self.aos.chunks_exact(dim + 1) {
-            let mut d = [0f32; LANES];
+            let mut d = [0f32; N];
             for a in 0..self.n_agents {
-                for l in 0..LANES {
+                for l in 0..N {
                     d[l] += squared(x[2 * a][l] - e[2 * a], x[2 * a + 1][l] - e[2 * a + 1]).sqrt();
                 }
             }
-            let mut w = [0f32; LANES];
-            for l in 0..LANES {
+            let mut w = [0f32; N];
+            for l in 0..N {
                 w[l] = if d[l] < self.limit { e[dim] } else { 0.0 };
                 mass[l] += w[l];
             }
             for (c, sum) in sums.iter_mut().enumerate().take(dim) {
-                for l in 0..LANES {
+                for l in 0..N {
                     sum[l] += w[l] * e[c];
                 }
             }
         }
-    }
-
-    /// The window of one point `x` (`[I * 2]`): the weighted sums of the candidates'
-    /// coordinates into `sums` (`[I * 2]`, not yet divided); returns the total weight.
-    /// `w` (`[Kernel::padded]`) is scratch. The window test runs a chunk of candidates
-    /// at a time; the sums add the candidates one after another, exactly as one lane of
-    /// [`Kernel::step_block`] does, so a walker moves to the same bits on either path
-    /// (and walkers on the same point stay mergeable).
-    #[inline(always)]
-    pub(crate) fn window(&self, x: &[f32], w: &mut [f32], sums: &mut [f32]) -> f32 {
-        self.weights(x, w);
-        let dim = 2 * self.n_agents;
-        let mut total = 0f32;
-        if dim <= 4 {
-            let mut acc = [0f32; 4];
-            for (e, &wj) in self.aos.chunks_exact(dim + 1).zip(w.iter()) {
-                total += wj;
-                for c in 0..dim {
-                    acc[c] += wj * e[c];
-                }
-            }
-            sums.copy_from_slice(&acc[..dim]);
-        } else {
-            sums.fill(0.0);
-            for (e, &wj) in self.aos.chunks_exact(dim + 1).zip(w.iter()) {
-                total += wj;
-                for (sum, &v) in sums.iter_mut().zip(e) {
-                    *sum += wj * v;
-                }
-            }
-        }
-        total
     }
 
     /// Each candidate's weight at `x` (`[I * 2]`) into `w` (`[K]` rounded up to

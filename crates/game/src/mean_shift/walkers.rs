@@ -11,11 +11,6 @@ use super::kernel::{Kernel, LANES};
 use super::pool::Scratch;
 use super::MeanShift;
 
-/// Blocks of at most this many walkers step one walker at a time: a block costs K
-/// vector steps whatever its lanes, one walker K / 16 vector steps for the window test
-/// and K scalar steps for the sums.
-const FEW: usize = 3;
-
 /// Walker slots that are free in a [`PointTable`].
 const EMPTY: u32 = u32::MAX;
 
@@ -95,8 +90,6 @@ impl MeanShift {
         let mut table = PointTable::new(k);
         let (mut block, mut sums) = (Scratch::filled(dim, [0f32; LANES]), Scratch::filled(dim, [0f32; LANES]));
         let mut mass = [0f32; LANES];
-        let mut next = Scratch::filled(dim, 0f32);
-        let mut weights = Scratch::filled(kernel.padded(), 0f32);
         let mut evaluations = 0;
         for _ in 0..self.max_iters {
             if active.is_empty() {
@@ -108,28 +101,6 @@ impl MeanShift {
             let mut still = 0;
             for start in (0..active.len()).step_by(LANES) {
                 let lanes = (active.len() - start).min(LANES);
-                if lanes <= FEW {
-                    // A few walkers: each against the candidates a chunk at a time, so
-                    // that no lanes are wasted.
-                    for idx in start..start + lanes {
-                        let walker = active[idx] as usize;
-                        let here = &mut x[walker * dim..(walker + 1) * dim];
-                        let total = kernel.window(here, &mut weights, &mut next);
-                        if total <= 0.0 {
-                            continue;
-                        }
-                        next.iter_mut().for_each(|v| *v /= total);
-                        let shift = super::distance(here, &next, n_agents);
-                        for (v, &n) in here.iter_mut().zip(&next) {
-                            *v = n;
-                        }
-                        if shift >= self.tol {
-                            active[still] = walker as u32;
-                            still += 1;
-                        }
-                    }
-                    continue;
-                }
                 for l in 0..LANES {
                     // Spare lanes repeat the last walker; their results are not read.
                     let walker = active[start + l.min(lanes - 1)] as usize;
@@ -137,7 +108,7 @@ impl MeanShift {
                         row[l] = x[walker * dim + c];
                     }
                 }
-                kernel.step_block(&block, &mut sums, &mut mass);
+                kernel.step_block(&block, &mut sums, &mut mass, lanes);
                 // Next points and shifts for the whole block at once (lanes with an
                 // empty window are skipped below).
                 let mut shift = [0f32; LANES];
