@@ -15,7 +15,7 @@ use super::MeanShift;
 const EMPTY: u32 = u32::MAX;
 
 /// An open-addressing set of points (`[I * 2]` f32, compared by bits), for merging
-/// walkers and grouping converged points. Allocated once per scene.
+/// walkers and grouping converged points. Its slots come from the thread's pool.
 pub(crate) struct PointTable {
     slots: Scratch<u32>,
     mask: usize,
