@@ -496,12 +496,18 @@ fn lane_sums(v: &[f32]) -> (Lanes, Lanes, Lanes, Lanes) {
     (a0, a1, a2, a3)
 }
 
+/// Where candidate `c`'s agent `a` ends in a `[K, I, T, 2]` trajectory array.
+#[inline(always)]
+pub(crate) fn endpoint_at(c: usize, a: usize, n_agents: usize, n_steps: usize) -> usize {
+    ((c * n_agents + a) * n_steps + n_steps - 1) * 2
+}
+
 /// Endpoints of every candidate, `[K, I * 2]`.
 pub(crate) fn endpoints(trajectories: &[f32], k: usize, n_agents: usize, n_steps: usize) -> Vec<f32> {
     let mut out = Vec::with_capacity(k * n_agents * 2);
     for c in 0..k {
         for a in 0..n_agents {
-            let at = ((c * n_agents + a) * n_steps + n_steps - 1) * 2;
+            let at = endpoint_at(c, a, n_agents, n_steps);
             out.extend_from_slice(&trajectories[at..at + 2]);
         }
     }

@@ -20,6 +20,13 @@ fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
+/// Three good scenes in `dir/data.tfrecord`.
+fn three_crossings(dir: &Path) -> PathBuf {
+    let data = dir.join("data.tfrecord");
+    write_scenarios(&data, &(0..3).map(synthetic_crossing).collect::<Vec<_>>()).unwrap();
+    data
+}
+
 /// Two good scenes, one whose targets are not valid at the current step, one with a
 /// single agent and no map.
 fn odd_scenes(dir: &Path) -> PathBuf {
@@ -112,8 +119,7 @@ fn scenes_without_a_pair_or_a_map_are_counted_and_drawn() {
 #[test]
 fn a_diverging_run_stops_at_the_non_finite_step_and_keeps_its_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data.tfrecord");
-    write_scenarios(&data, &(0..3).map(synthetic_crossing).collect::<Vec<_>>()).unwrap();
+    let data = three_crossings(dir.path());
     // A learning rate of 1e30 without clipping overflows the weights within a few steps.
     let run = dir.path().join("run");
     let out = train(&config(dir.path(), 50, 1e30, 0.0), &data, &run);
@@ -137,8 +143,7 @@ fn a_diverging_run_stops_at_the_non_finite_step_and_keeps_its_checkpoint() {
 #[test]
 fn a_full_disk_while_checkpointing_keeps_the_last_good_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data.tfrecord");
-    write_scenarios(&data, &(0..3).map(synthetic_crossing).collect::<Vec<_>>()).unwrap();
+    let data = three_crossings(dir.path());
     // How big one checkpoint is, then a file system with room for one and a half.
     let probe = dir.path().join("probe");
     assert!(train(&config(dir.path(), 1, 1e-3, 1.0), &data, &probe).status.success());

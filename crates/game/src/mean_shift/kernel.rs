@@ -1,10 +1,10 @@
 //! The Boltzmann-weighted flat kernel over K candidates' endpoints: the hot loop.
 //!
 //! Two loop orders over the same window test:
-//! - [`Kernel::step_block`] moves up to [`LANES`] walkers at once (half as many in a
-//!   half-width block, when no more are left), one walker per lane,
-//!   over every candidate in turn (its coordinates broadcast): each lane accumulates
-//!   its own walker's sums, so there is no horizontal reduction. This is the climb.
+//! - [`Kernel::step_block`] moves up to [`LANES`] walkers at once, one walker per lane
+//!   (a half-width block when at most half as many are left), over every candidate in
+//!   turn (its coordinates broadcast): each lane accumulates its own walker's sums, so
+//!   there is no horizontal reduction. This is the climb.
 //! - [`Kernel::weights`] evaluates one point against [`LANES`] candidates at a time
 //!   (a structure of arrays padded to a multiple of [`LANES`], padding weight 0), and
 //!   writes every candidate's weight: for mode masses and trajectories.
@@ -21,6 +21,7 @@
 //!   `4 s1 s2 < r^2` (square both sides twice; both sides are non-negative);
 //! - more agents: the sum of square roots.
 
+use super::endpoint_at;
 use super::pool::Scratch;
 
 /// Walkers per block and candidates per chunk: one AVX-512 register of f32, two AVX2 or
@@ -64,7 +65,7 @@ fn first<const N: usize>(row: &Lanes) -> [f32; N] {
 
 /// The sum of a chunk's lanes in a fixed order (a pairwise tree).
 #[inline(always)]
-pub(crate) fn lane_sum(v: &Lanes) -> f32 {
+fn lane_sum(v: &Lanes) -> f32 {
     let mut half = *v;
     let mut width = LANES / 2;
     while width > 0 {
@@ -112,7 +113,7 @@ impl Kernel {
         let mut aos = Scratch::filled((dim + 1) * k, 0f32);
         for j in 0..k {
             for a in 0..n_agents {
-                let at = ((j * n_agents + a) * n_steps + n_steps - 1) * 2;
+                let at = endpoint_at(j, a, n_agents, n_steps);
                 for c in 0..2 {
                     soa[(2 * a + c) * padded + j] = trajectories[at + c];
                     aos[j * (dim + 1) + 2 * a + c] = trajectories[at + c];
@@ -153,9 +154,10 @@ impl Kernel {
         &self.aos[j * (dim + 1)..j * (dim + 1) + dim]
     }
 
-    /// The windows of up to [`LANES`] walkers, one per lane: `x[c]` holds coordinate `c`
-    /// (`I * 2` of them) of every lane's point; the weighted sums of the candidates'
-    /// coordinates go to `sums[c]` (not yet divided) and the total weights to `mass`.
+    /// The windows of `walkers` (at most [`LANES`]) walkers, one per lane: `x[c]` holds
+    /// coordinate `c` (`I * 2` of them) of every lane's point; the weighted sums of the
+    /// candidates' coordinates go to `sums[c]` (not yet divided) and the total weights to
+    /// `mass`. Lanes past `walkers` may hold anything afterwards.
     #[inline(always)]
     pub(crate) fn step_block(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes, walkers: usize) {
         // Up to 8 walkers take half-width registers (measured faster than a full-width
