@@ -11,6 +11,7 @@
 //! or the baseline) and runs the whole fit compiled for them; the result is bitwise the
 //! same on every path ([`MeanShift::fit_baseline`] runs the baseline one).
 
+mod form;
 mod kernel;
 mod pool;
 mod walkers;
@@ -161,7 +162,7 @@ impl MeanShift {
         n_agents: usize,
         n_steps: usize,
     ) -> Result<MeanShiftResult> {
-        Fit { ms: self, trajectories, scores, n_agents, n_steps }.run()
+        Fit { ms: self, trajectories, scores, n_agents, n_steps }.run(pulp::Scalar::new())
     }
 
     /// Runs Mean Shift on many scenes in parallel (rayon), one result per scene.
@@ -185,10 +186,11 @@ impl MeanShift {
         n_steps: usize,
         converged: Vec<f32>,
         evaluations: usize,
-    ) -> MeanShiftResult {
+    ) -> Result<MeanShiftResult> {
         let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, self.bandwidth);
         let roots = Scratch::from_iter(0..scores.len() as u32);
         self.modes_from(
+            pulp::Scalar::new(),
             &kernel,
             trajectories,
             scores,
@@ -202,16 +204,18 @@ impl MeanShift {
     /// full trajectory once from the weights at its point. Bit-identical converged
     /// points are always one mode; distinct ones merge when closer than the merge radius.
     /// Only the climb's roots need comparing.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn modes_from(
+    fn modes_from<S: pulp::Simd>(
         &self,
+        simd: S,
         kernel: &Kernel,
         trajectories: &[f32],
         scores: &[f32],
         n_agents: usize,
         n_steps: usize,
         climb: Climb,
-    ) -> MeanShiftResult {
+    ) -> Result<MeanShiftResult> {
         let Climb { points: converged, roots, evaluations } = climb;
         let k = scores.len();
         let dim = n_agents * 2;
@@ -289,28 +293,22 @@ impl MeanShift {
         for (new, &old) in by_score.iter().enumerate() {
             rank[old] = new;
         }
-        // Each mode's trajectory from its window as (candidate, share) pairs, compacted
-        // without branches.
+        // Each mode's trajectory from its window as (candidate, share) pairs. A finite
+        // trajectory proves its window's values finite (see `form`); the candidates
+        // outside every window are checked after.
         let len = n_agents * n_steps * 2;
-        let mut shares = Scratch::filled(padded, 0f32);
+        let chunks = padded / LANES;
+        // Per chunk of candidates, a bit for each one inside some window.
+        let mut covered = Scratch::filled(chunks, 0u32);
         let mut window = Scratch::filled(k, (0u32, 0f32));
+        let mut finite = true;
         let mut modes = Vec::with_capacity(reps.len());
         for &m in by_score.iter() {
             let rep = reps[m];
-            let total = mass[rep].max(f32::MIN_POSITIVE);
-            let w = &weights[rep * padded..(rep + 1) * padded];
-            for (share_chunk, w_chunk) in shares.chunks_exact_mut(LANES).zip(w.chunks_exact(LANES)) {
-                for l in 0..LANES {
-                    share_chunk[l] = w_chunk[l] / total;
-                }
-            }
-            let mut n = 0;
-            for j in 0..k {
-                window[n] = (j as u32, shares[j]);
-                n += usize::from(w[j] > 0.0);
-            }
+            let n = compact_window(&weights[rep * padded..(rep + 1) * padded], mass[rep], &mut covered, &mut window);
             let mut trajectory = vec![0f32; len];
-            weighted_sum(trajectories, len, &window[..n], &mut trajectory);
+            form::form(simd, trajectories, len, &window[..n], &mut trajectory);
+            finite &= form::all_finite(&trajectory);
             modes.push(Mode {
                 trajectory,
                 endpoint: point(distinct[rep]).to_vec(),
@@ -318,13 +316,29 @@ impl MeanShift {
                 score: merged_score[m],
             });
         }
+        for (c, &bits) in covered.iter().enumerate() {
+            // Padding candidates count as covered.
+            let mut outside = !bits & lanes_below(k - c * LANES);
+            while outside != 0 {
+                let j = c * LANES + outside.trailing_zeros() as usize;
+                finite &= form::all_finite(&trajectories[j * len..(j + 1) * len]);
+                outside &= outside - 1;
+            }
+        }
+        if !finite {
+            if let Some(index) = trajectories.iter().position(|v| !v.is_finite()) {
+                return Err(Error::NotFinite { what: "trajectories", index, value: trajectories[index] });
+            }
+        }
+        // Each distinct point's final label, then each seed's.
+        let point_label = Scratch::from_iter(point_mode.iter().map(|&m| rank[m]));
         let mut labels = Vec::with_capacity(k);
         for (seed, &p) in seed_point.iter().enumerate() {
-            let label = rank[point_mode[p]];
+            let label = point_label[p];
             labels.push(label);
             modes[label].members.push(seed);
         }
-        MeanShiftResult { modes, labels, converged, window_evaluations: evaluations }
+        Ok(MeanShiftResult { modes, labels, converged, window_evaluations: evaluations })
     }
 }
 
@@ -342,90 +356,57 @@ impl pulp::WithSimd for Fit<'_> {
     type Output = Result<MeanShiftResult>;
 
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
-        self.run()
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> Self::Output {
+        self.run(simd)
     }
 }
 
 impl Fit<'_> {
     #[inline(always)]
-    fn run(self) -> Result<MeanShiftResult> {
+    fn run<S: pulp::Simd>(self, simd: S) -> Result<MeanShiftResult> {
         let Fit { ms, trajectories, scores, n_agents, n_steps } = self;
-        check_inputs(trajectories, scores, n_agents, n_steps)?;
+        // The trajectories' values are checked while the modes are formed.
+        check_shapes(trajectories, scores, n_agents, n_steps)?;
         let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, ms.bandwidth);
         let climb = ms.converge(&kernel, n_agents);
-        Ok(ms.modes_from(&kernel, trajectories, scores, n_agents, n_steps, climb))
+        ms.modes_from(simd, &kernel, trajectories, scores, n_agents, n_steps, climb)
     }
 }
 
-/// `out += sum of share_j trajectory_j` over a window of `(j, share_j)` (each
-/// trajectory `len` values), 64 outputs at a time kept in registers while the window's
-/// trajectories stream past; every output sums its terms in window order.
+/// A window's `(candidate, share)` pairs into `window` (the candidates of weight `> 0`
+/// among `weights`, `[K]` padded, whose sum is `mass`), and their bits into
+/// `covered` (one `u32` per chunk of [`LANES`]); returns how many there are. Each chunk
+/// is tested at once and only its members visited.
 #[inline(always)]
-fn weighted_sum(trajectories: &[f32], len: usize, window: &[(u32, f32)], out: &mut [f32]) {
-    const SLAB: usize = 4 * LANES;
-    // Slabs on 64-byte boundaries when every trajectory starts at the same offset in
-    // its cache line (a vector load that straddles two lines costs two).
-    let head = if (len * 4) % 64 == 0 { trajectories.as_ptr().align_offset(64).min(len) } else { 0 };
-    let full = head + (len - head) / SLAB * SLAB;
-    for start in (head..full).step_by(SLAB) {
-        let (mut a0, mut a1, mut a2, mut a3) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
-        for &(j, share) in window {
-            let at = j as usize * len + start;
-            let v: &[f32; SLAB] = trajectories[at..at + SLAB].try_into().expect("a slab inside the trajectory");
-            for l in 0..LANES {
-                a0[l] += share * v[l];
-                a1[l] += share * v[LANES + l];
-                a2[l] += share * v[2 * LANES + l];
-                a3[l] += share * v[3 * LANES + l];
-            }
+fn compact_window(weights: &[f32], mass: f32, covered: &mut [u32], window: &mut [(u32, f32)]) -> usize {
+    let total = mass.max(f32::MIN_POSITIVE);
+    let mut n = 0;
+    for (c, bits) in covered.iter_mut().enumerate() {
+        let w: &Lanes = weights[c * LANES..(c + 1) * LANES].try_into().expect("a whole chunk");
+        let mut inside = 0u32;
+        let mut shares = [0f32; LANES];
+        for l in 0..LANES {
+            inside |= u32::from(w[l] > 0.0) << l;
+            shares[l] = w[l] / total;
         }
-        for (o, acc) in out[start..start + SLAB].chunks_exact_mut(LANES).zip([a0, a1, a2, a3]) {
-            for (t, a) in o.iter_mut().zip(acc) {
-                *t += a;
-            }
+        *bits |= inside;
+        while inside != 0 {
+            let l = inside.trailing_zeros() as usize;
+            window[n] = ((c * LANES + l) as u32, shares[l]);
+            n += 1;
+            inside &= inside - 1;
         }
     }
-    // Then 16 at a time, then one at a time at both ends.
-    let lanes_end = full + (len - full) / LANES * LANES;
-    for start in (full..lanes_end).step_by(LANES) {
-        let mut acc = [0f32; LANES];
-        for &(j, share) in window {
-            let at = j as usize * len + start;
-            let v: &[f32; LANES] = trajectories[at..at + LANES].try_into().expect("a chunk inside the trajectory");
-            for l in 0..LANES {
-                acc[l] += share * v[l];
-            }
-        }
-        for (t, a) in out[start..start + LANES].iter_mut().zip(acc) {
-            *t += a;
-        }
-    }
-    // The ends: one chunk over each, of which only the lanes outside the slabs are kept.
-    if len >= LANES {
-        for (chunk_start, ends) in [(0, 0..head), (len - LANES, lanes_end..len)] {
-            if ends.is_empty() {
-                continue;
-            }
-            let mut acc = [0f32; LANES];
-            for &(j, share) in window {
-                let at = j as usize * len + chunk_start;
-                let v: &[f32; LANES] = trajectories[at..at + LANES].try_into().expect("a chunk inside the trajectory");
-                for l in 0..LANES {
-                    acc[l] += share * v[l];
-                }
-            }
-            for t in ends {
-                out[t] += acc[t - chunk_start];
-            }
-        }
+    n
+}
+
+/// The low `n` bits of a lane mask (all of them from [`LANES`] on).
+#[inline(always)]
+fn lanes_below(n: usize) -> u32 {
+    if n >= LANES {
+        (1u32 << LANES) - 1
     } else {
-        for &(j, share) in window {
-            let at = j as usize * len;
-            for (t, v) in out.iter_mut().zip(&trajectories[at..at + len]) {
-                *t += share * v;
-            }
-        }
+        (1u32 << n) - 1
     }
 }
 
@@ -436,6 +417,16 @@ fn lexicographic(a: &[f32], b: &[f32]) -> std::cmp::Ordering {
 /// Checks shapes and values of Mean Shift or labelling inputs.
 #[inline(always)]
 pub(crate) fn check_inputs(trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: usize) -> Result<()> {
+    check_shapes(trajectories, scores, n_agents, n_steps)?;
+    if let Some(index) = first_non_finite(trajectories) {
+        return Err(Error::NotFinite { what: "trajectories", index, value: trajectories[index] });
+    }
+    Ok(())
+}
+
+/// Checks the shapes of Mean Shift or labelling inputs, and the scores' values.
+#[inline(always)]
+fn check_shapes(trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: usize) -> Result<()> {
     let k = scores.len();
     if k == 0 {
         return Err(Error::Empty("no candidate trajectories (K = 0)"));
@@ -448,9 +439,6 @@ pub(crate) fn check_inputs(trajectories: &[f32], scores: &[f32], n_agents: usize
             got: trajectories.len(),
             shape: format!("[{k} candidates, {n_agents} agents, {n_steps} steps, 2]"),
         });
-    }
-    if let Some(index) = first_non_finite(trajectories) {
-        return Err(Error::NotFinite { what: "trajectories", index, value: trajectories[index] });
     }
     if let Some((index, &value)) = scores.iter().enumerate().find(|(_, v)| !v.is_finite()) {
         return Err(Error::NotFinite { what: "scores", index, value });

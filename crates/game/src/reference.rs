@@ -82,5 +82,5 @@ pub fn reference_fit(
     n_steps: usize,
 ) -> Result<MeanShiftResult> {
     let (converged, evaluations) = climb(ms, trajectories, scores, n_agents, n_steps)?;
-    Ok(ms.group(trajectories, scores, n_agents, n_steps, converged.concat(), evaluations))
+    ms.group(trajectories, scores, n_agents, n_steps, converged.concat(), evaluations)
 }
