@@ -83,6 +83,17 @@ fn squared(dx: f32, dy: f32) -> f32 {
     dx * dx + dy * dy
 }
 
+/// `sum + v` where `inside`, else `sum` (a merge-masked add). The same bits as adding
+/// 0 outside: a sum that starts at +0 never becomes -0.
+#[inline(always)]
+fn masked_add(sum: f32, v: f32, inside: bool) -> f32 {
+    if inside {
+        sum + v
+    } else {
+        sum
+    }
+}
+
 /// Two agents: whether `sqrt(s1) + sqrt(s2) < L` (`limit = L^2`), without square roots.
 #[inline(always)]
 fn inside_two(s1: f32, s2: f32, limit: f32) -> bool {
@@ -126,8 +137,8 @@ impl Kernel {
             2 => (2.0 * bandwidth) * (2.0 * bandwidth),
             n => n as f32 * bandwidth,
         };
-        // Only the two-agent climb reads the terms.
-        let stride = if n_agents == 2 { 2 * dim + 1 } else { 0 };
+        // Only the one- and two-agent climbs read the terms.
+        let stride = if n_agents <= 2 { 2 * dim + 1 } else { 0 };
         let mut terms = Scratch::filled(stride * k, 0f32);
         for (t, e) in terms.chunks_exact_mut(stride.max(1)).zip(aos.chunks_exact(dim + 1)) {
             t[..=dim].copy_from_slice(e);
@@ -176,13 +187,15 @@ impl Kernel {
     fn step_block_one<const N: usize>(&self, x: &[Lanes], sums: &mut [Lanes], mass: &mut Lanes) {
         let (x0, x1) = (first::<N>(&x[0]), first::<N>(&x[1]));
         let (mut m, mut a0, mut a1) = ([0f32; N], [0f32; N], [0f32; N]);
-        for e in self.aos.chunks_exact(3) {
-            let (e0, e1, b) = (e[0], e[1], e[2]);
+        for e in self.terms.chunks_exact(5) {
+            let (e0, e1) = (e[0], e[1]);
+            // Lanes outside the window keep their sums: one masked add per sum.
+            let (w, w0, w1) = (e[2], e[3], e[4]);
             for l in 0..N {
-                let w = if squared(x0[l] - e0, x1[l] - e1) < self.limit { b } else { 0.0 };
-                m[l] += w;
-                a0[l] += w * e0;
-                a1[l] += w * e1;
+                let inside = squared(x0[l] - e0, x1[l] - e1) < self.limit;
+                m[l] = masked_add(m[l], w, inside);
+                a0[l] = masked_add(a0[l], w0, inside);
+                a1[l] = masked_add(a1[l], w1, inside);
             }
         }
         sums[0][..N].copy_from_slice(&a0);
@@ -203,14 +216,14 @@ impl Kernel {
                 let s2 = squared(x2[l] - e2, x3[l] - e3);
                 inside[l] = inside_two(s1, s2, self.limit);
             }
-            let pick = |v: f32| inside.map(|i| if i { v } else { 0.0 });
-            let (w, w0, w1, w2, w3) = (pick(e[4]), pick(e[5]), pick(e[6]), pick(e[7]), pick(e[8]));
+            // Lanes outside the window keep their sums: one masked add per sum.
+            let (w, w0, w1, w2, w3) = (e[4], e[5], e[6], e[7], e[8]);
             for l in 0..N {
-                m[l] += w[l];
-                a0[l] += w0[l];
-                a1[l] += w1[l];
-                a2[l] += w2[l];
-                a3[l] += w3[l];
+                m[l] = masked_add(m[l], w, inside[l]);
+                a0[l] = masked_add(a0[l], w0, inside[l]);
+                a1[l] = masked_add(a1[l], w1, inside[l]);
+                a2[l] = masked_add(a2[l], w2, inside[l]);
+                a3[l] = masked_add(a3[l], w3, inside[l]);
             }
         }
         for (row, acc) in sums.iter_mut().zip([a0, a1, a2, a3]) {
