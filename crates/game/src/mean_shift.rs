@@ -246,10 +246,10 @@ impl MeanShift {
             };
             seed_point[seed] = p;
             point_size[p] += 1;
-            // Scores are finite (checked), so a plain comparison is the maximum.
-            if scores[seed] > point_score[p] {
-                point_score[p] = scores[seed];
-            }
+            // Scores are finite (checked), so a plain comparison is the maximum (a select,
+            // not a branch: the comparison goes either way at random).
+            let (score, best) = (scores[seed], point_score[p]);
+            point_score[p] = if score > best { score } else { best };
         }
         // Every distinct point's weights: its mass orders the merge, and a mode's
         // trajectory is formed from its representative's.
@@ -330,13 +330,17 @@ impl MeanShift {
                 return Err(Error::NotFinite { what: "trajectories", index, value: trajectories[index] });
             }
         }
-        // Each distinct point's final label, then each seed's.
+        // Each distinct point's final label, then each seed's; members in seed order, each
+        // mode's written at its own cursor (its size is known).
         let point_label = Scratch::from_iter(point_mode.iter().map(|&m| rank[m]));
-        let mut labels = Vec::with_capacity(k);
-        for (seed, &p) in seed_point.iter().enumerate() {
-            let label = point_label[p];
-            labels.push(label);
-            modes[label].members.push(seed);
+        let labels: Vec<usize> = seed_point.iter().map(|&p| point_label[p]).collect();
+        for mode in &mut modes {
+            mode.members.resize(mode.members.capacity(), 0);
+        }
+        let mut cursor = Scratch::filled(modes.len(), 0usize);
+        for (seed, &label) in labels.iter().enumerate() {
+            modes[label].members[cursor[label]] = seed;
+            cursor[label] += 1;
         }
         Ok(MeanShiftResult { modes, labels, converged, window_evaluations: evaluations })
     }

@@ -40,11 +40,11 @@ pub(crate) struct Kernel {
     n_agents: usize,
     /// Coordinate `c` of agent `a` of candidate `j` at `soa[(2 a + c) padded + j]`.
     soa: Scratch<f32>,
-    /// Candidate `j`'s `I * 2` coordinates then its Boltzmann weight, at `aos[j (2 I + 1)..]`.
-    aos: Scratch<f32>,
-    /// Candidate `j`'s coordinates, its weight `w_j`, then the terms `w_j e_j` of the
-    /// window's sums, at `terms[j (4 I + 1)..]`.
+    /// Candidate `j`'s record at `terms[j stride..]`: its `I * 2` coordinates, its
+    /// weight `w_j`, then for one or two agents the terms `w_j e_j` of the window's sums.
     terms: Scratch<f32>,
+    /// `4 I + 1` for one or two agents, else `2 I + 1`.
+    stride: usize,
     /// `exp(A_j - max A)`, 0 for padding, `[padded]`.
     boltzmann: Scratch<f32>,
     /// `b^2` (one agent), `(2 b)^2` (two agents) or `I b` (more).
@@ -120,33 +120,32 @@ impl Kernel {
         for (b, &a) in boltzmann.iter_mut().zip(scores) {
             *b = (a - best).exp();
         }
+        // Each candidate's record: its coordinates and weight, then for one or two
+        // agents the terms of the window's sums.
+        let stride = if n_agents <= 2 { 2 * dim + 1 } else { dim + 1 };
         let mut soa = Scratch::filled(dim * padded, 0f32);
-        let mut aos = Scratch::filled((dim + 1) * k, 0f32);
-        for j in 0..k {
+        let mut terms = Scratch::filled(stride * k, 0f32);
+        for (j, record) in terms.chunks_exact_mut(stride).enumerate() {
+            let w = boltzmann[j];
+            record[dim] = w;
             for a in 0..n_agents {
                 let at = endpoint_at(j, a, n_agents, n_steps);
                 for c in 0..2 {
-                    soa[(2 * a + c) * padded + j] = trajectories[at + c];
-                    aos[j * (dim + 1) + 2 * a + c] = trajectories[at + c];
+                    let v = trajectories[at + c];
+                    soa[(2 * a + c) * padded + j] = v;
+                    record[2 * a + c] = v;
+                    if n_agents <= 2 {
+                        record[dim + 1 + 2 * a + c] = w * v;
+                    }
                 }
             }
-            aos[j * (dim + 1) + dim] = boltzmann[j];
         }
         let limit = match n_agents {
             1 => bandwidth * bandwidth,
             2 => (2.0 * bandwidth) * (2.0 * bandwidth),
             n => n as f32 * bandwidth,
         };
-        // Only the one- and two-agent climbs read the terms.
-        let stride = if n_agents <= 2 { 2 * dim + 1 } else { 0 };
-        let mut terms = Scratch::filled(stride * k, 0f32);
-        for (t, e) in terms.chunks_exact_mut(stride.max(1)).zip(aos.chunks_exact(dim + 1)) {
-            t[..=dim].copy_from_slice(e);
-            for c in 0..dim {
-                t[dim + 1 + c] = e[c] * e[dim];
-            }
-        }
-        Self { k, padded, n_agents, soa, aos, terms, boltzmann, limit }
+        Self { k, padded, stride, n_agents, soa, terms, boltzmann, limit }
     }
 
     /// Candidates, `K`.
@@ -161,8 +160,7 @@ impl Kernel {
 
     /// Candidate `j`'s endpoint, `[I * 2]`.
     pub(crate) fn endpoint(&self, j: usize) -> &[f32] {
-        let dim = 2 * self.n_agents;
-        &self.aos[j * (dim + 1)..j * (dim + 1) + dim]
+        &self.terms[j * self.stride..j * self.stride + 2 * self.n_agents]
     }
 
     /// The windows of `walkers` (at most [`LANES`]) walkers, one per lane: `x[c]` holds
@@ -237,7 +235,7 @@ impl Kernel {
         let dim = 2 * self.n_agents;
         sums.iter_mut().for_each(|s| *s = [0.0; LANES]);
         *mass = [0.0; LANES];
-        for e in self.aos.chunks_exact(dim + 1) {
+        for e in self.terms.chunks_exact(dim + 1) {
             let mut d = [0f32; N];
             for a in 0..self.n_agents {
                 for l in 0..N {
