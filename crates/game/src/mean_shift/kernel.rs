@@ -276,7 +276,7 @@ impl Kernel {
 
     /// The rows of chunk `c`: coordinate `d` of candidates `c LANES..(c + 1) LANES`.
     #[inline(always)]
-    fn row(&self, d: usize, c: usize) -> &Lanes {
+    pub(crate) fn row(&self, d: usize, c: usize) -> &Lanes {
         chunk(&self.soa, d * self.padded + c * LANES)
     }
 

@@ -91,7 +91,7 @@ impl MeanShift {
         let (mut block, mut sums) = (Scratch::filled(dim, [0f32; LANES]), Scratch::filled(dim, [0f32; LANES]));
         let mut mass = [0f32; LANES];
         let mut evaluations = 0;
-        for _ in 0..self.max_iters {
+        for iteration in 0..self.max_iters {
             if active.is_empty() {
                 break;
             }
@@ -101,11 +101,19 @@ impl MeanShift {
             let mut still = 0;
             for start in (0..active.len()).step_by(LANES) {
                 let lanes = (active.len() - start).min(LANES);
-                for l in 0..LANES {
-                    // Spare lanes repeat the last walker; their results are not read.
-                    let walker = active[start + l.min(lanes - 1)] as usize;
+                if iteration == 0 {
+                    // Every walker still stands on its own candidate, in order: the
+                    // kernel's rows of coordinates are the block (padding in spare lanes).
                     for (c, row) in block.iter_mut().enumerate() {
-                        row[l] = x[walker * dim + c];
+                        *row = *kernel.row(c, start / LANES);
+                    }
+                } else {
+                    for l in 0..LANES {
+                        // Spare lanes repeat the last walker; their results are not read.
+                        let walker = active[start + l.min(lanes - 1)] as usize;
+                        for (c, row) in block.iter_mut().enumerate() {
+                            row[l] = x[walker * dim + c];
+                        }
                     }
                 }
                 kernel.step_block(&block, &mut sums, &mut mass, lanes);
