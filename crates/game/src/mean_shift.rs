@@ -21,7 +21,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use kernel::{Kernel, Lanes, LANES};
 use pool::Scratch;
-use walkers::{Climb, PointTable};
+use walkers::{Climb, PointSet};
 
 /// Mean Shift parameters, checked by [`MeanShiftParams::check`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -221,7 +221,7 @@ impl MeanShift {
         let dim = n_agents * 2;
         let point = |p: usize| &converged[p * dim..(p + 1) * dim];
         // The distinct converged points (each named by its first seed) and each seed's.
-        let mut table = PointTable::new(k);
+        let mut set = PointSet::new(k, dim);
         let mut distinct = Scratch::with_capacity(k);
         let mut seed_point = Scratch::filled(k, 0usize);
         // Per distinct point: how many seeds end there, and their best score.
@@ -234,7 +234,7 @@ impl MeanShift {
             let p = if root != seed {
                 seed_point[root]
             } else {
-                let first = table.insert(seed, &converged, dim);
+                let first = set.insert(seed, &converged, dim);
                 if first == seed {
                     distinct.push(seed);
                     point_size.push(0usize);

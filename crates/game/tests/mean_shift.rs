@@ -402,3 +402,30 @@ fn a_point_moves_to_the_same_bits_whichever_block_moves_it() {
         }
     }
 }
+
+/// 30 pairs of candidates 1 m apart, pairs 50 m apart, bandwidth 5 m: both walkers of a
+/// pair see the same window, so after the first step they stand on the same bits and
+/// merge; 30 distinct moving points are more than the set of walkers compares one by
+/// one (16), so its hash table takes the rest. The second step evaluates one window per
+/// pair.
+#[test]
+fn many_distinct_walkers_still_merge() {
+    let mut points = Vec::new();
+    for p in 0..30 {
+        let (x, y) = (50.0 * (p % 6) as f32, 50.0 * (p / 6) as f32);
+        points.push([x, y]);
+        points.push([x + 1.0, y]);
+    }
+    let traj: Vec<f32> = points.iter().flatten().copied().collect();
+    let scores: Vec<f32> = (0..60).map(|i| (i % 7) as f32 * 0.1).collect();
+    let ms = MeanShift::params(5.0).check().unwrap();
+    let fit = ms.fit(&traj, &scores, 1, 1).unwrap();
+    let reference = reference_fit(&ms, &traj, &scores, 1, 1).unwrap();
+    assert_eq!(fit.modes.len(), 30);
+    assert_eq!(fit.labels, reference.labels);
+    assert_eq!(fit.window_evaluations, 60 + 30);
+    for pair in 0..30 {
+        assert_eq!(fit.labels[2 * pair], fit.labels[2 * pair + 1]);
+        assert_eq!(fit.converged[4 * pair..4 * pair + 2], fit.converged[4 * pair + 2..4 * pair + 4]);
+    }
+}

@@ -40,11 +40,10 @@ pub(crate) struct Kernel {
     n_agents: usize,
     /// Coordinate `c` of agent `a` of candidate `j` at `soa[(2 a + c) padded + j]`.
     soa: Scratch<f32>,
-    /// Candidate `j`'s record at `terms[j stride..]`: its `I * 2` coordinates, its
-    /// weight `w_j`, then for one or two agents the terms `w_j e_j` of the window's sums.
+    /// Candidate `j`'s record at `terms[j (4 I + 1)..]` for one or two agents (its `I * 2`
+    /// coordinates, its weight `w_j`, then the terms `w_j e_j` of the window's sums), at
+    /// `terms[j (2 I + 1)..]` for more (coordinates and weight).
     terms: Scratch<f32>,
-    /// `4 I + 1` for one or two agents, else `2 I + 1`.
-    stride: usize,
     /// `exp(A_j - max A)`, 0 for padding, `[padded]`.
     boltzmann: Scratch<f32>,
     /// `b^2` (one agent), `(2 b)^2` (two agents) or `I b` (more).
@@ -145,7 +144,7 @@ impl Kernel {
             2 => (2.0 * bandwidth) * (2.0 * bandwidth),
             n => n as f32 * bandwidth,
         };
-        Self { k, padded, stride, n_agents, soa, terms, boltzmann, limit }
+        Self { k, padded, n_agents, soa, terms, boltzmann, limit }
     }
 
     /// Candidates, `K`.
@@ -156,11 +155,6 @@ impl Kernel {
     /// `K` rounded up to a multiple of [`LANES`].
     pub(crate) fn padded(&self) -> usize {
         self.padded
-    }
-
-    /// Candidate `j`'s endpoint, `[I * 2]`.
-    pub(crate) fn endpoint(&self, j: usize) -> &[f32] {
-        &self.terms[j * self.stride..j * self.stride + 2 * self.n_agents]
     }
 
     /// The windows of `walkers` (at most [`LANES`]) walkers, one per lane: `x[c]` holds

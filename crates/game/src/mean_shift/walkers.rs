@@ -7,37 +7,104 @@
 //! With a flat kernel this happens after one step for every seed whose window holds the
 //! same candidates, so after the first step only a handful of walkers remain.
 
-use super::kernel::{Kernel, LANES};
+use super::kernel::{Kernel, Lanes, LANES};
 use super::pool::Scratch;
 use super::MeanShift;
 
 /// Walker slots that are free in a [`PointTable`].
 const EMPTY: u32 = u32::MAX;
 
-/// An open-addressing set of points (`[I * 2]` f32, compared by bits), for merging
-/// walkers and grouping converged points. Its slots come from the thread's pool.
-pub(crate) struct PointTable {
+/// A set of points (`[I * 2]` f32, compared by bits), for merging walkers and grouping
+/// converged points: the first [`LANES`] distinct points are compared one by one (a few
+/// distinct points are the common case); the rest go to a hash table.
+pub(crate) struct PointSet {
+    /// Coordinate `c` of the few points' bits at `few[c][l]`.
+    few: Scratch<Lanes>,
+    /// The few points' ids.
+    ids: [u32; LANES],
+    /// How many lanes of `few` hold points.
+    n: usize,
+    /// Points past the first [`LANES`] (made when first needed).
+    table: Option<PointTable>,
+    /// Whether the table holds any point.
+    in_table: bool,
+    /// Points it was made for.
+    capacity: usize,
+}
+
+impl PointSet {
+    /// A set for up to `n` points of `dim` coordinates.
+    #[inline(always)]
+    pub(crate) fn new(n: usize, dim: usize) -> Self {
+        Self {
+            few: Scratch::filled(dim, [0f32; LANES]),
+            ids: [0; LANES],
+            n: 0,
+            table: None,
+            in_table: false,
+            capacity: n,
+        }
+    }
+
+    /// Empties the set.
+    #[inline(always)]
+    pub(crate) fn clear(&mut self) {
+        self.n = 0;
+        if self.in_table {
+            if let Some(table) = &mut self.table {
+                table.clear();
+            }
+            self.in_table = false;
+        }
+    }
+
+    /// Inserts point `id` (at `points[id * dim..]`): returns the id of a bit-identical
+    /// point already in the set, or `id` itself when it is new.
+    #[inline(always)]
+    pub(crate) fn insert(&mut self, id: usize, points: &[f32], dim: usize) -> usize {
+        let point = &points[id * dim..(id + 1) * dim];
+        for l in 0..self.n {
+            if self.few.iter().zip(point).all(|(row, v)| row[l].to_bits() == v.to_bits()) {
+                return self.ids[l] as usize;
+            }
+        }
+        if self.n < LANES {
+            for (row, &v) in self.few.iter_mut().zip(point) {
+                row[self.n] = v;
+            }
+            self.ids[self.n] = id as u32;
+            self.n += 1;
+            return id;
+        }
+        self.in_table = true;
+        self.table.get_or_insert_with(|| PointTable::new(self.capacity)).insert(id, points, dim)
+    }
+}
+
+/// An open-addressing set of points (`[I * 2]` f32, compared by bits). Its slots come
+/// from the thread's pool.
+struct PointTable {
     slots: Scratch<u32>,
     mask: usize,
 }
 
 impl PointTable {
     /// A table for up to `n` points.
-    pub(crate) fn new(n: usize) -> Self {
+    fn new(n: usize) -> Self {
         let size = (2 * n).next_power_of_two().max(16);
         Self { slots: Scratch::filled(size, EMPTY), mask: size - 1 }
     }
 
     /// Empties the table.
     #[inline(always)]
-    pub(crate) fn clear(&mut self) {
+    fn clear(&mut self) {
         self.slots.fill(EMPTY);
     }
 
     /// Inserts point `id` (at `points[id * dim..]`): returns the id of a bit-identical
     /// point already in the table, or `id` itself when it is new.
     #[inline(always)]
-    pub(crate) fn insert(&mut self, id: usize, points: &[f32], dim: usize) -> usize {
+    fn insert(&mut self, id: usize, points: &[f32], dim: usize) -> usize {
         let key = &points[id * dim..(id + 1) * dim];
         // Coordinates mixed by rotations (independent, so they overlap), then one multiply.
         let mut mixed: u64 = 0;
@@ -77,17 +144,13 @@ impl MeanShift {
     pub(crate) fn converge(&self, kernel: &Kernel, n_agents: usize) -> Climb {
         let k = kernel.len();
         let dim = n_agents * 2;
+        // Every walker's point is written by the first step (its candidate's endpoint
+        // when its window is empty).
         let mut x = vec![0f32; k * dim];
-        // Element loops rather than slice copies: these points are a few floats each.
-        for (j, point) in x.chunks_exact_mut(dim).enumerate() {
-            for (v, &e) in point.iter_mut().zip(kernel.endpoint(j)) {
-                *v = e;
-            }
-        }
         // A merged walker follows the one it merged into.
         let mut parent = Scratch::from_iter(0..k as u32);
         let mut active = Scratch::from_iter(0..k as u32);
-        let mut table = PointTable::new(k);
+        let mut set = PointSet::new(k, dim);
         let (mut block, mut sums) = (Scratch::filled(dim, [0f32; LANES]), Scratch::filled(dim, [0f32; LANES]));
         let mut mass = [0f32; LANES];
         let mut evaluations = 0;
@@ -134,6 +197,12 @@ impl MeanShift {
                 for l in 0..lanes {
                     let walker = active[start + l] as usize;
                     if mass[l] <= 0.0 {
+                        // An empty window: the walker stays (and stops).
+                        if iteration == 0 {
+                            for (c, v) in x[walker * dim..(walker + 1) * dim].iter_mut().enumerate() {
+                                *v = block[c][l];
+                            }
+                        }
                         continue;
                     }
                     for (c, v) in x[walker * dim..(walker + 1) * dim].iter_mut().enumerate() {
@@ -146,11 +215,11 @@ impl MeanShift {
                 }
             }
             active.truncate(still);
-            table.clear();
+            set.clear();
             let mut kept = 0;
             for idx in 0..active.len() {
                 let walker = active[idx] as usize;
-                let first = table.insert(walker, &x, dim);
+                let first = set.insert(walker, &x, dim);
                 parent[walker] = first as u32;
                 if first == walker {
                     active[kept] = walker as u32;
@@ -159,16 +228,17 @@ impl MeanShift {
             }
             active.truncate(kept);
         }
+        // Walkers merge into earlier ones (the set returns the first inserted, and
+        // `active` stays in seed order), so in seed order a parent's parent is already
+        // its root.
         for seed in 0..k {
-            let mut root = seed;
-            while parent[root] as usize != root {
-                root = parent[root] as usize;
-            }
-            if root != seed {
+            let root = parent[parent[seed] as usize];
+            debug_assert!(root as usize <= seed);
+            if root as usize != seed {
+                parent[seed] = root;
                 for c in 0..dim {
-                    x[seed * dim + c] = x[root * dim + c];
+                    x[seed * dim + c] = x[root as usize * dim + c];
                 }
-                parent[seed] = root as u32;
             }
         }
         Climb { points: x, roots: parent, evaluations }
