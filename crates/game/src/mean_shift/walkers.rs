@@ -159,6 +159,7 @@ impl MeanShift {
                 break;
             }
             evaluations += active.len();
+            set.clear();
             // Walkers still moving are packed to the front of `active` as they are seen
             // (never past the block being read).
             let mut still = 0;
@@ -199,34 +200,24 @@ impl MeanShift {
                     if mass[l] <= 0.0 {
                         // An empty window: the walker stays (and stops).
                         if iteration == 0 {
-                            for (c, v) in x[walker * dim..(walker + 1) * dim].iter_mut().enumerate() {
-                                *v = block[c][l];
-                            }
+                            write_point(&mut x, walker, &block, l);
                         }
                         continue;
                     }
-                    for (c, v) in x[walker * dim..(walker + 1) * dim].iter_mut().enumerate() {
-                        *v = sums[c][l];
-                    }
+                    write_point(&mut x, walker, &sums, l);
                     if shift[l] / n_agents as f32 >= self.tol {
-                        active[still] = walker as u32;
-                        still += 1;
+                        // Still moving: it follows an earlier walker on the same bits, if
+                        // any (walkers come in seed order).
+                        let first = set.insert(walker, &x, dim);
+                        parent[walker] = first as u32;
+                        if first == walker {
+                            active[still] = walker as u32;
+                            still += 1;
+                        }
                     }
                 }
             }
             active.truncate(still);
-            set.clear();
-            let mut kept = 0;
-            for idx in 0..active.len() {
-                let walker = active[idx] as usize;
-                let first = set.insert(walker, &x, dim);
-                parent[walker] = first as u32;
-                if first == walker {
-                    active[kept] = walker as u32;
-                    kept += 1;
-                }
-            }
-            active.truncate(kept);
         }
         // Walkers merge into earlier ones (the set returns the first inserted, and
         // `active` stays in seed order), so in seed order a parent's parent is already
@@ -236,11 +227,36 @@ impl MeanShift {
             debug_assert!(root as usize <= seed);
             if root as usize != seed {
                 parent[seed] = root;
-                for c in 0..dim {
-                    x[seed * dim + c] = x[root as usize * dim + c];
-                }
+                copy_point(&mut x, root as usize, seed, dim);
             }
         }
         Climb { points: x, roots: parent, evaluations }
+    }
+}
+
+/// Writes lane `l` of `rows` (one row per coordinate) as walker `walker`'s point.
+#[inline(always)]
+fn write_point(x: &mut [f32], walker: usize, rows: &[Lanes], l: usize) {
+    let dim = rows.len();
+    match dim {
+        2 => x[walker * 2..walker * 2 + 2].copy_from_slice(&[rows[0][l], rows[1][l]]),
+        4 => x[walker * 4..walker * 4 + 4].copy_from_slice(&[rows[0][l], rows[1][l], rows[2][l], rows[3][l]]),
+        _ => {
+            for (c, row) in rows.iter().enumerate() {
+                x[walker * dim + c] = row[l];
+            }
+        }
+    }
+}
+
+/// Copies point `from` over point `to` (`from < to`).
+#[inline(always)]
+fn copy_point(x: &mut [f32], from: usize, to: usize, dim: usize) {
+    let (head, tail) = x.split_at_mut(to * dim);
+    let source = &head[from * dim..(from + 1) * dim];
+    match dim {
+        2 => tail[..2].copy_from_slice(&<[f32; 2]>::try_from(source).expect("two coordinates")),
+        4 => tail[..4].copy_from_slice(&<[f32; 4]>::try_from(source).expect("four coordinates")),
+        _ => tail[..dim].copy_from_slice(source),
     }
 }
