@@ -14,6 +14,7 @@
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nashformer_bench::Rng;
 use nashformer_game::{reference_fit, MeanShift};
+use pulp::Simd;
 
 const T: usize = 80;
 
@@ -71,17 +72,19 @@ fn batch(c: &mut Criterion) {
     group.finish();
 }
 
-/// Twelve independent chains of `x = x a + b` (a multiply and an add, not fused, as in
-/// the kernel): the rate of vector floating-point operations one core sustains.
-struct FpChains(usize);
+/// Twenty-four independent chains of `x = x a + b` (a multiply and an add, not fused, as
+/// in the kernel): the rate of vector floating-point operations one core sustains. Twelve
+/// chains are too few here: each step waits on the one before it (a multiply, then an
+/// add), and twelve in flight left the two vector ports a third idle.
+struct FpChains<const CHAINS: usize>(usize);
 
-impl pulp::WithSimd for FpChains {
+impl<const CHAINS: usize> pulp::WithSimd for FpChains<CHAINS> {
     type Output = f32;
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, simd: S) -> f32 {
         let (a, b) = (simd.splat_f32s(black_box(0.999)), simd.splat_f32s(black_box(0.001)));
-        let mut x = [simd.splat_f32s(1.0); 12];
+        let mut x = [simd.splat_f32s(1.0); CHAINS];
         for _ in 0..self.0 {
             for v in x.iter_mut() {
                 *v = simd.add_f32s(simd.mul_f32s(*v, a), b);
@@ -119,8 +122,16 @@ fn machine(c: &mut Criterion) {
     group.sample_size(20);
     let iterations = 10_000;
     // Two vector operations per chain and iteration.
-    group.throughput(Throughput::Elements(2 * 12 * iterations as u64));
-    group.bench_function("fp_vector_ops", |b| b.iter(|| black_box(arch.dispatch(FpChains(iterations)))));
+    group.throughput(Throughput::Elements(2 * 24 * iterations as u64));
+    group.bench_function("fp_vector_ops", |b| b.iter(|| black_box(arch.dispatch(FpChains::<24>(iterations)))));
+    // Half-width registers (the climb's blocks of at most 8 walkers): 14 chains fill
+    // AVX2's 16 registers.
+    if let Some(v3) = pulp::x86::V3::try_new() {
+        group.throughput(Throughput::Elements(2 * 14 * iterations as u64));
+        group.bench_function("fp_vector_ops_256", |b| {
+            b.iter(|| black_box(Simd::vectorize(v3, FpChains::<14>(iterations))))
+        });
+    }
     // The input of one K = 100, I = 2, T = 80 scene: 128,000 bytes, from a 64-byte
     // boundary as the fit's scan reads it (a load across two cache lines costs two).
     let buffer = vec![1.0f32; 100 * 2 * T * 2 + 16];

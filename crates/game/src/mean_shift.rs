@@ -444,8 +444,11 @@ fn check_shapes(trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: 
             shape: format!("[{k} candidates, {n_agents} agents, {n_steps} steps, 2]"),
         });
     }
-    if let Some((index, &value)) = scores.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(Error::NotFinite { what: "scores", index, value });
+    // An exact test that vectorises; the search only when it fails.
+    if !form::all_finite(scores) {
+        if let Some((index, &value)) = scores.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(Error::NotFinite { what: "scores", index, value });
+        }
     }
     Ok(())
 }

@@ -126,6 +126,19 @@ impl Kernel {
         let mut terms = Scratch::filled(stride * k, 0f32);
         for (j, record) in terms.chunks_exact_mut(stride).enumerate() {
             let w = boltzmann[j];
+            if n_agents == 2 {
+                // Fixed-size arrays: the record is three stores.
+                let (at0, at1) = (endpoint_at(j, 0, 2, n_steps), endpoint_at(j, 1, 2, n_steps));
+                let e = [trajectories[at0], trajectories[at0 + 1], trajectories[at1], trajectories[at1 + 1]];
+                let record: &mut [f32; 9] = record.try_into().expect("a two-agent record");
+                record[..4].copy_from_slice(&e);
+                record[4] = w;
+                record[5..].copy_from_slice(&e.map(|v| w * v));
+                for (c, &v) in e.iter().enumerate() {
+                    soa[c * padded + j] = v;
+                }
+                continue;
+            }
             record[dim] = w;
             for a in 0..n_agents {
                 let at = endpoint_at(j, a, n_agents, n_steps);
