@@ -195,12 +195,16 @@ impl Kernel {
         for e in self.terms.chunks_exact(5) {
             let (e0, e1) = (e[0], e[1]);
             // Lanes outside the window keep their sums: one masked add per sum.
+            // (The test in a loop of its own: fused with the adds, the sums went to memory.)
+            let mut inside = [false; N];
+            for l in 0..N {
+                inside[l] = squared(x0[l] - e0, x1[l] - e1) < self.limit;
+            }
             let (w, w0, w1) = (e[2], e[3], e[4]);
             for l in 0..N {
-                let inside = squared(x0[l] - e0, x1[l] - e1) < self.limit;
-                m[l] = masked_add(m[l], w, inside);
-                a0[l] = masked_add(a0[l], w0, inside);
-                a1[l] = masked_add(a1[l], w1, inside);
+                m[l] = masked_add(m[l], w, inside[l]);
+                a0[l] = masked_add(a0[l], w0, inside[l]);
+                a1[l] = masked_add(a1[l], w1, inside[l]);
             }
         }
         sums[0][..N].copy_from_slice(&a0);
