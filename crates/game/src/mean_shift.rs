@@ -383,7 +383,7 @@ impl Fit<'_> {
 /// is tested at once and only its members visited.
 #[inline(always)]
 fn compact_window(weights: &[f32], mass: f32, covered: &mut [u32], window: &mut [(u32, f32)]) -> usize {
-    let total = mass.max(f32::MIN_POSITIVE);
+    let inverse = 1.0 / mass.max(f32::MIN_POSITIVE);
     let mut n = 0;
     for (c, bits) in covered.iter_mut().enumerate() {
         let w: &Lanes = weights[c * LANES..(c + 1) * LANES].try_into().expect("a whole chunk");
@@ -391,7 +391,7 @@ fn compact_window(weights: &[f32], mass: f32, covered: &mut [u32], window: &mut 
         let mut shares = [0f32; LANES];
         for l in 0..LANES {
             inside |= u32::from(w[l] > 0.0) << l;
-            shares[l] = w[l] / total;
+            shares[l] = w[l] * inverse;
         }
         *bits |= inside;
         while inside != 0 {

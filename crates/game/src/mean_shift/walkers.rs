@@ -184,12 +184,17 @@ impl MeanShift {
                 // Next points and shifts for the whole block at once (lanes with an
                 // empty window are skipped below).
                 let mut shift = [0f32; LANES];
+                // One division per lane, then products (a division costs several).
+                let mut inverse = [0f32; LANES];
+                for l in 0..LANES {
+                    inverse[l] = 1.0 / mass[l];
+                }
                 for a in 0..n_agents {
                     // Local copies of the rows, so that the lanes vectorise.
                     let (sx, sy, bx, by) = (sums[2 * a], sums[2 * a + 1], block[2 * a], block[2 * a + 1]);
                     let (mut nx, mut ny) = ([0f32; LANES], [0f32; LANES]);
                     for l in 0..LANES {
-                        (nx[l], ny[l]) = (sx[l] / mass[l], sy[l] / mass[l]);
+                        (nx[l], ny[l]) = (sx[l] * inverse[l], sy[l] * inverse[l]);
                         let (dx, dy) = (bx[l] - nx[l], by[l] - ny[l]);
                         shift[l] += (dx * dx + dy * dy).sqrt();
                     }
