@@ -22,8 +22,9 @@ use pulp::Simd;
 pub(crate) fn form<S: Simd>(simd: S, trajectories: &[f32], len: usize, window: &[(u32, f32)], out: &mut [f32]) {
     let lanes = S::F32_LANES;
     let bytes = lanes * std::mem::size_of::<f32>();
-    if len < lanes || len * std::mem::size_of::<f32>() % bytes != 0 {
-        // Short trajectories, or ones at different places in a vector: value by value.
+    if lanes == 1 || len < lanes || len * std::mem::size_of::<f32>() % bytes != 0 {
+        // No vectors (the baseline build, whose compiler vectorises this loop itself),
+        // short trajectories, or ones at different places in a vector: value by value.
         out[..len].fill(0.0);
         for &(j, share) in window {
             let src = &trajectories[j as usize * len..(j as usize + 1) * len];
