@@ -221,7 +221,7 @@ impl MeanShift {
         let dim = n_agents * 2;
         let point = |p: usize| &converged[p * dim..(p + 1) * dim];
         // The distinct converged points (each named by its first seed) and each seed's.
-        let mut set = PointSet::new(k, dim);
+        let mut set = PointSet::new(k);
         let mut distinct = Scratch::with_capacity(k);
         let mut seed_point = Scratch::filled(k, 0usize);
         // Per distinct point: how many seeds end there, and their best score.

@@ -7,7 +7,7 @@
 //! With a flat kernel this happens after one step for every seed whose window holds the
 //! same candidates, so after the first step only a handful of walkers remain.
 
-use super::kernel::{Kernel, Lanes, LANES};
+use super::kernel::{inside_two, Kernel, Lanes, LANES};
 use super::pool::Scratch;
 use super::MeanShift;
 
@@ -15,14 +15,15 @@ use super::MeanShift;
 const EMPTY: u32 = u32::MAX;
 
 /// A set of points (`[I * 2]` f32, compared by bits), for merging walkers and grouping
-/// converged points: the first [`LANES`] distinct points are compared one by one (a few
-/// distinct points are the common case); the rest go to a hash table.
+/// converged points: the first [`LANES`] distinct points are compared one by one as
+/// packed bits (a few distinct points are the common case); the rest go to a hash table.
 pub(crate) struct PointSet {
-    /// Coordinate `c` of the few points' bits at `few[c][l]`.
-    few: Scratch<Lanes>,
-    /// The few points' ids.
+    /// The first [`LANES`] distinct points' bits, packed (points of up to four
+    /// coordinates; larger ones all go to the table).
+    keys: [u128; LANES],
+    /// Their ids.
     ids: [u32; LANES],
-    /// How many lanes of `few` hold points.
+    /// How many of `keys` hold points.
     n: usize,
     /// Points past the first [`LANES`] (made when first needed).
     table: Option<PointTable>,
@@ -33,17 +34,10 @@ pub(crate) struct PointSet {
 }
 
 impl PointSet {
-    /// A set for up to `n` points of `dim` coordinates.
+    /// A set for up to `n` points.
     #[inline(always)]
-    pub(crate) fn new(n: usize, dim: usize) -> Self {
-        Self {
-            few: Scratch::filled(dim, [0f32; LANES]),
-            ids: [0; LANES],
-            n: 0,
-            table: None,
-            in_table: false,
-            capacity: n,
-        }
+    pub(crate) fn new(n: usize) -> Self {
+        Self { keys: [0; LANES], ids: [0; LANES], n: 0, table: None, in_table: false, capacity: n }
     }
 
     /// Empties the set.
@@ -63,18 +57,25 @@ impl PointSet {
     #[inline(always)]
     pub(crate) fn insert(&mut self, id: usize, points: &[f32], dim: usize) -> usize {
         let point = &points[id * dim..(id + 1) * dim];
-        for l in 0..self.n {
-            if self.few.iter().zip(point).all(|(row, v)| row[l].to_bits() == v.to_bits()) {
-                return self.ids[l] as usize;
+        if dim <= 4 {
+            // Unrolled over four places, so that every shift is a constant.
+            let mut key = 0u128;
+            for c in 0..4 {
+                if c < dim {
+                    key |= u128::from(point[c].to_bits()) << (32 * c);
+                }
             }
-        }
-        if self.n < LANES {
-            for (row, &v) in self.few.iter_mut().zip(point) {
-                row[self.n] = v;
+            for l in 0..self.n {
+                if self.keys[l] == key {
+                    return self.ids[l] as usize;
+                }
             }
-            self.ids[self.n] = id as u32;
-            self.n += 1;
-            return id;
+            if self.n < LANES {
+                self.keys[self.n] = key;
+                self.ids[self.n] = id as u32;
+                self.n += 1;
+                return id;
+            }
         }
         self.in_table = true;
         self.table.get_or_insert_with(|| PointTable::new(self.capacity)).insert(id, points, dim)
@@ -139,6 +140,36 @@ pub(crate) struct Climb {
 }
 
 impl MeanShift {
+    /// Which lanes moved at least `tol` (the mean over agents of the distances moved).
+    /// For one or two agents from the squared distances, without square roots: one
+    /// agent moved `tol` when `s >= tol^2`; two agents when not `sqrt(s1) + sqrt(s2) <
+    /// 2 tol` (the kernel's window test). A NaN never moves.
+    #[inline(always)]
+    fn moving(&self, squared: &[Lanes; 2], shift: &Lanes, n_agents: usize) -> [bool; LANES] {
+        let mut moving = [false; LANES];
+        match n_agents {
+            1 => {
+                let limit = self.tol * self.tol;
+                for l in 0..LANES {
+                    moving[l] = squared[0][l] >= limit;
+                }
+            }
+            2 => {
+                let limit = (2.0 * self.tol) * (2.0 * self.tol);
+                for l in 0..LANES {
+                    let (s1, s2) = (squared[0][l], squared[1][l]);
+                    moving[l] = !inside_two(s1, s2, limit) & !(s1 + s2).is_nan();
+                }
+            }
+            n => {
+                for l in 0..LANES {
+                    moving[l] = shift[l] / n as f32 >= self.tol;
+                }
+            }
+        }
+        moving
+    }
+
     /// Climbs every seed to its converged point.
     #[inline(always)]
     pub(crate) fn converge(&self, kernel: &Kernel, n_agents: usize) -> Climb {
@@ -150,7 +181,7 @@ impl MeanShift {
         // A merged walker follows the one it merged into.
         let mut parent = Scratch::from_iter(0..k as u32);
         let mut active = Scratch::from_iter(0..k as u32);
-        let mut set = PointSet::new(k, dim);
+        let mut set = PointSet::new(k);
         let (mut block, mut sums) = (Scratch::filled(dim, [0f32; LANES]), Scratch::filled(dim, [0f32; LANES]));
         let mut mass = [0f32; LANES];
         let mut evaluations = 0;
@@ -183,7 +214,8 @@ impl MeanShift {
                 kernel.step_block(&block, &mut sums, &mut mass, lanes);
                 // Next points and shifts for the whole block at once (lanes with an
                 // empty window are skipped below).
-                let mut shift = [0f32; LANES];
+                // Squared shifts per agent (one or two agents), else summed distances.
+                let (mut squared, mut shift) = ([[0f32; LANES]; 2], [0f32; LANES]);
                 // One division per lane, then products (a division costs several).
                 let mut inverse = [0f32; LANES];
                 for l in 0..LANES {
@@ -192,14 +224,22 @@ impl MeanShift {
                 for a in 0..n_agents {
                     // Local copies of the rows, so that the lanes vectorise.
                     let (sx, sy, bx, by) = (sums[2 * a], sums[2 * a + 1], block[2 * a], block[2 * a + 1]);
-                    let (mut nx, mut ny) = ([0f32; LANES], [0f32; LANES]);
+                    let (mut nx, mut ny, mut moved) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
                     for l in 0..LANES {
                         (nx[l], ny[l]) = (sx[l] * inverse[l], sy[l] * inverse[l]);
                         let (dx, dy) = (bx[l] - nx[l], by[l] - ny[l]);
-                        shift[l] += (dx * dx + dy * dy).sqrt();
+                        moved[l] = dx * dx + dy * dy;
+                    }
+                    if n_agents <= 2 {
+                        squared[a] = moved;
+                    } else {
+                        for l in 0..LANES {
+                            shift[l] += moved[l].sqrt();
+                        }
                     }
                     (sums[2 * a], sums[2 * a + 1]) = (nx, ny);
                 }
+                let moving = self.moving(&squared, &shift, n_agents);
                 for l in 0..lanes {
                     let walker = active[start + l] as usize;
                     if mass[l] <= 0.0 {
@@ -210,7 +250,7 @@ impl MeanShift {
                         continue;
                     }
                     write_point(&mut x, walker, &sums, l);
-                    if shift[l] / n_agents as f32 >= self.tol {
+                    if moving[l] {
                         // Still moving: it follows an earlier walker on the same bits, if
                         // any (walkers come in seed order).
                         let first = set.insert(walker, &x, dim);
