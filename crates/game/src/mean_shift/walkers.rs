@@ -58,13 +58,9 @@ impl PointSet {
     pub(crate) fn insert(&mut self, id: usize, points: &[f32], dim: usize) -> usize {
         let point = &points[id * dim..(id + 1) * dim];
         if dim <= 4 {
-            // Unrolled over four places, so that every shift is a constant.
-            let mut key = 0u128;
-            for c in 0..4 {
-                if c < dim {
-                    key |= u128::from(point[c].to_bits()) << (32 * c);
-                }
-            }
+            // Four places written out, so that every shift is a constant.
+            let bits = |c: usize| point.get(c).map_or(0, |v| u128::from(v.to_bits()));
+            let key = bits(0) | bits(1) << 32 | bits(2) << 64 | bits(3) << 96;
             for l in 0..self.n {
                 if self.keys[l] == key {
                     return self.ids[l] as usize;
