@@ -308,11 +308,11 @@ impl MeanShift {
             let n = compact_window(&weights[rep * padded..(rep + 1) * padded], mass[rep], &mut covered, &mut window);
             let mut trajectory = vec![0f32; len];
             form::form(simd, trajectories, len, &window[..n], &mut trajectory);
-            finite &= form::all_finite(&trajectory);
+            finite &= all_finite(&trajectory);
             modes.push(Mode {
                 trajectory,
                 endpoint: point(distinct[rep]).to_vec(),
-                members: Vec::with_capacity(merged_size[m]),
+                members: vec![0; merged_size[m]],
                 score: merged_score[m],
             });
         }
@@ -321,22 +321,17 @@ impl MeanShift {
             let mut outside = !bits & lanes_below(k - c * LANES);
             while outside != 0 {
                 let j = c * LANES + outside.trailing_zeros() as usize;
-                finite &= form::all_finite(&trajectories[j * len..(j + 1) * len]);
+                finite &= all_finite(&trajectories[j * len..(j + 1) * len]);
                 outside &= outside - 1;
             }
         }
         if !finite {
-            if let Some(index) = trajectories.iter().position(|v| !v.is_finite()) {
-                return Err(Error::NotFinite { what: "trajectories", index, value: trajectories[index] });
-            }
+            first_not_finite("trajectories", trajectories)?;
         }
         // Each distinct point's final label, then each seed's; members in seed order, each
         // mode's written at its own cursor (its size is known).
         let point_label = Scratch::from_iter(point_mode.iter().map(|&m| rank[m]));
         let labels: Vec<usize> = seed_point.iter().map(|&p| point_label[p]).collect();
-        for mode in &mut modes {
-            mode.members.resize(mode.members.capacity(), 0);
-        }
         let mut cursor = Scratch::filled(modes.len(), 0usize);
         for (seed, &label) in labels.iter().enumerate() {
             modes[label].members[cursor[label]] = seed;
@@ -422,10 +417,7 @@ fn lexicographic(a: &[f32], b: &[f32]) -> std::cmp::Ordering {
 #[inline(always)]
 pub(crate) fn check_inputs(trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: usize) -> Result<()> {
     check_shapes(trajectories, scores, n_agents, n_steps)?;
-    if let Some(index) = first_non_finite(trajectories) {
-        return Err(Error::NotFinite { what: "trajectories", index, value: trajectories[index] });
-    }
-    Ok(())
+    check_finite("trajectories", trajectories)
 }
 
 /// Checks the shapes of Mean Shift or labelling inputs, and the scores' values.
@@ -444,51 +436,35 @@ fn check_shapes(trajectories: &[f32], scores: &[f32], n_agents: usize, n_steps: 
             shape: format!("[{k} candidates, {n_agents} agents, {n_steps} steps, 2]"),
         });
     }
-    // An exact test that vectorises; the search only when it fails.
-    if !form::all_finite(scores) {
-        if let Some((index, &value)) = scores.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(Error::NotFinite { what: "scores", index, value });
-        }
-    }
-    Ok(())
+    check_finite("scores", scores)
 }
 
-/// The index of the first NaN or infinity in `v`. The scan sums the values in lanes
-/// (a NaN or infinity makes the sum non-finite), which vectorises; only when the sum is
-/// not finite (bad input, or finite values overflowing) are the values searched.
+/// Checks that every value of `v` is finite: [`all_finite`], then, only when it fails,
+/// [`first_not_finite`] for the error.
 #[inline(always)]
-fn first_non_finite(v: &[f32]) -> Option<usize> {
-    // Whole cache lines from the first 64-byte boundary on: a vector load that straddles
-    // two lines costs two.
-    let head = v.as_ptr().align_offset(64).min(v.len());
-    let (a0, a1, a2, a3) = lane_sums(&v[head..]);
-    let mut sum = 0f32;
-    for l in 0..LANES {
-        sum += (a0[l] + a1[l]) + (a2[l] + a3[l]);
-    }
-    let rest = v[head..].len() % (4 * LANES);
-    let clean =
-        sum.is_finite() && v[..head].iter().all(|x| x.is_finite()) && v[v.len() - rest..].iter().all(|x| x.is_finite());
-    if clean {
-        None
+fn check_finite(what: &'static str, v: &[f32]) -> Result<()> {
+    if all_finite(v) {
+        Ok(())
     } else {
-        v.iter().position(|x| !x.is_finite())
+        first_not_finite(what, v)
     }
 }
 
-/// Lane-wise sums of the whole 64-value blocks of `v` in four accumulators.
-#[inline(always)]
-fn lane_sums(v: &[f32]) -> (Lanes, Lanes, Lanes, Lanes) {
-    let (mut a0, mut a1, mut a2, mut a3) = ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
-    for block in v.chunks_exact(4 * LANES) {
-        for l in 0..LANES {
-            a0[l] += block[l];
-            a1[l] += block[LANES + l];
-            a2[l] += block[2 * LANES + l];
-            a3[l] += block[3 * LANES + l];
-        }
+/// The error naming the first NaN or infinity in `v` (`what`), if there is one: a search
+/// value by value.
+fn first_not_finite(what: &'static str, v: &[f32]) -> Result<()> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(Error::NotFinite { what, index, value: v[index] }),
+        None => Ok(()),
     }
-    (a0, a1, a2, a3)
+}
+
+/// Whether every value of `v` is finite: an exact test on the exponent bits, which
+/// vectorises as a maximum.
+#[inline(always)]
+pub(crate) fn all_finite(v: &[f32]) -> bool {
+    const EXPONENT: u32 = 0x7f80_0000;
+    v.iter().fold(0, |m: u32, x| m.max(x.to_bits() & EXPONENT)) < EXPONENT
 }
 
 /// Where candidate `c`'s agent `a` ends in a `[K, I, T, 2]` trajectory array.

@@ -363,11 +363,9 @@ fn identical_candidates_share_a_mode_even_with_no_merge_radius() {
 #[test]
 fn a_bad_value_is_named_wherever_it_is() {
     let ms = MeanShift::params(10.0).check().unwrap();
-    // 37 candidates of 2 agents x 5 steps: 740 values, so some lie past the last full
-    // block of the vectorised scan.
+    // 37 candidates of 2 agents x 5 steps: 740 values, not a whole number of vectors.
     let (k, len) = (37, 2 * 5 * 2);
-    // The scan starts on a cache-line boundary: shifting the input in memory moves
-    // that boundary through every position.
+    // Shifting the input in memory moves the vector boundaries through every position.
     for shift in 0..16 {
         for index in [0, 3, 17, 64 * 5 + 3, 700, k * len - 1] {
             let mut buffer: Vec<f32> = (0..k * len + 16).map(|i| (i % 13) as f32).collect();
@@ -376,7 +374,7 @@ fn a_bad_value_is_named_wherever_it_is() {
             assert!(matches!(err, Error::NotFinite { what: "trajectories", index: i, .. } if i == index), "{err}");
         }
     }
-    // Huge but finite values overflow the scan's sums; they are still accepted.
+    // Huge but finite values, whose weighted sums overflow, are still accepted.
     let traj = vec![3.0e38f32; k * len];
     assert!(ms.fit(&traj, &vec![0.0; k], 2, 5).is_ok());
 }

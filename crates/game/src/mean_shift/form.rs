@@ -3,9 +3,9 @@
 //!
 //! A mode's trajectory is `sum over its window of share_j trajectory_j`. It is formed in
 //! blocks of up to 24 vectors kept in registers while the window's trajectories stream
-//! past (one block for two agents over 80 steps), each block read from a vector boundary (every trajectory sits at the same place
-//! in a vector when its length in bytes is a multiple of the vector's), so nothing is
-//! stored until the block is done. The values before the first boundary and after the
+//! past (one block for two agents over 80 steps), each block read from a vector
+//! boundary (every trajectory sits at the same place in a vector when its length in
+//! bytes is a multiple of the vector's), so nothing is stored until the block is done. The values before the first boundary and after the
 //! last whole vector are summed in two more registers along with the first block.
 //!
 //! A NaN or infinity makes whatever it is added to non-finite for good (a share times a
@@ -121,12 +121,4 @@ impl<S: Simd> Blocks<'_, S> {
         }
         [start, end]
     }
-}
-
-/// Whether every value of `v` is finite (an exact test on the exponent bits, which
-/// vectorises as a maximum).
-#[inline(always)]
-pub(crate) fn all_finite(v: &[f32]) -> bool {
-    const EXPONENT: u32 = 0x7f80_0000;
-    v.iter().fold(0, |m: u32, x| m.max(x.to_bits() & EXPONENT)) < EXPONENT
 }

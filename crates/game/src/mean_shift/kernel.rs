@@ -100,6 +100,34 @@ pub(crate) fn inside_two(s1: f32, s2: f32, limit: f32) -> bool {
     (r > 0.0) & (4.0 * (s1 * s2) < r * r)
 }
 
+/// The records and coordinate rows of `I` agents (`D = 2 I` coordinates, one or two
+/// agents): coordinates, weight, then the terms `w_j e_j`; with the sizes known, each
+/// part of a record is one store.
+#[inline(always)]
+fn fill_records<const I: usize, const D: usize>(
+    trajectories: &[f32],
+    n_steps: usize,
+    boltzmann: &[f32],
+    terms: &mut [f32],
+    soa: &mut [f32],
+    padded: usize,
+) {
+    for (j, record) in terms.chunks_exact_mut(2 * D + 1).enumerate() {
+        let w = boltzmann[j];
+        let mut e = [0f32; D];
+        for a in 0..I {
+            let at = endpoint_at(j, a, I, n_steps);
+            (e[2 * a], e[2 * a + 1]) = (trajectories[at], trajectories[at + 1]);
+        }
+        record[..D].copy_from_slice(&e);
+        record[D] = w;
+        record[D + 1..].copy_from_slice(&e.map(|v| w * v));
+        for (c, &v) in e.iter().enumerate() {
+            soa[c * padded + j] = v;
+        }
+    }
+}
+
 impl Kernel {
     /// The kernel over the endpoints of `trajectories` (`[K, I, T, 2]`) with `scores` `[K]`.
     #[inline(always)]
@@ -124,31 +152,19 @@ impl Kernel {
         let stride = if n_agents <= 2 { 2 * dim + 1 } else { dim + 1 };
         let mut soa = Scratch::filled(dim * padded, 0f32);
         let mut terms = Scratch::filled(stride * k, 0f32);
-        for (j, record) in terms.chunks_exact_mut(stride).enumerate() {
-            let w = boltzmann[j];
-            if n_agents == 2 {
-                // Fixed-size arrays: the record is three stores.
-                let (at0, at1) = (endpoint_at(j, 0, 2, n_steps), endpoint_at(j, 1, 2, n_steps));
-                let e = [trajectories[at0], trajectories[at0 + 1], trajectories[at1], trajectories[at1 + 1]];
-                let record: &mut [f32; 9] = record.try_into().expect("a two-agent record");
-                record[..4].copy_from_slice(&e);
-                record[4] = w;
-                record[5..].copy_from_slice(&e.map(|v| w * v));
-                for (c, &v) in e.iter().enumerate() {
-                    soa[c * padded + j] = v;
-                }
-                continue;
-            }
-            record[dim] = w;
-            for a in 0..n_agents {
-                let at = endpoint_at(j, a, n_agents, n_steps);
-                for c in 0..2 {
-                    let v = trajectories[at + c];
-                    soa[(2 * a + c) * padded + j] = v;
-                    record[2 * a + c] = v;
-                    if n_agents <= 2 {
-                        record[dim + 1 + 2 * a + c] = w * v;
+        match n_agents {
+            1 => fill_records::<1, 2>(trajectories, n_steps, &boltzmann, &mut terms, &mut soa, padded),
+            2 => fill_records::<2, 4>(trajectories, n_steps, &boltzmann, &mut terms, &mut soa, padded),
+            _ => {
+                for (j, record) in terms.chunks_exact_mut(stride).enumerate() {
+                    for a in 0..n_agents {
+                        let at = endpoint_at(j, a, n_agents, n_steps);
+                        for c in 0..2 {
+                            soa[(2 * a + c) * padded + j] = trajectories[at + c];
+                            record[2 * a + c] = trajectories[at + c];
+                        }
                     }
+                    record[dim] = boltzmann[j];
                 }
             }
         }

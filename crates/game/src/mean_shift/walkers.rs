@@ -208,11 +208,11 @@ impl MeanShift {
                     }
                 }
                 kernel.step_block(&block, &mut sums, &mut mass, lanes);
-                // Next points and shifts for the whole block at once (lanes with an
-                // empty window are skipped below).
-                // Squared shifts per agent (one or two agents), else summed distances.
+                // Next points and how far they moved, for the whole block at once (lanes
+                // with an empty window are skipped below): squared distances per agent for
+                // one or two agents, else the summed distances. One division per lane, then
+                // products (a division costs several).
                 let (mut squared, mut shift) = ([[0f32; LANES]; 2], [0f32; LANES]);
-                // One division per lane, then products (a division costs several).
                 let mut inverse = [0f32; LANES];
                 for l in 0..LANES {
                     inverse[l] = 1.0 / mass[l];
