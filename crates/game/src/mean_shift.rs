@@ -401,7 +401,7 @@ fn compact_window(weights: &[f32], mass: f32, covered: &mut [u32], window: &mut 
 
 /// The low `n` bits of a lane mask (all of them from [`LANES`] on).
 #[inline(always)]
-fn lanes_below(n: usize) -> u32 {
+pub(crate) fn lanes_below(n: usize) -> u32 {
     if n >= LANES {
         (1u32 << LANES) - 1
     } else {

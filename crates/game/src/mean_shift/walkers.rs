@@ -9,18 +9,20 @@
 
 use super::kernel::{inside_two, Kernel, Lanes, LANES};
 use super::pool::Scratch;
-use super::MeanShift;
+use super::{lanes_below, MeanShift};
 
 /// Walker slots that are free in a [`PointTable`].
 const EMPTY: u32 = u32::MAX;
 
 /// A set of points (`[I * 2]` f32, compared by bits), for merging walkers and grouping
-/// converged points: the first [`LANES`] distinct points are compared one by one as
-/// packed bits (a few distinct points are the common case); the rest go to a hash table.
+/// converged points: the first [`LANES`] distinct points are kept as keys of their bits
+/// (a few distinct points are the common case), compared with a whole block of lanes at
+/// once by [`PointSet::insert_block`] or one by one by [`PointSet::insert`]; the rest go
+/// to a hash table.
 pub(crate) struct PointSet {
-    /// The first [`LANES`] distinct points' bits, packed (points of up to four
-    /// coordinates; larger ones all go to the table).
-    keys: [u128; LANES],
+    /// The first [`LANES`] distinct points' bits (points of up to four coordinates, zeros
+    /// past the last; larger ones all go to the table).
+    keys: [[u32; 4]; LANES],
     /// Their ids.
     ids: [u32; LANES],
     /// How many of `keys` hold points.
@@ -33,11 +35,27 @@ pub(crate) struct PointSet {
     capacity: usize,
 }
 
+/// Which lanes of `bits` (coordinate `c` of lane `l` at `bits[c][l]`) are `key`, as a mask.
+#[inline(always)]
+fn lanes_matching<const D: usize>(bits: &[[u32; LANES]; D], key: &[u32; 4]) -> u32 {
+    let mut same = [true; LANES];
+    for c in 0..D {
+        for l in 0..LANES {
+            same[l] &= bits[c][l] == key[c];
+        }
+    }
+    let mut mask = 0;
+    for (l, &s) in same.iter().enumerate() {
+        mask |= u32::from(s) << l;
+    }
+    mask
+}
+
 impl PointSet {
     /// A set for up to `n` points.
     #[inline(always)]
     pub(crate) fn new(n: usize) -> Self {
-        Self { keys: [0; LANES], ids: [0; LANES], n: 0, table: None, in_table: false, capacity: n }
+        Self { keys: [[0; 4]; LANES], ids: [0; LANES], n: 0, table: None, in_table: false, capacity: n }
     }
 
     /// Empties the set.
@@ -58,9 +76,10 @@ impl PointSet {
     pub(crate) fn insert(&mut self, id: usize, points: &[f32], dim: usize) -> usize {
         let point = &points[id * dim..(id + 1) * dim];
         if dim <= 4 {
-            // Four places written out, so that every shift is a constant.
-            let bits = |c: usize| point.get(c).map_or(0, |v| u128::from(v.to_bits()));
-            let key = bits(0) | bits(1) << 32 | bits(2) << 64 | bits(3) << 96;
+            let mut key = [0u32; 4];
+            for (k, v) in key.iter_mut().zip(point) {
+                *k = v.to_bits();
+            }
             for l in 0..self.n {
                 if self.keys[l] == key {
                     return self.ids[l] as usize;
@@ -75,6 +94,59 @@ impl PointSet {
         }
         self.in_table = true;
         self.table.get_or_insert_with(|| PointTable::new(self.capacity)).insert(id, points, dim)
+    }
+
+    /// [`PointSet::insert`] for the lanes in mask `lanes` of a block of points of `D <= 4`
+    /// coordinates (coordinate `c` of lane `l` at `rows[c][l]`, id `ids[l]`), in lane
+    /// order, every lane tested against each key at once: writes each lane's id (its own
+    /// when new) to `found` and returns the masks of the new lanes and of the lanes left
+    /// for [`PointSet::insert`] (new to the keys when they are full; their points must
+    /// be written first, for the table).
+    #[inline(always)]
+    pub(crate) fn insert_block<const D: usize>(
+        &mut self,
+        rows: &[Lanes],
+        ids: &[u32; LANES],
+        lanes: u32,
+        found: &mut [u32; LANES],
+    ) -> (u32, u32) {
+        let mut bits = [[0u32; LANES]; D];
+        for (b, row) in bits.iter_mut().zip(rows) {
+            for l in 0..LANES {
+                b[l] = row[l].to_bits();
+            }
+        }
+        // Each lane takes the id of the first key it matches (ids by mask, a select).
+        let take = |found: &mut [u32; LANES], same: u32, id: u32| {
+            for (l, f) in found.iter_mut().enumerate() {
+                if same >> l & 1 != 0 {
+                    *f = id;
+                }
+            }
+        };
+        let mut open = lanes;
+        for k in 0..self.n {
+            let same = lanes_matching(&bits, &self.keys[k]) & open;
+            take(found, same, self.ids[k]);
+            open &= !same;
+        }
+        // The lowest open lane is a new point: it and the open lanes on the same bits
+        // take its id.
+        let mut new = 0;
+        while open != 0 && self.n < LANES {
+            let l = open.trailing_zeros() as usize;
+            let mut key = [0u32; 4];
+            for (c, b) in bits.iter().enumerate() {
+                key[c] = b[l];
+            }
+            (self.keys[self.n], self.ids[self.n]) = (key, ids[l]);
+            self.n += 1;
+            let same = lanes_matching(&bits, &key) & open;
+            take(found, same, ids[l]);
+            new |= 1 << l;
+            open &= !same;
+        }
+        (new, open)
     }
 }
 
@@ -236,27 +308,39 @@ impl MeanShift {
                     (sums[2 * a], sums[2 * a + 1]) = (nx, ny);
                 }
                 let moving = self.moving(&squared, &shift, n_agents);
-                for l in 0..lanes {
-                    let walker = active[start + l] as usize;
-                    if mass[l] <= 0.0 {
-                        // An empty window: the walker stays (and stops).
-                        if iteration == 0 {
-                            write_point(&mut x, walker, &block, l);
-                        }
-                        continue;
-                    }
-                    write_point(&mut x, walker, &sums, l);
-                    if moving[l] {
-                        // Still moving: it follows an earlier walker on the same bits, if
-                        // any (walkers come in seed order).
-                        let first = set.insert(walker, &x, dim);
-                        parent[walker] = first as u32;
-                        if first == walker {
-                            active[still] = walker as u32;
-                            still += 1;
-                        }
-                    }
+                // Lane masks: walkers with a non-empty window (an empty one: the walker
+                // stays, and stops), and those still moving.
+                let mut ids = [0u32; LANES];
+                let (mut valid, mut going) = (0u32, 0u32);
+                for l in 0..LANES {
+                    ids[l] = if iteration == 0 { (start + l) as u32 } else { active[start + l.min(lanes - 1)] };
+                    let inside = l < lanes && !(mass[l] <= 0.0);
+                    valid |= u32::from(inside) << l;
+                    going |= u32::from(inside & moving[l]) << l;
                 }
+                if iteration == 0 {
+                    for_lanes(lanes_below(lanes) & !valid, |l| write_point(&mut x, ids[l] as usize, &block, l));
+                }
+                // A moving walker follows the first one on the same bits, if any (walkers
+                // come in seed order); only new points are written (and stopped ones): a
+                // merged walker's point is its root's, copied at the end.
+                let mut found = [0u32; LANES];
+                let (mut new, rest) = match dim {
+                    2 => set.insert_block::<2>(&sums, &ids, going, &mut found),
+                    4 => set.insert_block::<4>(&sums, &ids, going, &mut found),
+                    _ => (0, going),
+                };
+                for_lanes((valid & !going) | new | rest, |l| write_point(&mut x, ids[l] as usize, &sums, l));
+                for_lanes(rest, |l| {
+                    let first = set.insert(ids[l] as usize, &x, dim) as u32;
+                    found[l] = first;
+                    new |= u32::from(first == ids[l]) << l;
+                });
+                for_lanes(going, |l| parent[ids[l] as usize] = found[l]);
+                for_lanes(new, |l| {
+                    active[still] = ids[l];
+                    still += 1;
+                });
             }
             active.truncate(still);
         }
@@ -272,6 +356,15 @@ impl MeanShift {
             }
         }
         Climb { points: x, roots: parent, evaluations }
+    }
+}
+
+/// Runs `f` for each lane in mask `lanes`, lowest first.
+#[inline(always)]
+fn for_lanes(mut lanes: u32, mut f: impl FnMut(usize)) {
+    while lanes != 0 {
+        f(lanes.trailing_zeros() as usize);
+        lanes &= lanes - 1;
     }
 }
 
