@@ -17,22 +17,19 @@ use pulp::Simd;
 
 /// `out = sum over (j, share_j) in window of share_j trajectory_j`, each trajectory `len`
 /// values of `trajectories` (`[K, len]`). Every value sums its terms in window order,
-/// starting from 0, each term added by one fused multiply-add (rounded once: the
-/// instruction on AVX2 and AVX-512, libm's `fmaf` on the baseline), so the result is
-/// the same at every vector width.
+/// starting from 0, so the result is the same at every vector width.
 #[inline(always)]
 pub(crate) fn form<S: Simd>(simd: S, trajectories: &[f32], len: usize, window: &[(u32, f32)], out: &mut [f32]) {
     let lanes = S::F32_LANES;
     let bytes = lanes * std::mem::size_of::<f32>();
     if lanes == 1 || len < lanes || len * std::mem::size_of::<f32>() % bytes != 0 {
-        // No vectors (the baseline build, which calls libm for each fused multiply-add:
-        // slower, but the same bits), short trajectories, or ones at different places in a
-        // vector: value by value.
+        // No vectors (the baseline build, whose compiler vectorises this loop itself),
+        // short trajectories, or ones at different places in a vector: value by value.
         out[..len].fill(0.0);
         for &(j, share) in window {
             let src = &trajectories[j as usize * len..(j as usize + 1) * len];
             for (o, v) in out.iter_mut().zip(src) {
-                *o = share.mul_add(*v, *o);
+                *o += share * v;
             }
         }
         return;
@@ -109,13 +106,13 @@ impl<S: Simd> Blocks<'_, S> {
             let (block, _) = S::as_simd_f32s(&trajectories[base + at..base + at + B * lanes]);
             let block: &[S::f32s; B] = block.try_into().expect("B whole vectors");
             for i in 0..B {
-                acc[i] = simd.mul_add_f32s(share, block[i], acc[i]);
+                acc[i] = simd.add_f32s(acc[i], simd.mul_f32s(share, block[i]));
             }
             if EDGES {
                 let (first, _) = S::as_simd_f32s(&trajectories[base..base + lanes]);
                 let (last, _) = S::as_simd_f32s(&trajectories[base + len - lanes..base + len]);
-                start = simd.mul_add_f32s(share, first[0], start);
-                end = simd.mul_add_f32s(share, last[0], end);
+                start = simd.add_f32s(start, simd.mul_f32s(share, first[0]));
+                end = simd.add_f32s(end, simd.mul_f32s(share, last[0]));
             }
         }
         if B > 0 {
