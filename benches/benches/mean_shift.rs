@@ -5,7 +5,11 @@
 //! docs/performance.md divides by.
 //!
 //! Inputs look like a predictor's: endpoints in 4 clusters with 3 m spread, paths
-//! straight-ish towards them, scores spread over 4 units. Fixed seed.
+//! straight-ish towards them, scores spread over 4 units. Fixed seed. The trajectories
+//! start 16 bytes past a cache-line boundary (where an allocator's 16-byte alignment
+//! leaves them three times in four: the slower case; `fast_aligned` at K = 100, I = 2
+//! has them on the boundary), and the bench allocates with mimalloc, as the
+//! `nashformer` binary does.
 //! `cargo bench -p nashformer-bench --bench mean_shift`
 
 // criterion's macros define undocumented functions.
@@ -17,6 +21,18 @@ use nashformer_game::{reference_fit, MeanShift};
 use pulp::Simd;
 
 const T: usize = 80;
+
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// `values` copied to start `offset` bytes (a multiple of 4) past a 64-byte boundary:
+/// the buffer and where they start in it.
+fn placed(values: &[f32], offset: usize) -> (Vec<f32>, usize) {
+    let mut buffer = vec![0f32; values.len() + 16];
+    let start = (buffer.as_ptr().align_offset(64) + offset / 4) % 16;
+    buffer[start..start + values.len()].copy_from_slice(values);
+    (buffer, start)
+}
 
 /// `[K, I, T, 2]` samples and `[K]` scores.
 pub fn scene(rng: &mut Rng, k: usize, agents: usize) -> (Vec<f32>, Vec<f32>) {
@@ -44,16 +60,25 @@ fn per_scene(c: &mut Criterion) {
     for agents in [1usize, 2] {
         for k in [16usize, 32, 64, 100, 256] {
             let mut rng = Rng(0x5eed + k as u64);
-            let (traj, scores) = scene(&mut rng, k, agents);
+            let (values, scores) = scene(&mut rng, k, agents);
+            let (buffer, start) = placed(&values, 16);
+            let traj = &buffer[start..start + values.len()];
             let id = format!("K{k}_I{agents}");
             group.bench_with_input(BenchmarkId::new("fast", &id), &id, |b, _| {
-                b.iter(|| black_box(ms.fit(&traj, &scores, agents, T).expect("fit")))
+                b.iter(|| black_box(ms.fit(traj, &scores, agents, T).expect("fit")))
             });
+            if (k, agents) == (100, 2) {
+                let (buffer, start) = placed(&values, 0);
+                let aligned = &buffer[start..start + values.len()];
+                group.bench_with_input(BenchmarkId::new("fast_aligned", &id), &id, |b, _| {
+                    b.iter(|| black_box(ms.fit(aligned, &scores, agents, T).expect("fit")))
+                });
+            }
             group.bench_with_input(BenchmarkId::new("fast_baseline", &id), &id, |b, _| {
-                b.iter(|| black_box(ms.fit_baseline(&traj, &scores, agents, T).expect("fit")))
+                b.iter(|| black_box(ms.fit_baseline(traj, &scores, agents, T).expect("fit")))
             });
             group.bench_with_input(BenchmarkId::new("reference", &id), &id, |b, _| {
-                b.iter(|| black_box(reference_fit(&ms, &traj, &scores, agents, T).expect("fit")))
+                b.iter(|| black_box(reference_fit(&ms, traj, &scores, agents, T).expect("fit")))
             });
         }
     }

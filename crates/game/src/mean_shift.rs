@@ -223,34 +223,25 @@ impl MeanShift {
         // The distinct converged points (each named by its first seed) and each seed's.
         let mut set = PointSet::new(k);
         let mut distinct = Scratch::with_capacity(k);
-        let mut seed_point = Scratch::filled(k, 0usize);
-        // Per distinct point: how many seeds end there, and their best score.
-        let mut point_size = Scratch::with_capacity(k);
-        let mut point_score = Scratch::with_capacity(k);
+        let mut seed_point = Scratch::filled(k, 0u32);
         for seed in 0..k {
             // A seed's root comes before it (walkers merge into earlier ones).
             let root = roots[seed] as usize;
             debug_assert!(root <= seed);
-            let p = if root != seed {
+            seed_point[seed] = if root != seed {
                 seed_point[root]
             } else {
                 let first = set.insert(seed, &converged, dim);
                 if first == seed {
                     distinct.push(seed);
-                    point_size.push(0usize);
-                    point_score.push(f32::NEG_INFINITY);
-                    distinct.len() - 1
+                    distinct.len() as u32 - 1
                 } else {
                     seed_point[first]
                 }
             };
-            seed_point[seed] = p;
-            point_size[p] += 1;
-            // Scores are finite (checked), so a plain comparison is the maximum (a select,
-            // not a branch: the comparison goes either way at random).
-            let (score, best) = (scores[seed], point_score[p]);
-            point_score[p] = if score > best { score } else { best };
         }
+        // Per distinct point: how many seeds end there, and their best score.
+        let (point_size, point_score) = point_sizes_and_scores(&seed_point, scores, distinct.len());
         // Every distinct point's weights: its mass orders the merge, and a mode's
         // trajectory is formed from its representative's.
         let padded = kernel.padded();
@@ -331,12 +322,8 @@ impl MeanShift {
         // Each distinct point's final label, then each seed's; members in seed order, each
         // mode's written at its own cursor (its size is known).
         let point_label = Scratch::from_iter(point_mode.iter().map(|&m| rank[m]));
-        let labels: Vec<usize> = seed_point.iter().map(|&p| point_label[p]).collect();
-        let mut cursor = Scratch::filled(modes.len(), 0usize);
-        for (seed, &label) in labels.iter().enumerate() {
-            modes[label].members[cursor[label]] = seed;
-            cursor[label] += 1;
-        }
+        let labels: Vec<usize> = seed_point.iter().map(|&p| point_label[p as usize]).collect();
+        fill_members(&labels, &mut modes);
         Ok(MeanShiftResult { modes, labels, converged, window_evaluations: evaluations })
     }
 }
@@ -397,6 +384,72 @@ fn compact_window(weights: &[f32], mass: f32, covered: &mut [u32], window: &mut 
         }
     }
     n
+}
+
+/// Per distinct point (`n` of them, `seed_point` `[K]` naming each seed's): how many
+/// seeds end there and their best score (finite scores, so a comparison is the
+/// maximum). For up to [`LANES`] points, each point's seeds are counted lane-parallel
+/// over all seeds (no chain of updates through memory); else seed by seed.
+#[inline(always)]
+fn point_sizes_and_scores(seed_point: &[u32], scores: &[f32], n: usize) -> (Scratch<usize>, Scratch<f32>) {
+    let mut size = Scratch::filled(n, 0usize);
+    let mut score = Scratch::filled(n, f32::NEG_INFINITY);
+    if n <= LANES {
+        let whole = seed_point.len() / LANES * LANES;
+        for p in 0..n {
+            let (mut count, mut best) = ([0u32; LANES], [f32::NEG_INFINITY; LANES]);
+            for (ids, s) in seed_point[..whole].chunks_exact(LANES).zip(scores.chunks_exact(LANES)) {
+                for l in 0..LANES {
+                    let here = ids[l] == p as u32;
+                    count[l] += u32::from(here);
+                    best[l] = if here & (s[l] > best[l]) { s[l] } else { best[l] };
+                }
+            }
+            for (&id, &s) in seed_point[whole..].iter().zip(&scores[whole..]) {
+                let here = id == p as u32;
+                count[0] += u32::from(here);
+                best[0] = if here & (s > best[0]) { s } else { best[0] };
+            }
+            size[p] = count.iter().sum::<u32>() as usize;
+            score[p] = best.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        }
+    } else {
+        for (&p, &s) in seed_point.iter().zip(scores) {
+            let p = p as usize;
+            size[p] += 1;
+            score[p] = if s > score[p] { s } else { score[p] };
+        }
+    }
+    (size, score)
+}
+
+/// Each mode's members in seed order (`labels` `[K]`; each mode's `members` already of
+/// its size). For up to [`LANES`] modes, each mode's seeds are found lane-parallel over
+/// all labels; else seed by seed, at a cursor per mode.
+#[inline(always)]
+fn fill_members(labels: &[usize], modes: &mut [Mode]) {
+    if modes.len() <= LANES {
+        for (m, mode) in modes.iter_mut().enumerate() {
+            let mut n = 0;
+            for (c, chunk) in labels.chunks(LANES).enumerate() {
+                let mut here = 0u32;
+                for (l, &label) in chunk.iter().enumerate() {
+                    here |= u32::from(label == m) << l;
+                }
+                while here != 0 {
+                    mode.members[n] = c * LANES + here.trailing_zeros() as usize;
+                    n += 1;
+                    here &= here - 1;
+                }
+            }
+        }
+    } else {
+        let mut cursor = Scratch::filled(modes.len(), 0usize);
+        for (seed, &label) in labels.iter().enumerate() {
+            modes[label].members[cursor[label]] = seed;
+            cursor[label] += 1;
+        }
+    }
 }
 
 /// The low `n` bits of a lane mask (all of them from [`LANES`] on).

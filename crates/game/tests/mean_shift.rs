@@ -220,6 +220,17 @@ fn standardized_advantages_are_scale_free() {
     assert_eq!(AdvantageScale::Standardized.apply(&[5.0, 5.0]), vec![0.0, 0.0]);
 }
 
+/// Checks a fit against its own labels, computed here: each mode's members are the seeds
+/// labelled with it, in seed order, and its score is their best score.
+fn assert_modes_follow_labels(fit: &nashformer_game::MeanShiftResult, scores: &[f32]) {
+    for (m, mode) in fit.modes.iter().enumerate() {
+        let members: Vec<usize> = (0..scores.len()).filter(|&s| fit.labels[s] == m).collect();
+        assert_eq!(mode.members, members, "mode {m}");
+        let best = members.iter().map(|&s| scores[s]).fold(f32::NEG_INFINITY, f32::max);
+        assert_eq!(mode.score, best, "mode {m}");
+    }
+}
+
 #[test]
 fn fast_path_matches_the_reference() {
     let ms = MeanShift::params(10.0).check().unwrap();
@@ -230,6 +241,7 @@ fn fast_path_matches_the_reference() {
         let slow = reference_fit(&ms, &traj, &scores, 2, 4).unwrap();
         assert_eq!(fast.labels, slow.labels, "case {case}");
         assert_eq!(fast.modes.len(), slow.modes.len());
+        assert_modes_follow_labels(&fast, &scores);
         // Every seed is evaluated at least once; merged walkers save the rest.
         assert!(fast.window_evaluations >= k && fast.window_evaluations <= slow.window_evaluations, "case {case}");
         for (a, b) in fast.modes.iter().zip(&slow.modes) {
@@ -421,6 +433,8 @@ fn many_distinct_walkers_still_merge() {
     let reference = reference_fit(&ms, &traj, &scores, 1, 1).unwrap();
     assert_eq!(fit.modes.len(), 30);
     assert_eq!(fit.labels, reference.labels);
+    // Past 16 distinct points and modes: the seed-by-seed sizes, scores and members.
+    assert_modes_follow_labels(&fit, &scores);
     assert_eq!(fit.window_evaluations, 60 + 30);
     for pair in 0..30 {
         assert_eq!(fit.labels[2 * pair], fit.labels[2 * pair + 1]);
