@@ -11,6 +11,7 @@
 //! or the baseline) and runs the whole fit compiled for them; the result is bitwise the
 //! same on every path ([`MeanShift::fit_baseline`] runs the baseline one).
 
+mod exp;
 mod form;
 mod kernel;
 mod pool;

@@ -22,6 +22,7 @@
 //! - more agents: the sum of square roots.
 
 use super::endpoint_at;
+use super::exp::exp_nonpositive;
 use super::pool::Scratch;
 
 /// Walkers per block and candidates per chunk: one AVX-512 register of f32, two AVX2 or
@@ -145,7 +146,7 @@ impl Kernel {
         let best = lanes.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let mut boltzmann = Scratch::filled(padded, 0f32);
         for (b, &a) in boltzmann.iter_mut().zip(scores) {
-            *b = (a - best).exp();
+            *b = exp_nonpositive(a - best);
         }
         // Each candidate's record: its coordinates and weight, then for one or two
         // agents the terms of the window's sums.

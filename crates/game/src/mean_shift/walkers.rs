@@ -308,13 +308,21 @@ impl MeanShift {
                     (sums[2 * a], sums[2 * a + 1]) = (nx, ny);
                 }
                 let moving = self.moving(&squared, &shift, n_agents);
-                // Lane masks: walkers with a non-empty window (an empty one: the walker
-                // stays, and stops), and those still moving.
+                // Each lane's walker, and lane masks: walkers with a non-empty window (an
+                // empty one: the walker stays, and stops; a mass is a sum of finite weights
+                // >= 0, never NaN), and those still moving.
                 let mut ids = [0u32; LANES];
+                for l in 0..LANES {
+                    ids[l] = (start + l) as u32;
+                }
+                if iteration > 0 {
+                    for l in 0..LANES {
+                        ids[l] = active[start + l.min(lanes - 1)];
+                    }
+                }
                 let (mut valid, mut going) = (0u32, 0u32);
                 for l in 0..LANES {
-                    ids[l] = if iteration == 0 { (start + l) as u32 } else { active[start + l.min(lanes - 1)] };
-                    let inside = l < lanes && !(mass[l] <= 0.0);
+                    let inside = l < lanes && mass[l] > 0.0;
                     valid |= u32::from(inside) << l;
                     going |= u32::from(inside & moving[l]) << l;
                 }
@@ -336,7 +344,14 @@ impl MeanShift {
                     found[l] = first;
                     new |= u32::from(first == ids[l]) << l;
                 });
-                for_lanes(going, |l| parent[ids[l] as usize] = found[l]);
+                if iteration == 0 {
+                    // The block's walkers are consecutive: one select for all lanes.
+                    for (l, p) in parent[start..start + lanes].iter_mut().enumerate() {
+                        *p = if going >> l & 1 != 0 { found[l] } else { *p };
+                    }
+                } else {
+                    for_lanes(going, |l| parent[ids[l] as usize] = found[l]);
+                }
                 for_lanes(new, |l| {
                     active[still] = ids[l];
                     still += 1;
@@ -347,15 +362,34 @@ impl MeanShift {
         // Walkers merge into earlier ones (the set returns the first inserted, and
         // `active` stays in seed order), so in seed order a parent's parent is already
         // its root.
-        for seed in 0..k {
-            let root = parent[parent[seed] as usize];
-            debug_assert!(root as usize <= seed);
-            if root as usize != seed {
-                parent[seed] = root;
-                copy_point(&mut x, root as usize, seed, dim);
+        match dim {
+            2 => follow_roots::<2>(&mut parent, &mut x),
+            4 => follow_roots::<4>(&mut parent, &mut x),
+            _ => {
+                for seed in 0..k {
+                    let root = parent[parent[seed] as usize];
+                    debug_assert!(root as usize <= seed);
+                    if root as usize != seed {
+                        parent[seed] = root;
+                        copy_point(&mut x, root as usize, seed, dim);
+                    }
+                }
             }
         }
         Climb { points: x, roots: parent, evaluations }
+    }
+}
+
+/// Points of `D` coordinates: each seed's parent becomes its root (a parent's parent, in
+/// seed order) and its point the root's, copied without a branch (a root copies itself).
+#[inline(always)]
+fn follow_roots<const D: usize>(parent: &mut [u32], x: &mut [f32]) {
+    for seed in 0..parent.len() {
+        let root = parent[parent[seed] as usize] as usize;
+        debug_assert!(root <= seed);
+        parent[seed] = root as u32;
+        let point: [f32; D] = x[root * D..(root + 1) * D].try_into().expect("D coordinates");
+        x[seed * D..(seed + 1) * D].copy_from_slice(&point);
     }
 }
 
