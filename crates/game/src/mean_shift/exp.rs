@@ -17,7 +17,7 @@ const LN2_LO: f32 = -2.121_944_4e-4;
 const ROUNDER: f32 = 12_582_912.0;
 /// Below this, `e^x` is 0 in f32 (half the smallest subnormal is at -103.97).
 const FLOOR: f32 = -104.0;
-const P: [f32; 6] = [1.987_569_1e-4, 1.398_199_9e-3, 8.333_452e-3, 4.166_579_6e-2, 1.666_666_5e-1, 5.000_000_1e-1];
+const P: [f32; 6] = [1.987_569_1e-4, 1.398_199_9e-3, 8.333_452e-3, 4.166_579_6e-2, 1.666_666_5e-1, 0.5];
 
 /// `e^x` for finite `x <= 0` (the kernel's `A_k - max A`); 0 below -104.
 #[inline(always)]

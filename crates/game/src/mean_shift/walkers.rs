@@ -312,8 +312,8 @@ impl MeanShift {
                 // empty one: the walker stays, and stops; a mass is a sum of finite weights
                 // >= 0, never NaN), and those still moving.
                 let mut ids = [0u32; LANES];
-                for l in 0..LANES {
-                    ids[l] = (start + l) as u32;
+                for (l, id) in ids.iter_mut().enumerate() {
+                    *id = (start + l) as u32;
                 }
                 if iteration > 0 {
                     for l in 0..LANES {
