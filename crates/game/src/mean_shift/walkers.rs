@@ -51,6 +51,16 @@ fn lanes_matching<const D: usize>(bits: &[[u32; LANES]; D], key: &[u32; 4]) -> u
     mask
 }
 
+/// The lanes where `test` holds, as a mask (a vector compare when `test` is one).
+#[inline(always)]
+fn mask_of(test: impl Fn(usize) -> bool) -> u32 {
+    let mut mask = 0;
+    for l in 0..LANES {
+        mask |= u32::from(test(l)) << l;
+    }
+    mask
+}
+
 impl PointSet {
     /// A set for up to `n` points.
     #[inline(always)]
@@ -208,34 +218,26 @@ pub(crate) struct Climb {
 }
 
 impl MeanShift {
-    /// Which lanes moved at least `tol` (the mean over agents of the distances moved).
-    /// For one or two agents from the squared distances, without square roots: one
-    /// agent moved `tol` when `s >= tol^2`; two agents when not `sqrt(s1) + sqrt(s2) <
-    /// 2 tol` (the kernel's window test). A NaN never moves.
+    /// Which lanes moved at least `tol` (the mean over agents of the distances moved), as
+    /// a mask. For one or two agents from the squared distances, without square roots:
+    /// one agent moved `tol` when `s >= tol^2`; two agents when not `sqrt(s1) + sqrt(s2)
+    /// < 2 tol` (the kernel's window test). A NaN never moves.
     #[inline(always)]
-    fn moving(&self, squared: &[Lanes; 2], shift: &Lanes, n_agents: usize) -> [bool; LANES] {
-        let mut moving = [false; LANES];
+    fn moving(&self, squared: &[Lanes; 2], shift: &Lanes, n_agents: usize) -> u32 {
         match n_agents {
             1 => {
                 let limit = self.tol * self.tol;
-                for l in 0..LANES {
-                    moving[l] = squared[0][l] >= limit;
-                }
+                mask_of(|l| squared[0][l] >= limit)
             }
             2 => {
                 let limit = (2.0 * self.tol) * (2.0 * self.tol);
-                for l in 0..LANES {
+                mask_of(|l| {
                     let (s1, s2) = (squared[0][l], squared[1][l]);
-                    moving[l] = !inside_two(s1, s2, limit) & !(s1 + s2).is_nan();
-                }
+                    !inside_two(s1, s2, limit) & !(s1 + s2).is_nan()
+                })
             }
-            n => {
-                for l in 0..LANES {
-                    moving[l] = shift[l] / n as f32 >= self.tol;
-                }
-            }
+            n => mask_of(|l| shift[l] / n as f32 >= self.tol),
         }
-        moving
     }
 
     /// Climbs every seed to its converged point.
@@ -320,12 +322,8 @@ impl MeanShift {
                         ids[l] = active[start + l.min(lanes - 1)];
                     }
                 }
-                let (mut valid, mut going) = (0u32, 0u32);
-                for l in 0..LANES {
-                    let inside = l < lanes && mass[l] > 0.0;
-                    valid |= u32::from(inside) << l;
-                    going |= u32::from(inside & moving[l]) << l;
-                }
+                let valid = mask_of(|l| mass[l] > 0.0) & lanes_below(lanes);
+                let going = valid & moving;
                 if iteration == 0 {
                     for_lanes(lanes_below(lanes) & !valid, |l| write_point(&mut x, ids[l] as usize, &block, l));
                 }
