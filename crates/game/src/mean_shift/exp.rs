@@ -3,7 +3,8 @@
 //! the same bits on every vector width.
 //!
 //! The usual reduction: `x = n ln 2 + r` with `n` the nearest integer to `x / ln 2`
-//! (rounded by adding and subtracting `1.5 * 2^23`), `ln 2` split in two parts so that
+//! (rounded by adding and subtracting `1.5 * 2^23`, which leaves it in the sum's low
+//! bits), `ln 2` split in two parts so that
 //! `n ln2_hi` is exact, `e^r` by a degree-7 polynomial on `|r| <= ln 2 / 2` (the
 //! minimax coefficients of Cephes' `expf`), then `2^n` built from exponent bits in two
 //! halves, so that results below the smallest normal number round once into the
@@ -23,15 +24,18 @@ const P: [f32; 6] = [1.987_569_1e-4, 1.398_199_9e-3, 8.333_452e-3, 4.166_579_6e-
 #[inline(always)]
 pub(crate) fn exp_nonpositive(x: f32) -> f32 {
     let x = x.max(FLOOR);
-    let n = (x * LOG2E + ROUNDER) - ROUNDER;
+    let rounded = x * LOG2E + ROUNDER;
+    let n = rounded - ROUNDER;
     let r = (x - n * LN2_HI) - n * LN2_LO;
     let mut y = P[0];
     for &p in &P[1..] {
         y = y * r + p;
     }
     let y = (y * (r * r) + r) + 1.0;
-    // 2^n as two powers of two of at most half its size, each a normal number.
-    let n = n as i32;
+    // 2^n as two powers of two of at most half its size, each a normal number. `n` as an
+    // integer from the rounded sum's bits (its last place is 1: the integer sits in the
+    // low bits), without a float-to-integer conversion's range checks.
+    let n = (rounded.to_bits() as i32).wrapping_sub(ROUNDER.to_bits() as i32);
     let (low, high) = (n >> 1, n - (n >> 1));
     let power = |e: i32| f32::from_bits(((e + 127) as u32) << 23);
     y * power(high) * power(low)

@@ -137,13 +137,25 @@ impl Kernel {
         let dim = 2 * n_agents;
         let padded = k.div_ceil(LANES) * LANES;
         // The best score, lane-wise (a plain fold is a chain of NaN-aware compares).
+        // (Whole chunks, then the rest in the first lanes; then a pairwise tree.)
         let mut lanes = [f32::NEG_INFINITY; LANES];
-        for chunk in scores.chunks(LANES) {
+        let mut chunks = scores.chunks_exact(LANES);
+        for chunk in &mut chunks {
             for (b, &a) in lanes.iter_mut().zip(chunk) {
                 *b = if a > *b { a } else { *b };
             }
         }
-        let best = lanes.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        for (b, &a) in lanes.iter_mut().zip(chunks.remainder()) {
+            *b = if a > *b { a } else { *b };
+        }
+        let mut width = LANES / 2;
+        while width > 0 {
+            for l in 0..width {
+                lanes[l] = if lanes[l + width] > lanes[l] { lanes[l + width] } else { lanes[l] };
+            }
+            width /= 2;
+        }
+        let best = lanes[0];
         let mut boltzmann = Scratch::filled(padded, 0f32);
         for (b, &a) in boltzmann.iter_mut().zip(scores) {
             *b = exp_nonpositive(a - best);
