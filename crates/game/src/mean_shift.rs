@@ -14,6 +14,7 @@
 mod exp;
 mod form;
 mod kernel;
+mod masks;
 mod pool;
 mod walkers;
 
@@ -297,7 +298,8 @@ impl MeanShift {
         let mut modes = Vec::with_capacity(reps.len());
         for &m in by_score.iter() {
             let rep = reps[m];
-            let n = compact_window(&weights[rep * padded..(rep + 1) * padded], mass[rep], &mut covered, &mut window);
+            let n =
+                compact_window(simd, &weights[rep * padded..(rep + 1) * padded], mass[rep], &mut covered, &mut window);
             let mut trajectory = vec![0f32; len];
             form::form(simd, trajectories, len, &window[..n], &mut trajectory);
             finite &= all_finite(&trajectory);
@@ -323,8 +325,9 @@ impl MeanShift {
         // Each distinct point's final label, then each seed's; members in seed order, each
         // mode's written at its own cursor (its size is known).
         let point_label = Scratch::from_iter(point_mode.iter().map(|&m| rank[m]));
-        let labels: Vec<usize> = seed_point.iter().map(|&p| point_label[p as usize]).collect();
-        fill_members(&labels, &mut modes);
+        let seed_label = Scratch::from_iter(seed_point.iter().map(|&p| point_label[p as usize] as u32));
+        fill_members(simd, &seed_label, &mut modes);
+        let labels: Vec<usize> = seed_label.iter().map(|&l| l as usize).collect();
         Ok(MeanShiftResult { modes, labels, converged, window_evaluations: evaluations })
     }
 }
@@ -355,7 +358,7 @@ impl Fit<'_> {
         // The trajectories' values are checked while the modes are formed.
         check_shapes(trajectories, scores, n_agents, n_steps)?;
         let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, ms.bandwidth);
-        let climb = ms.converge(&kernel, n_agents);
+        let climb = ms.converge(simd, &kernel, n_agents);
         ms.modes_from(simd, &kernel, trajectories, scores, n_agents, n_steps, climb)
     }
 }
@@ -365,15 +368,21 @@ impl Fit<'_> {
 /// `covered` (one `u32` per chunk of [`LANES`]); returns how many there are. Each chunk
 /// is tested at once and only its members visited.
 #[inline(always)]
-fn compact_window(weights: &[f32], mass: f32, covered: &mut [u32], window: &mut [(u32, f32)]) -> usize {
+fn compact_window<S: pulp::Simd>(
+    simd: S,
+    weights: &[f32],
+    mass: f32,
+    covered: &mut [u32],
+    window: &mut [(u32, f32)],
+) -> usize {
     let inverse = 1.0 / mass.max(f32::MIN_POSITIVE);
+    let zero = simd.splat_f32s(0.0);
     let mut n = 0;
     for (c, bits) in covered.iter_mut().enumerate() {
         let w: &Lanes = weights[c * LANES..(c + 1) * LANES].try_into().expect("a whole chunk");
-        let mut inside = 0u32;
+        let mut inside = masks::where_f32::<S, 1>([w], |[w]| simd.greater_than_f32s(w, zero));
         let mut shares = [0f32; LANES];
         for l in 0..LANES {
-            inside |= u32::from(w[l] > 0.0) << l;
             shares[l] = w[l] * inverse;
         }
         *bits |= inside;
@@ -428,25 +437,31 @@ fn point_sizes_and_scores(seed_point: &[u32], scores: &[f32], n: usize) -> (Scra
 /// its size). For up to [`LANES`] modes, each mode's seeds are found lane-parallel over
 /// all labels; else seed by seed, at a cursor per mode.
 #[inline(always)]
-fn fill_members(labels: &[usize], modes: &mut [Mode]) {
+fn fill_members<S: pulp::Simd>(simd: S, labels: &[u32], modes: &mut [Mode]) {
     if modes.len() <= LANES {
+        let whole = labels.len() / LANES;
         for (m, mode) in modes.iter_mut().enumerate() {
             let mut n = 0;
-            for (c, chunk) in labels.chunks(LANES).enumerate() {
-                let mut here = 0u32;
-                for (l, &label) in chunk.iter().enumerate() {
-                    here |= u32::from(label == m) << l;
-                }
+            for c in 0..whole {
+                let chunk: &[u32; LANES] = labels[c * LANES..(c + 1) * LANES].try_into().expect("a whole chunk");
+                let mut here = masks::where_u32_is(simd, chunk, m as u32);
                 while here != 0 {
                     mode.members[n] = c * LANES + here.trailing_zeros() as usize;
                     n += 1;
                     here &= here - 1;
                 }
             }
+            for (seed, &label) in labels.iter().enumerate().skip(whole * LANES) {
+                if label as usize == m {
+                    mode.members[n] = seed;
+                    n += 1;
+                }
+            }
         }
     } else {
         let mut cursor = Scratch::filled(modes.len(), 0usize);
         for (seed, &label) in labels.iter().enumerate() {
+            let label = label as usize;
             modes[label].members[cursor[label]] = seed;
             cursor[label] += 1;
         }

@@ -96,7 +96,7 @@ fn masked_add(sum: f32, v: f32, inside: bool) -> f32 {
 
 /// Two agents: whether `sqrt(s1) + sqrt(s2) < L` (`limit = L^2`), without square roots.
 #[inline(always)]
-pub(crate) fn inside_two(s1: f32, s2: f32, limit: f32) -> bool {
+fn inside_two(s1: f32, s2: f32, limit: f32) -> bool {
     let r = limit - (s1 + s2);
     (r > 0.0) & (4.0 * (s1 * s2) < r * r)
 }

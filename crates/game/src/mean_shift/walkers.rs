@@ -7,9 +7,10 @@
 //! With a flat kernel this happens after one step for every seed whose window holds the
 //! same candidates, so after the first step only a handful of walkers remain.
 
-use super::kernel::{inside_two, Kernel, Lanes, LANES};
+use super::kernel::{Kernel, Lanes, LANES};
 use super::pool::Scratch;
-use super::{lanes_below, MeanShift};
+use super::{lanes_below, masks, MeanShift};
+use pulp::Simd;
 
 /// Walker slots that are free in a [`PointTable`].
 const EMPTY: u32 = u32::MAX;
@@ -37,28 +38,8 @@ pub(crate) struct PointSet {
 
 /// Which lanes of `bits` (coordinate `c` of lane `l` at `bits[c][l]`) are `key`, as a mask.
 #[inline(always)]
-fn lanes_matching<const D: usize>(bits: &[[u32; LANES]; D], key: &[u32; 4]) -> u32 {
-    let mut same = [true; LANES];
-    for c in 0..D {
-        for l in 0..LANES {
-            same[l] &= bits[c][l] == key[c];
-        }
-    }
-    let mut mask = 0;
-    for (l, &s) in same.iter().enumerate() {
-        mask |= u32::from(s) << l;
-    }
-    mask
-}
-
-/// The lanes where `test` holds, as a mask (a vector compare when `test` is one).
-#[inline(always)]
-fn mask_of(test: impl Fn(usize) -> bool) -> u32 {
-    let mut mask = 0;
-    for l in 0..LANES {
-        mask |= u32::from(test(l)) << l;
-    }
-    mask
+fn lanes_matching<S: Simd, const D: usize>(simd: S, bits: &[[u32; LANES]; D], key: &[u32; 4]) -> u32 {
+    (0..D).fold(lanes_below(LANES), |same, c| same & masks::where_u32_is(simd, &bits[c], key[c]))
 }
 
 impl PointSet {
@@ -113,8 +94,9 @@ impl PointSet {
     /// for [`PointSet::insert`] (new to the keys when they are full; their points must
     /// be written first, for the table).
     #[inline(always)]
-    pub(crate) fn insert_block<const D: usize>(
+    pub(crate) fn insert_block<S: Simd, const D: usize>(
         &mut self,
+        simd: S,
         rows: &[Lanes],
         ids: &[u32; LANES],
         lanes: u32,
@@ -136,7 +118,7 @@ impl PointSet {
         };
         let mut open = lanes;
         for k in 0..self.n {
-            let same = lanes_matching(&bits, &self.keys[k]) & open;
+            let same = lanes_matching(simd, &bits, &self.keys[k]) & open;
             take(found, same, self.ids[k]);
             open &= !same;
         }
@@ -151,7 +133,7 @@ impl PointSet {
             }
             (self.keys[self.n], self.ids[self.n]) = (key, ids[l]);
             self.n += 1;
-            let same = lanes_matching(&bits, &key) & open;
+            let same = lanes_matching(simd, &bits, &key) & open;
             take(found, same, ids[l]);
             new |= 1 << l;
             open &= !same;
@@ -221,28 +203,38 @@ impl MeanShift {
     /// Which lanes moved at least `tol` (the mean over agents of the distances moved), as
     /// a mask. For one or two agents from the squared distances, without square roots:
     /// one agent moved `tol` when `s >= tol^2`; two agents when not `sqrt(s1) + sqrt(s2)
-    /// < 2 tol` (the kernel's window test). A NaN never moves.
+    /// < 2 tol` (the kernel's window test, the same operations). A NaN never moves.
     #[inline(always)]
-    fn moving(&self, squared: &[Lanes; 2], shift: &Lanes, n_agents: usize) -> u32 {
+    fn moving<S: Simd>(&self, simd: S, squared: &[Lanes; 2], shift: &Lanes, n_agents: usize) -> u32 {
         match n_agents {
             1 => {
-                let limit = self.tol * self.tol;
-                mask_of(|l| squared[0][l] >= limit)
+                let limit = simd.splat_f32s(self.tol * self.tol);
+                masks::where_f32::<S, 1>([&squared[0]], |[s]| simd.greater_than_or_equal_f32s(s, limit))
             }
             2 => {
-                let limit = (2.0 * self.tol) * (2.0 * self.tol);
-                mask_of(|l| {
-                    let (s1, s2) = (squared[0][l], squared[1][l]);
-                    !inside_two(s1, s2, limit) & !(s1 + s2).is_nan()
-                })
+                let limit = simd.splat_f32s((2.0 * self.tol) * (2.0 * self.tol));
+                let (zero, four) = (simd.splat_f32s(0.0), simd.splat_f32s(4.0));
+                let inside = masks::where_f32::<S, 2>([&squared[0], &squared[1]], |[s1, s2]| {
+                    let r = simd.sub_f32s(limit, simd.add_f32s(s1, s2));
+                    let product = simd.mul_f32s(four, simd.mul_f32s(s1, s2));
+                    simd.and_m32s(simd.greater_than_f32s(r, zero), simd.less_than_f32s(product, simd.mul_f32s(r, r)))
+                });
+                let ordered = masks::where_f32::<S, 2>([&squared[0], &squared[1]], |[s1, s2]| {
+                    let sum = simd.add_f32s(s1, s2);
+                    simd.equal_f32s(sum, sum)
+                });
+                !inside & ordered
             }
-            n => mask_of(|l| shift[l] / n as f32 >= self.tol),
+            n => {
+                let (n, tol) = (simd.splat_f32s(n as f32), simd.splat_f32s(self.tol));
+                masks::where_f32::<S, 1>([shift], |[s]| simd.greater_than_or_equal_f32s(simd.div_f32s(s, n), tol))
+            }
         }
     }
 
     /// Climbs every seed to its converged point.
     #[inline(always)]
-    pub(crate) fn converge(&self, kernel: &Kernel, n_agents: usize) -> Climb {
+    pub(crate) fn converge<S: Simd>(&self, simd: S, kernel: &Kernel, n_agents: usize) -> Climb {
         let k = kernel.len();
         let dim = n_agents * 2;
         // Every walker's point is written by the first step (its candidate's endpoint
@@ -309,7 +301,7 @@ impl MeanShift {
                     }
                     (sums[2 * a], sums[2 * a + 1]) = (nx, ny);
                 }
-                let moving = self.moving(&squared, &shift, n_agents);
+                let moving = self.moving(simd, &squared, &shift, n_agents);
                 // Each lane's walker, and lane masks: walkers with a non-empty window (an
                 // empty one: the walker stays, and stops; a mass is a sum of finite weights
                 // >= 0, never NaN), and those still moving.
@@ -322,7 +314,9 @@ impl MeanShift {
                         ids[l] = active[start + l.min(lanes - 1)];
                     }
                 }
-                let valid = mask_of(|l| mass[l] > 0.0) & lanes_below(lanes);
+                let zero = simd.splat_f32s(0.0);
+                let valid =
+                    masks::where_f32::<S, 1>([&mass], |[m]| simd.greater_than_f32s(m, zero)) & lanes_below(lanes);
                 let going = valid & moving;
                 if iteration == 0 {
                     for_lanes(lanes_below(lanes) & !valid, |l| write_point(&mut x, ids[l] as usize, &block, l));
@@ -332,8 +326,8 @@ impl MeanShift {
                 // merged walker's point is its root's, copied at the end.
                 let mut found = [0u32; LANES];
                 let (mut new, rest) = match dim {
-                    2 => set.insert_block::<2>(&sums, &ids, going, &mut found),
-                    4 => set.insert_block::<4>(&sums, &ids, going, &mut found),
+                    2 => set.insert_block::<S, 2>(simd, &sums, &ids, going, &mut found),
+                    4 => set.insert_block::<S, 4>(simd, &sums, &ids, going, &mut found),
                     _ => (0, going),
                 };
                 for_lanes((valid & !going) | new | rest, |l| write_point(&mut x, ids[l] as usize, &sums, l));
