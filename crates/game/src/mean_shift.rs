@@ -21,7 +21,7 @@ mod walkers;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use kernel::{Kernel, Lanes, LANES};
+use kernel::{lane_max, Kernel, Lanes, LANES};
 use pool::Scratch;
 use walkers::{Climb, PointSet};
 
@@ -421,7 +421,7 @@ fn point_sizes_and_scores(seed_point: &[u32], scores: &[f32], n: usize) -> (Scra
                 best[0] = if here & (s > best[0]) { s } else { best[0] };
             }
             size[p] = count.iter().sum::<u32>() as usize;
-            score[p] = best.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            score[p] = lane_max(&best);
         }
     } else {
         for (&p, &s) in seed_point.iter().zip(scores) {

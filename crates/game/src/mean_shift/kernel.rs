@@ -77,6 +77,21 @@ fn lane_sum(v: &Lanes) -> f32 {
     half[0]
 }
 
+/// The largest of a chunk's lanes (no NaN among them) by a pairwise tree of selects:
+/// a fold of `f32::max` is a chain of NaN-aware compares.
+#[inline(always)]
+pub(crate) fn lane_max(v: &Lanes) -> f32 {
+    let mut half = *v;
+    let mut width = LANES / 2;
+    while width > 0 {
+        for l in 0..width {
+            half[l] = if half[l + width] > half[l] { half[l + width] } else { half[l] };
+        }
+        width /= 2;
+    }
+    half[0]
+}
+
 /// The squared distance of a coordinate difference.
 #[inline(always)]
 fn squared(dx: f32, dy: f32) -> f32 {
@@ -136,8 +151,7 @@ impl Kernel {
         let k = scores.len();
         let dim = 2 * n_agents;
         let padded = k.div_ceil(LANES) * LANES;
-        // The best score, lane-wise (a plain fold is a chain of NaN-aware compares).
-        // (Whole chunks, then the rest in the first lanes; then a pairwise tree.)
+        // The best score, lane-wise: whole chunks, then the rest in the first lanes.
         let mut lanes = [f32::NEG_INFINITY; LANES];
         let mut chunks = scores.chunks_exact(LANES);
         for chunk in &mut chunks {
@@ -148,14 +162,7 @@ impl Kernel {
         for (b, &a) in lanes.iter_mut().zip(chunks.remainder()) {
             *b = if a > *b { a } else { *b };
         }
-        let mut width = LANES / 2;
-        while width > 0 {
-            for l in 0..width {
-                lanes[l] = if lanes[l + width] > lanes[l] { lanes[l + width] } else { lanes[l] };
-            }
-            width /= 2;
-        }
-        let best = lanes[0];
+        let best = lane_max(&lanes);
         let mut boltzmann = Scratch::filled(padded, 0f32);
         for (b, &a) in boltzmann.iter_mut().zip(scores) {
             *b = exp_nonpositive(a - best);

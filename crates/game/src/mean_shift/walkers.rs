@@ -324,7 +324,8 @@ impl MeanShift {
                 // A moving walker follows the first one on the same bits, if any (walkers
                 // come in seed order); only new points are written (and stopped ones): a
                 // merged walker's point is its root's, copied at the end.
-                let mut found = [0u32; LANES];
+                // (Lanes not moving keep their own id: in the first step, their parent.)
+                let mut found = ids;
                 let (mut new, rest) = match dim {
                     2 => set.insert_block::<S, 2>(simd, &sums, &ids, going, &mut found),
                     4 => set.insert_block::<S, 4>(simd, &sums, &ids, going, &mut found),
@@ -337,10 +338,9 @@ impl MeanShift {
                     new |= u32::from(first == ids[l]) << l;
                 });
                 if iteration == 0 {
-                    // The block's walkers are consecutive: one select for all lanes.
-                    for (l, p) in parent[start..start + lanes].iter_mut().enumerate() {
-                        *p = if going >> l & 1 != 0 { found[l] } else { *p };
-                    }
+                    // The block's walkers are consecutive, each still its own parent: one
+                    // copy for all lanes.
+                    parent[start..start + lanes].copy_from_slice(&found[..lanes]);
                 } else {
                     for_lanes(going, |l| parent[ids[l] as usize] = found[l]);
                 }
