@@ -190,7 +190,7 @@ impl MeanShift {
         evaluations: usize,
     ) -> Result<MeanShiftResult> {
         let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, self.bandwidth);
-        let roots = Scratch::from_iter(0..scores.len() as u32);
+        let roots = Scratch::iota(scores.len());
         self.modes_from(
             pulp::Scalar::new(),
             &kernel,

@@ -55,6 +55,20 @@ impl<T: Pooled> Scratch<T> {
         Self(buffer)
     }
 
+    /// `0, 1, .., n - 1` (written in place: extending from a range is a loop of pushes).
+    #[inline(always)]
+    pub(crate) fn iota(n: usize) -> Self
+    where
+        T: From<u32> + Default,
+    {
+        let mut buffer = T::take();
+        buffer.resize(n, T::default());
+        for (i, v) in buffer.iter_mut().enumerate() {
+            *v = T::from(i as u32);
+        }
+        Self(buffer)
+    }
+
     /// The values of an iterator.
     #[inline(always)]
     pub(crate) fn from_iter(values: impl IntoIterator<Item = T>) -> Self {

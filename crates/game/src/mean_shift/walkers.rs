@@ -241,8 +241,8 @@ impl MeanShift {
         // when its window is empty).
         let mut x = vec![0f32; k * dim];
         // A merged walker follows the one it merged into.
-        let mut parent = Scratch::from_iter(0..k as u32);
-        let mut active = Scratch::from_iter(0..k as u32);
+        let mut parent = Scratch::iota(k);
+        let mut active = Scratch::iota(k);
         let mut set = PointSet::new(k);
         let (mut block, mut sums) = (Scratch::filled(dim, [0f32; LANES]), Scratch::filled(dim, [0f32; LANES]));
         let mut mass = [0f32; LANES];
