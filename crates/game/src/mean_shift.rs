@@ -15,6 +15,8 @@ mod exp;
 mod form;
 mod kernel;
 mod masks;
+#[cfg(all(test, target_arch = "x86_64"))]
+mod paths;
 mod pool;
 mod walkers;
 

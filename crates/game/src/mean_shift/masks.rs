@@ -77,6 +77,10 @@ mod tests {
     #[test]
     fn masks_match_lane_by_lane_on_every_path() {
         pulp::Arch::new().dispatch(Check);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(avx2) = pulp::x86::V3::try_new() {
+            Simd::vectorize(avx2, Check);
+        }
         Check.with_simd(pulp::Scalar::new());
     }
 }
