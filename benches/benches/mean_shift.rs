@@ -18,7 +18,6 @@
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nashformer_bench::Rng;
 use nashformer_game::{reference_fit, MeanShift};
-use pulp::Simd;
 
 const T: usize = 80;
 
@@ -119,8 +118,8 @@ impl<const CHAINS: usize> pulp::WithSimd for FpChains<CHAINS> {
     }
 }
 
-/// A lane-wise sum over a buffer (four 16-lane accumulators, the input scan's loop):
-/// the rate at which one core streams data that sits in its L2 cache.
+/// A lane-wise sum over a buffer (four 16-lane accumulators): the rate at which one core
+/// streams data that sits in its L2 cache.
 struct Stream<'a>(&'a [f32]);
 
 impl pulp::WithSimd for Stream<'_> {
@@ -151,14 +150,16 @@ fn machine(c: &mut Criterion) {
     group.bench_function("fp_vector_ops", |b| b.iter(|| black_box(arch.dispatch(FpChains::<24>(iterations)))));
     // Half-width registers (the climb's blocks of at most 8 walkers): 14 chains fill
     // AVX2's 16 registers.
+    #[cfg(target_arch = "x86_64")]
     if let Some(v3) = pulp::x86::V3::try_new() {
         group.throughput(Throughput::Elements(2 * 14 * iterations as u64));
         group.bench_function("fp_vector_ops_256", |b| {
-            b.iter(|| black_box(Simd::vectorize(v3, FpChains::<14>(iterations))))
+            b.iter(|| black_box(pulp::Simd::vectorize(v3, FpChains::<14>(iterations))))
         });
     }
     // The input of one K = 100, I = 2, T = 80 scene: 128,000 bytes, from a 64-byte
-    // boundary as the fit's scan reads it (a load across two cache lines costs two).
+    // boundary, as the mode trajectories read it (a load across two cache lines costs
+    // two).
     let buffer = vec![1.0f32; 100 * 2 * T * 2 + 16];
     let head = buffer.as_ptr().align_offset(64);
     let input = &buffer[head..head + 100 * 2 * T * 2];

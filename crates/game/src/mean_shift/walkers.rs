@@ -258,18 +258,23 @@ impl MeanShift {
             let mut still = 0;
             for start in (0..active.len()).step_by(LANES) {
                 let lanes = (active.len() - start).min(LANES);
+                // Each lane's walker: in the first step the walkers in order, after it the
+                // active ones (spare lanes repeat the last; their results are not read).
+                let mut ids = [0u32; LANES];
+                for (l, id) in ids.iter_mut().enumerate() {
+                    *id = (start + l) as u32;
+                }
                 if iteration == 0 {
-                    // Every walker still stands on its own candidate, in order: the
-                    // kernel's rows of coordinates are the block (padding in spare lanes).
+                    // Every walker still stands on its own candidate: the kernel's rows of
+                    // coordinates are the block (padding in spare lanes).
                     for (c, row) in block.iter_mut().enumerate() {
                         *row = *kernel.row(c, start / LANES);
                     }
                 } else {
                     for l in 0..LANES {
-                        // Spare lanes repeat the last walker; their results are not read.
-                        let walker = active[start + l.min(lanes - 1)] as usize;
+                        ids[l] = active[start + l.min(lanes - 1)];
                         for (c, row) in block.iter_mut().enumerate() {
-                            row[l] = x[walker * dim + c];
+                            row[l] = x[ids[l] as usize * dim + c];
                         }
                     }
                 }
@@ -302,18 +307,9 @@ impl MeanShift {
                     (sums[2 * a], sums[2 * a + 1]) = (nx, ny);
                 }
                 let moving = self.moving(simd, &squared, &shift, n_agents);
-                // Each lane's walker, and lane masks: walkers with a non-empty window (an
-                // empty one: the walker stays, and stops; a mass is a sum of finite weights
-                // >= 0, never NaN), and those still moving.
-                let mut ids = [0u32; LANES];
-                for (l, id) in ids.iter_mut().enumerate() {
-                    *id = (start + l) as u32;
-                }
-                if iteration > 0 {
-                    for l in 0..LANES {
-                        ids[l] = active[start + l.min(lanes - 1)];
-                    }
-                }
+                // Lane masks: walkers with a non-empty window (an empty one: the walker
+                // stays, and stops; a mass is a sum of finite weights >= 0, never NaN), and
+                // those still moving.
                 let zero = simd.splat_f32s(0.0);
                 let valid =
                     masks::where_f32::<S, 1>([&mass], |[m]| simd.greater_than_f32s(m, zero)) & lanes_below(lanes);
@@ -359,12 +355,10 @@ impl MeanShift {
             4 => follow_roots::<4>(&mut parent, &mut x),
             _ => {
                 for seed in 0..k {
-                    let root = parent[parent[seed] as usize];
-                    debug_assert!(root as usize <= seed);
-                    if root as usize != seed {
-                        parent[seed] = root;
-                        copy_point(&mut x, root as usize, seed, dim);
-                    }
+                    let root = parent[parent[seed] as usize] as usize;
+                    debug_assert!(root <= seed);
+                    parent[seed] = root as u32;
+                    x.copy_within(root * dim..(root + 1) * dim, seed * dim);
                 }
             }
         }
@@ -406,17 +400,5 @@ fn write_point(x: &mut [f32], walker: usize, rows: &[Lanes], l: usize) {
                 x[walker * dim + c] = row[l];
             }
         }
-    }
-}
-
-/// Copies point `from` over point `to` (`from < to`).
-#[inline(always)]
-fn copy_point(x: &mut [f32], from: usize, to: usize, dim: usize) {
-    let (head, tail) = x.split_at_mut(to * dim);
-    let source = &head[from * dim..(from + 1) * dim];
-    match dim {
-        2 => tail[..2].copy_from_slice(&<[f32; 2]>::try_from(source).expect("two coordinates")),
-        4 => tail[..4].copy_from_slice(&<[f32; 4]>::try_from(source).expect("four coordinates")),
-        _ => tail[..dim].copy_from_slice(source),
     }
 }
