@@ -127,6 +127,22 @@ fn bad_configs_are_named() {
         .output()
         .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("has no checkpoint"));
+    let cfg = config(dir.path(), 5, 2, 1e-3);
+    let with_device = |device: &str| {
+        let out = train(&["--device", device], &cfg, &data, &dir.path().join("run"));
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    for bad in ["gpu", "cuda:x", "cuda1"] {
+        let err = with_device(bad);
+        assert!(err.contains(&format!("--device {bad}: use cpu, cuda or cuda:N")), "{err}");
+    }
+    // A build without the `cuda` feature says how to get one.
+    #[cfg(not(feature = "cuda"))]
+    {
+        let err = with_device("cuda:0");
+        assert!(err.contains("--device cuda:0: this build has no CUDA") && err.contains("--features cuda"), "{err}");
+    }
 }
 
 /// The gamma comparison's sizes. Measured with these (release build, 2 cores, 46 s for

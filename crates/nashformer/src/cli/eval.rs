@@ -72,7 +72,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
             // The run's target-histogram temperature, so that the KL is the one it trained on.
             let (rho, scale) = cfg.game.as_ref().map_or((1.0, Default::default()), |g| (g.rho, g.scale));
             let game = GameConfig { utility, gamma: 0.0, bandwidth: args.bandwidth, rho, scale };
-            Some(Coverage::load(&game, &device)?)
+            Some(Coverage::load(&game)?)
         }
         None if needs_labels => {
             bail!("--sampling nes needs equilibrium labels: give --utility DIR (a `train-utility` output)")

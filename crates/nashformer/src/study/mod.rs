@@ -282,7 +282,7 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
         rho: plan.rho,
         scale: plan.scale,
     };
-    let game = Coverage::load(&game_cfg, &device)?;
+    let game = Coverage::load(&game_cfg)?;
     let keep: Vec<usize> = (0..test.len().min(40)).collect();
     let (mut reports, mut details) = (Vec::new(), Vec::new());
     for name in MODELS {

@@ -88,9 +88,11 @@ pub fn flatten(paths: &[JointPath]) -> Vec<f32> {
 }
 
 impl Coverage {
-    /// Loads the utility model named by the config.
-    pub fn load(cfg: &GameConfig, device: &Device) -> anyhow::Result<Self> {
-        let (utility, _) = crate::cli::train_utility::load_utility(&cfg.utility, device)?;
+    /// Loads the utility model named by the config onto the CPU, whatever device the
+    /// predictor is on: it scores each scene's detached candidates on CPU tensors, scenes
+    /// in parallel; only the KL is built on the logits' device.
+    pub fn load(cfg: &GameConfig) -> anyhow::Result<Self> {
+        let (utility, _) = crate::cli::train_utility::load_utility(&cfg.utility, &Device::Cpu)?;
         Ok(Self { utility, mean_shift: MeanShift::params(cfg.bandwidth).check()?, cfg: cfg.clone() })
     }
 

@@ -97,9 +97,10 @@ pub fn parse_device(spec: &str) -> anyhow::Result<Device> {
                     .with_context(|| format!("--device {spec}: use cpu, cuda or cuda:N"))?,
                 None => bail!("--device {spec}: use cpu, cuda or cuda:N"),
             };
-            Device::new_cuda(ordinal).with_context(|| {
-                format!("--device {spec}: no CUDA device (this build has CUDA only with --features cuda)")
-            })
+            if !cfg!(feature = "cuda") {
+                bail!("--device {spec}: this build has no CUDA; rebuild with `cargo build --release --features cuda`");
+            }
+            Device::new_cuda(ordinal).with_context(|| format!("--device {spec}: CUDA device {ordinal} could not start"))
         }
     }
 }
@@ -198,7 +199,7 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
     let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, &device))?;
     deterministic_init(&map, cfg.seed)?;
     let mut optimizer = AdamW::new(&map, cfg.optim.weight_decay)?;
-    let coverage = cfg.game.as_ref().map(|g| coverage::Coverage::load(g, &device)).transpose()?;
+    let coverage = cfg.game.as_ref().map(coverage::Coverage::load).transpose()?;
     let mut state = RunState { step: 0 };
     if let Some(found) = &resume_from {
         state = checkpoint::load(found, &mut map, Some(&mut optimizer), &device)?;
