@@ -203,3 +203,50 @@ fn the_coverage_loss_lowers_the_held_out_kl() {
         "held-out KL(q || q*): gamma 10 {kl_game} against gamma 0 {kl_base}"
     );
 }
+
+/// The `--device cuda` path, compiled only into a `--features cuda` build: on a machine
+/// without a usable GPU it must stop with the driver's reason (and the test says it
+/// skipped the rest); with one, the GPU must follow the CPU. Ten steps of the same run
+/// on both must log losses within 1 % of each other (cuBLAS and gemm sum in different
+/// orders, and AdamW carries the difference on), and evaluating the CPU's checkpoint on
+/// the GPU must give its minADE and minFDE within 1e-3 relative (one forward pass).
+#[cfg(feature = "cuda")]
+#[test]
+fn the_gpu_follows_the_cpu() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&data, 8, 5);
+    let cfg = config(dir.path(), 10, 4, 1e-3);
+    let gpu = train(&["--device", "cuda"], &cfg, &data, &dir.path().join("gpu"));
+    if !gpu.status.success() {
+        let err = String::from_utf8_lossy(&gpu.stderr);
+        assert!(err.contains("--device cuda: CUDA device 0 could not start"), "{err}");
+        eprintln!("SKIPPED the GPU comparison: no usable GPU here ({})", err.trim());
+        return;
+    }
+    let cpu_run = dir.path().join("cpu");
+    assert!(train(&["--device", "cpu"], &cfg, &data, &cpu_run).status.success());
+    let (on_gpu, on_cpu) = (losses(&dir.path().join("gpu")), losses(&cpu_run));
+    assert_eq!(on_gpu.len(), on_cpu.len());
+    for (g, c) in on_gpu.iter().zip(&on_cpu) {
+        assert!((g - c).abs() <= 1e-2 * c.abs(), "losses: GPU {on_gpu:?}, CPU {on_cpu:?}");
+    }
+    let eval = |device: &str| -> serde_json::Value {
+        let out = bin()
+            .args(["eval", "--sampling", "fps:12", "--device", device, "--checkpoint"])
+            .arg(&cpu_run)
+            .arg("--data")
+            .arg(&data)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(cpu_run.join("eval.json")).unwrap()).unwrap();
+        report["results"]["FPS top 12"]["womd"].clone()
+    };
+    let (c, g) = (eval("cpu"), eval("cuda"));
+    for key in ["min_ade", "min_fde"] {
+        let (c, g) = (c[key].as_f64().unwrap(), g[key].as_f64().unwrap());
+        assert!((g - c).abs() <= 1e-3 * c.abs(), "{key}: GPU {g}, CPU {c}");
+    }
+}
