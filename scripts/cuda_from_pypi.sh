@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# A CUDA 13.0 toolkit for `cargo build --release --features cuda` without a system
+# install: NVIDIA's redistributable wheels from PyPI (nvcc, NVVM, headers, the runtime,
+# cuBLAS, cuRAND, NVRTC) unpacked into DIR, with the unversioned library names the linker
+# wants. Where the machine has no NVIDIA driver (a build machine), a link-time stub of
+# the driver library is made from cuda.h; the binary then loads the real libcuda.so.1 of
+# the machine it runs on. Prints the environment to export for the build.
+#
+# Usage: scripts/cuda_from_pypi.sh [DIR (target/cuda-13.0)] [COMPUTE_CAP (90)]
+#   eval "$(scripts/cuda_from_pypi.sh)" && cargo build --release --features cuda
+# COMPUTE_CAP is the GPU's: 90 for H100 / H200, 80 for A100, 89 for L4 / RTX 40xx.
+# To run the binary, the machine needs the NVIDIA driver (CUDA 13 needs driver 580 or
+# newer) and these libraries on the loader's path: LD_LIBRARY_PATH=DIR/root/nvidia/cu13/lib.
+set -euo pipefail
+DIR=${1:-target/cuda-13.0}
+CAP=${2:-90}
+mkdir -p "$DIR/wheels"
+DIR=$(cd "$DIR" && pwd)
+python3 -m pip download --no-deps -q -d "$DIR/wheels" \
+  "nvidia-cuda-nvcc==13.0.*" "nvidia-nvvm==13.0.*" "nvidia-cuda-crt==13.0.*" "nvidia-cuda-runtime==13.0.*" \
+  "nvidia-cuda-cccl==13.0.*" "nvidia-cublas==13.0.*" "nvidia-cuda-nvrtc==13.0.*" "nvidia-curand==10.4.*" >&2
+for w in "$DIR"/wheels/*.whl; do unzip -q -o "$w" -d "$DIR/root"; done
+ROOT=$DIR/root/nvidia/cu13
+for lib in cublas cublasLt cudart nvrtc; do ln -sf "lib$lib.so.13" "$ROOT/lib/lib$lib.so"; done
+ln -sf libcurand.so.10 "$ROOT/lib/libcurand.so"
+
+if [ -n "${CUDA_STUB:-}" ] || ! ldconfig -p | grep -q 'libcuda\.so '; then
+  # Every driver entry point cuda.h declares (after its macros pick the versioned
+  # names), as an empty function in a library named libcuda.so.1: enough to link.
+  mkdir -p "$ROOT/lib/stubs"
+  gcc -E -P -I"$ROOT/include" "$ROOT/include/cuda.h" \
+    | grep -oE 'CUresult +cu[A-Za-z0-9_]+ *\(' | sed -E 's/CUresult +//; s/ *\($//' | sort -u \
+    | sed 's/.*/void &(void) {}/' >"$ROOT/lib/stubs/cuda_stub.c"
+  gcc -shared -fPIC -Wl,-soname,libcuda.so.1 -o "$ROOT/lib/stubs/libcuda.so" "$ROOT/lib/stubs/cuda_stub.c"
+  echo "no NVIDIA driver here: linking against a stub of libcuda ($(wc -l <"$ROOT/lib/stubs/cuda_stub.c") entry points)" >&2
+fi
+
+echo "export CUDA_HOME=$ROOT CUDA_PATH=$ROOT CUDA_COMPUTE_CAP=$CAP PATH=$ROOT/bin:\$PATH"

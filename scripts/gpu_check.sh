@@ -1,0 +1,108 @@
+#!/usr/bin/env bash
+# The GPU check of a `--features cuda` build, as one short run for a machine that has a
+# GPU: the same tiny run on the CPU and on the GPU must log losses within 1 % of each
+# other, the GPU must evaluate the CPU's checkpoint to the same minADE / minFDE (1e-3
+# relative), and one training step and one inference batch of `tiny` and `small` are
+# timed on both (scenes/s from metrics.jsonl and from eval's wall time; peak GPU memory
+# from nvidia-smi). Prints a summary and writes it to OUT_DIR/gpu_check.json.
+#
+# Usage: scripts/gpu_check.sh [OUT_DIR (a new temporary one)]
+# GPU_DEVICE=cuda:1 picks another GPU; GPU_DEVICE=cpu runs the script's own flow on a
+# machine without one (both sides then on the CPU).
+# Uses target/release/nashformer or $NASHFORMER_BIN, built with --features cuda
+# (docs/model.md, "GPU (CUDA)"). Where CUDA's libraries are not on the loader's path but
+# Python's nvidia-* wheels are installed (as on a machine with PyTorch), their lib
+# folders are added to LD_LIBRARY_PATH.
+set -euo pipefail
+BIN=${NASHFORMER_BIN:-target/release/nashformer}
+GPU=${GPU_DEVICE:-cuda}
+OUT=${1:-$(mktemp -d)}
+mkdir -p "$OUT"
+[ -x "$BIN" ] || { echo "no $BIN: build it with cargo build --release --features cuda" >&2; exit 2; }
+
+if ldd "$BIN" | grep -q 'not found'; then
+  wheels=$(python3 - <<'PY' 2>/dev/null || true
+import glob, os, site
+dirs = set()
+for root in site.getsitepackages():
+    for lib in glob.glob(os.path.join(root, "nvidia", "**", "lib", "*.so*"), recursive=True):
+        dirs.add(os.path.dirname(lib))
+print(":".join(sorted(dirs)))
+PY
+)
+  export LD_LIBRARY_PATH="${wheels}${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+fi
+if ldd "$BIN" | grep 'not found' >&2; then
+  echo "$BIN: the libraries above are missing (CUDA's runtime libraries and the NVIDIA driver)" >&2
+  exit 2
+fi
+
+"$BIN" generate --out "$OUT/data" --scenes 64 --seed 1 >/dev/null 2>&1
+"$BIN" generate --out "$OUT/val" --scenes 16 --seed 2 >/dev/null 2>&1
+for preset in tiny small; do
+  "$BIN" train --preset "$preset" --data "$OUT/data" --out "$OUT/probe_$preset" --max-steps 1 --device cpu >/dev/null 2>&1
+done
+# Each preset's own model with 30 steps of 8 scenes, a log line every 10 (the first
+# window holds the GPU's start and its kernels' compilation, so the last is the rate).
+python3 - "$OUT" <<'PY'
+import json, sys
+out = sys.argv[1]
+for preset in ["tiny", "small"]:
+    cfg = json.load(open(f"{out}/probe_{preset}/config.json"))
+    cfg["optim"].update(steps=30, batch_size=8, log_every=10, validate_every=0, checkpoint_every=1000, warmup_steps=10)
+    json.dump(cfg, open(f"{out}/{preset}.json", "w"))
+PY
+
+peak_mib() { nvidia-smi --query-gpu=memory.used --format=csv,noheader,nounits 2>/dev/null | head -1 || echo 0; }
+# run NAME CMD...: runs CMD, recording its wall time and the GPU memory it peaked at.
+run() {
+  local name=$1; shift
+  local peak=0 start end
+  start=$(date +%s.%N)
+  "$@" >"$OUT/$name.log" 2>&1 &
+  local pid=$!
+  while kill -0 "$pid" 2>/dev/null; do
+    local now; now=$(peak_mib); [ "${now:-0}" -gt "$peak" ] && peak=$now
+    sleep 0.2
+  done
+  wait "$pid" || { echo "$name failed:" >&2; cat "$OUT/$name.log" >&2; exit 1; }
+  end=$(date +%s.%N)
+  echo "$name $(python3 -c "print($end - $start)") $peak" >>"$OUT/times.txt"
+}
+
+rm -f "$OUT/times.txt"
+for preset in tiny small; do
+  for side in cpu gpu; do
+    device=cpu; [ "$side" = gpu ] && device=$GPU
+    run "train_${preset}_$side" "$BIN" train --config "$OUT/$preset.json" --data "$OUT/data" --out "$OUT/${preset}_$side" --device "$device"
+    run "eval_${preset}_$side" "$BIN" eval --checkpoint "$OUT/${preset}_cpu" --data "$OUT/val" --sampling fps:12 \
+      --device "$device" --out "$OUT/eval_${preset}_$side.json"
+  done
+done
+
+python3 - "$OUT" <<'PY'
+import json, sys
+out = sys.argv[1]
+times = {l.split()[0]: (float(l.split()[1]), int(l.split()[2])) for l in open(f"{out}/times.txt")}
+def logged(run):
+    return [json.loads(l) for l in open(f"{out}/{run}/metrics.jsonl") if '"loss"' in l]
+summary, ok = {}, True
+for preset in ["tiny", "small"]:
+    cpu, gpu = logged(f"{preset}_cpu"), logged(f"{preset}_gpu")
+    worst = max(abs(g["loss"] - c["loss"]) / abs(c["loss"]) for c, g in zip(cpu, gpu))
+    ev = {d: json.load(open(f"{out}/eval_{preset}_{d}.json"))["results"]["FPS top 12"]["womd"] for d in ["cpu", "gpu"]}
+    eval_diff = max(abs(ev["gpu"][k] - ev["cpu"][k]) / abs(ev["cpu"][k]) for k in ["min_ade", "min_fde"])
+    ok &= worst <= 1e-2 and eval_diff <= 1e-3 and len(cpu) == len(gpu)
+    summary[preset] = {
+        "losses_cpu": [c["loss"] for c in cpu], "losses_gpu": [g["loss"] for g in gpu],
+        "worst_loss_rel_diff": worst, "eval_rel_diff": eval_diff,
+        "train_scenes_per_s_cpu": cpu[-1]["scenes_per_s"], "train_scenes_per_s_gpu": gpu[-1]["scenes_per_s"],
+        "train_step_ms_cpu": 8000 / cpu[-1]["scenes_per_s"], "train_step_ms_gpu": 8000 / gpu[-1]["scenes_per_s"],
+        "eval_wall_s_cpu": times[f"eval_{preset}_cpu"][0], "eval_wall_s_gpu": times[f"eval_{preset}_gpu"][0],
+        "peak_gpu_mib_train": times[f"train_{preset}_gpu"][1], "peak_gpu_mib_eval": times[f"eval_{preset}_gpu"][1],
+    }
+summary["passed"] = bool(ok)
+json.dump(summary, open(f"{out}/gpu_check.json", "w"), indent=1)
+print(json.dumps(summary, indent=1))
+sys.exit(0 if ok else 1)
+PY
