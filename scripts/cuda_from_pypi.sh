@@ -9,6 +9,7 @@
 # Usage: scripts/cuda_from_pypi.sh [DIR (target/cuda-13.0)] [COMPUTE_CAP (90)]
 #   eval "$(scripts/cuda_from_pypi.sh)" && cargo build --release --features cuda
 # COMPUTE_CAP is the GPU's: 90 for H100 / H200, 80 for A100, 89 for L4 / RTX 40xx.
+# CUDA_STUB=1 makes the stub even where a driver is installed (to check that path).
 # To run the binary, the machine needs the NVIDIA driver (CUDA 13 needs driver 580 or
 # newer) and these libraries on the loader's path: LD_LIBRARY_PATH=DIR/root/nvidia/cu13/lib.
 set -euo pipefail
@@ -24,7 +25,7 @@ ROOT=$DIR/root/nvidia/cu13
 for lib in cublas cublasLt cudart nvrtc; do ln -sf "lib$lib.so.13" "$ROOT/lib/lib$lib.so"; done
 ln -sf libcurand.so.10 "$ROOT/lib/libcurand.so"
 
-if [ -n "${CUDA_STUB:-}" ] || ! ldconfig -p | grep -q 'libcuda\.so '; then
+if [ -n "${CUDA_STUB:-}" ] || ! ldconfig -p | grep 'libcuda\.so ' >/dev/null; then
   # Every driver entry point cuda.h declares (after its macros pick the versioned
   # names), as an empty function in a library named libcuda.so.1: enough to link.
   mkdir -p "$ROOT/lib/stubs"

@@ -20,7 +20,9 @@ OUT=${1:-$(mktemp -d)}
 mkdir -p "$OUT"
 [ -x "$BIN" ] || { echo "no $BIN: build it with cargo build --release --features cuda" >&2; exit 2; }
 
-if ldd "$BIN" | grep -q 'not found'; then
+# (grep reads all of ldd's output: with -q, ldd could die of SIGPIPE and, under pipefail,
+# the test would read as false.)
+if ldd "$BIN" | grep 'not found' >/dev/null; then
   wheels=$(python3 - <<'PY' 2>/dev/null || true
 import glob, os, site
 dirs = set()
@@ -42,8 +44,9 @@ fi
 for preset in tiny small; do
   "$BIN" train --preset "$preset" --data "$OUT/data" --out "$OUT/probe_$preset" --max-steps 1 --device cpu >/dev/null 2>&1
 done
-# Each preset's own model with 30 steps of 8 scenes, a log line every 10 (the first
-# window holds the GPU's start and its kernels' compilation, so the last is the rate).
+# Each preset's own model with 30 steps of 8 scenes, a log line every 10. The logged
+# scenes/s is the mean since the run's start, which holds the GPU's start and its
+# kernels' first loads; the rate reported is that of the last 10 steps alone.
 python3 - "$OUT" <<'PY'
 import json, sys
 out = sys.argv[1]
@@ -86,6 +89,11 @@ out = sys.argv[1]
 times = {l.split()[0]: (float(l.split()[1]), int(l.split()[2])) for l in open(f"{out}/times.txt")}
 def logged(run):
     return [json.loads(l) for l in open(f"{out}/{run}/metrics.jsonl") if '"loss"' in l]
+def last_window_rate(lines, batch=8):
+    # t(step) = step * batch / (mean rate since the start): the last window's own rate.
+    (a, b) = lines[-2], lines[-1]
+    t = lambda l: l["step"] * batch / l["scenes_per_s"]
+    return (b["step"] - a["step"]) * batch / (t(b) - t(a))
 summary, ok = {}, True
 for preset in ["tiny", "small"]:
     cpu, gpu = logged(f"{preset}_cpu"), logged(f"{preset}_gpu")
@@ -96,8 +104,9 @@ for preset in ["tiny", "small"]:
     summary[preset] = {
         "losses_cpu": [c["loss"] for c in cpu], "losses_gpu": [g["loss"] for g in gpu],
         "worst_loss_rel_diff": worst, "eval_rel_diff": eval_diff,
-        "train_scenes_per_s_cpu": cpu[-1]["scenes_per_s"], "train_scenes_per_s_gpu": gpu[-1]["scenes_per_s"],
-        "train_step_ms_cpu": 8000 / cpu[-1]["scenes_per_s"], "train_step_ms_gpu": 8000 / gpu[-1]["scenes_per_s"],
+        "train_scenes_per_s_cpu": last_window_rate(cpu), "train_scenes_per_s_gpu": last_window_rate(gpu),
+        "train_step_ms_cpu": 8000 / last_window_rate(cpu), "train_step_ms_gpu": 8000 / last_window_rate(gpu),
+        "first_10_steps_s_gpu": 10 * 8 / gpu[0]["scenes_per_s"],
         "eval_wall_s_cpu": times[f"eval_{preset}_cpu"][0], "eval_wall_s_gpu": times[f"eval_{preset}_gpu"][0],
         "peak_gpu_mib_train": times[f"train_{preset}_gpu"][1], "peak_gpu_mib_eval": times[f"eval_{preset}_gpu"][1],
     }

@@ -2,6 +2,7 @@
 
 pub(crate) mod cli;
 mod evaluation;
+mod progress;
 mod render;
 mod study;
 mod train;

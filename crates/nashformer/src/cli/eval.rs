@@ -99,10 +99,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
         keep: Vec::new(),
         device,
     };
+    let mut progress = crate::progress::Progress::stderr();
     let (report, _) = evaluation::evaluate(&model, &data, &settings, &mut |done, total| {
-        eprint!("\r  {done}/{total} scenes   ");
+        progress.update(&format!("  {done}/{total} scenes"))
     })?;
-    eprintln!();
+    progress.finish();
     print!("{}", evaluation::table(&report));
     let results: serde_json::Map<String, serde_json::Value> = report
         .samplers

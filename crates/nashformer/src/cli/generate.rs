@@ -51,14 +51,13 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<ExitCode> {
     };
     eprintln!("generating {} scenes (seed {}) into {}", args.scenes, args.seed, args.out.display());
     let started = Instant::now();
+    let mut progress = crate::progress::Progress::stderr();
     let summary = generate(&opts, &mut |done, total| {
-        eprint!(
-            "\r  {done}/{total} scenes, {:.0} scenes/s   ",
-            done as f64 / started.elapsed().as_secs_f64().max(1e-9)
-        );
+        let rate = done as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        progress.update(&format!("  {done}/{total} scenes, {rate:.0} scenes/s"));
     })
     .map_err(|e| anyhow!(e))?;
-    eprintln!();
+    progress.finish();
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
         "wrote {} shard(s), {} and manifest.json in {secs:.2} s ({:.0} scenes/s)",

@@ -236,6 +236,7 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
         }
     }
     let started = Instant::now();
+    let mut progress = crate::progress::Progress::stderr();
     let mut order = Vec::new();
     let (mut first_loss, mut last_loss) = (f32::NAN, f32::NAN);
     let last_step = job.max_steps.map_or(run_cfg.steps, |m| m.min(run_cfg.steps));
@@ -262,13 +263,13 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
             let done = (step + 1 - first_step) * bs;
             let line = serde_json::json!({ "step": step, "irl_loss": value, "pairs_per_s": done as f64 / started.elapsed().as_secs_f64() });
             log_line(&metrics, &line)?;
-            eprint!("\r  step {step}/{}  IRL loss {value:.3}   ", run_cfg.steps);
+            progress.update(&format!("  step {step}/{}  IRL loss {value:.3}", run_cfg.steps));
         }
         if step % job.checkpoint_every.max(1) == 0 || step == last_step {
             checkpoint::save(&job.out, &map, &optimizer, &run_cfg, checkpoint::RunState { step })?;
         }
     }
-    eprintln!();
+    progress.finish();
     if last_step < run_cfg.steps {
         eprintln!("stopped at step {last_step} of {} (--max-steps); continue with --resume", run_cfg.steps);
         return Ok(UtilitySummary { pairs: n, first_loss, last_loss, held_out: None });

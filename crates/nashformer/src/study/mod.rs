@@ -23,6 +23,7 @@ use nashformer_sim::{generate, GenerateOptions, SimConfig};
 
 use crate::cli::train_utility::{train_utility, UtilityJob, UtilitySummary};
 use crate::evaluation::{self, BenchmarkLabels, EvalReport, EvalSettings, SceneDetail};
+use crate::progress::Progress;
 use crate::train::config::{GameConfig, TrainConfig};
 use crate::train::coverage::Coverage;
 use crate::train::data::{tfrecord_files, Dataset};
@@ -113,9 +114,10 @@ fn split(dir: &Path, n_scenes: u64, seed: u64) -> anyhow::Result<bool> {
     }
     let opts =
         GenerateOptions { out: dir.to_path_buf(), n_scenes, seed, shard_size: 500, config: SimConfig::default() };
-    generate(&opts, &mut |done, total| eprint!("\r  {}: {done}/{total} scenes   ", dir.display()))
+    let mut progress = Progress::stderr();
+    generate(&opts, &mut |done, total| progress.update(&format!("  {}: {done}/{total} scenes", dir.display())))
         .map_err(|e| anyhow::anyhow!("generating {}: {e}", dir.display()))?;
-    eprintln!();
+    progress.finish();
     Ok(false)
 }
 
@@ -295,10 +297,11 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
             keep: keep.clone(),
             device: device.clone(),
         };
+        let mut progress = Progress::stderr();
         let (report, kept) = evaluation::evaluate(&model, &test, &settings, &mut |done, total| {
-            eprint!("\r  {name}: {done}/{total} scenes   ");
+            progress.update(&format!("  {name}: {done}/{total} scenes"))
         })?;
-        eprintln!();
+        progress.finish();
         eprint!("{}", evaluation::table(&report));
         reports.push(report);
         details.push(kept);

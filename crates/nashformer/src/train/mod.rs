@@ -19,6 +19,7 @@ use nashformer_losses::total_loss;
 use nashformer_metrics::womd::{MetricsAccumulator, MotionMetricsConfig};
 use nashformer_model::{endpoint_pair, intention_points, NashFormer};
 
+use crate::progress::Progress;
 use checkpoint::RunState;
 use config::TrainConfig;
 use data::{epoch_order, Dataset};
@@ -216,6 +217,7 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
     let last_step = job.max_steps.map_or(cfg.optim.steps, |m| m.min(cfg.optim.steps));
     let started = Instant::now();
     let first_step = state.step;
+    let mut progress = Progress::stderr();
     while state.step < last_step {
         let step = state.step + 1;
         let epoch = ((step - 1) / per_epoch) as u64;
@@ -253,7 +255,9 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
                 }),
             )?;
             let eta = (last_step - step) as f64 * elapsed / (step - first_step) as f64;
-            eprint!("\r  step {step}/{last_step}  loss {value:.3}  {scenes_per_s:.0} scenes/s  ETA {eta:.0} s   ");
+            progress.update(&format!(
+                "  step {step}/{last_step}  loss {value:.3}  {scenes_per_s:.0} scenes/s  ETA {eta:.0} s"
+            ));
         }
         let validate_now = cfg.optim.validate_every > 0 && step % cfg.optim.validate_every == 0;
         if let Some(v) = &val {
@@ -266,6 +270,6 @@ pub fn run(mut job: TrainRun) -> anyhow::Result<PathBuf> {
             checkpoint::save(&job.out, &map, &optimizer, &cfg, state)?;
         }
     }
-    eprintln!();
+    progress.finish();
     Ok(job.out)
 }
