@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # The GPU check of a `--features cuda` build, as one short run for a machine that has a
-# GPU: the same tiny run on the CPU and on the GPU must log losses within 1 % of each
-# other, the GPU must evaluate the CPU's checkpoint to the same minADE / minFDE (1e-3
-# relative), and one training step and one inference batch of `tiny` and `small` are
-# timed on both (scenes/s from metrics.jsonl and from eval's wall time; peak GPU memory
-# from nvidia-smi). Prints a summary and writes it to OUT_DIR/gpu_check.json.
+# GPU. For `tiny` and `small`: the same 30-step run on the CPU and on the GPU must log
+# losses within 1 % of each other, and the GPU must evaluate the CPU's checkpoint to the
+# same minADE / minFDE (1e-3 relative). Also taken on both sides: the training step time
+# (the last 10 of the 30 steps, 8 scenes each), the wall time of `eval` on 16 scenes
+# (process start, CUDA's start and model load included), and the GPU memory each run
+# used beyond what was in use before it (nvidia-smi, every 0.2 s). Prints a summary and
+# writes it to OUT_DIR/gpu_check.json.
 #
 # Usage: scripts/gpu_check.sh [OUT_DIR (a new temporary one)]
 # GPU_DEVICE=cuda:1 picks another GPU; GPU_DEVICE=cpu runs the script's own flow on a
@@ -32,17 +34,22 @@ for root in site.getsitepackages():
 print(":".join(sorted(dirs)))
 PY
 )
-  export LD_LIBRARY_PATH="${wheels}${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+  export LD_LIBRARY_PATH="${wheels}${wheels:+${LD_LIBRARY_PATH:+:}}${LD_LIBRARY_PATH:-}"
 fi
 if ldd "$BIN" | grep 'not found' >&2; then
   echo "$BIN: the libraries above are missing (CUDA's runtime libraries and the NVIDIA driver)" >&2
   exit 2
 fi
 
-"$BIN" generate --out "$OUT/data" --scenes 64 --seed 1 >/dev/null 2>&1
-"$BIN" generate --out "$OUT/val" --scenes 16 --seed 2 >/dev/null 2>&1
+# quiet NAME CMD...: runs CMD with its output in OUT/NAME.log, shown if it fails.
+quiet() {
+  local name=$1; shift
+  "$@" >"$OUT/$name.log" 2>&1 || { echo "$name failed:" >&2; cat "$OUT/$name.log" >&2; exit 1; }
+}
+quiet generate_train "$BIN" generate --out "$OUT/data" --scenes 64 --seed 1
+quiet generate_val "$BIN" generate --out "$OUT/val" --scenes 16 --seed 2
 for preset in tiny small; do
-  "$BIN" train --preset "$preset" --data "$OUT/data" --out "$OUT/probe_$preset" --max-steps 1 --device cpu >/dev/null 2>&1
+  quiet "probe_$preset" "$BIN" train --preset "$preset" --data "$OUT/data" --out "$OUT/probe_$preset" --max-steps 1 --device cpu
 done
 # Each preset's own model with 30 steps of 8 scenes, a log line every 10. The logged
 # scenes/s is the mean since the run's start, which holds the GPU's start and its
@@ -56,21 +63,30 @@ for preset in ["tiny", "small"]:
     json.dump(cfg, open(f"{out}/{preset}.json", "w"))
 PY
 
-peak_mib() { nvidia-smi --query-gpu=memory.used --format=csv,noheader,nounits 2>/dev/null | head -1 || echo 0; }
-# run NAME CMD...: runs CMD, recording its wall time and the GPU memory it peaked at.
+# The GPU's memory in use (MiB), by the index `--device` names; 0 without nvidia-smi.
+GPU_INDEX=0
+case $GPU in cuda:*) GPU_INDEX=${GPU#cuda:} ;; esac
+used_mib() {
+  local v
+  v=$(nvidia-smi --id="$GPU_INDEX" --query-gpu=memory.used --format=csv,noheader,nounits 2>/dev/null | awk 'NR == 1 && /^[0-9]+$/') || true
+  echo "${v:-0}"
+}
+# run NAME CMD...: runs CMD, recording its own wall time (timed inside the job, so the
+# polling below adds nothing) and the most GPU memory in use meanwhile above what was in
+# use before it started.
 run() {
   local name=$1; shift
-  local peak=0 start end
-  start=$(date +%s.%N)
-  "$@" >"$OUT/$name.log" 2>&1 &
+  local base peak=0 now
+  base=$(used_mib)
+  { s=$(date +%s.%N); "$@"; rc=$?; echo "$s $(date +%s.%N)" >"$OUT/$name.t"; exit $rc; } >"$OUT/$name.log" 2>&1 &
   local pid=$!
   while kill -0 "$pid" 2>/dev/null; do
-    local now; now=$(peak_mib); [ "${now:-0}" -gt "$peak" ] && peak=$now
+    now=$(used_mib); [ "$now" -gt "$peak" ] && peak=$now
     sleep 0.2
   done
   wait "$pid" || { echo "$name failed:" >&2; cat "$OUT/$name.log" >&2; exit 1; }
-  end=$(date +%s.%N)
-  echo "$name $(python3 -c "print($end - $start)") $peak" >>"$OUT/times.txt"
+  [ "$peak" -gt "$base" ] && peak=$((peak - base)) || peak=0
+  echo "$name $(awk '{print $2 - $1}' "$OUT/$name.t") $peak" >>"$OUT/times.txt"
 }
 
 rm -f "$OUT/times.txt"

@@ -37,10 +37,14 @@ impl AdamW {
     pub fn step(&mut self, loss: &Tensor, lr: f64, clip: f64) -> candle_core::Result<f64> {
         let grads = loss.backward()?;
         let gs: Vec<Option<Tensor>> = self.vars.iter().map(|(_, v)| grads.get(v.as_tensor()).cloned()).collect();
-        let mut norm2 = 0.0;
-        for g in gs.iter().flatten() {
-            norm2 += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
-        }
+        // Each gradient's squared sum on its device, read back in one transfer (one wait on
+        // a GPU instead of one per variable), then summed in f64 in variable order.
+        let sums: Vec<Tensor> = gs.iter().flatten().map(|g| g.sqr()?.sum_all()).collect::<candle_core::Result<_>>()?;
+        let norm2: f64 = if sums.is_empty() {
+            0.0
+        } else {
+            Tensor::stack(&sums, 0)?.to_vec1::<f32>()?.into_iter().map(f64::from).sum()
+        };
         let norm = norm2.sqrt();
         let scale = if clip > 0.0 && norm > clip { clip / norm } else { 1.0 };
         self.step += 1;
