@@ -88,6 +88,6 @@ pub fn cumulative_advantages(
     }
     let x = Tensor::from_vec(features, (n, STATE_DIM), device)?;
     let u = Tensor::from_vec(actions, (n, 2), device)?;
-    let a = model.advantage(&x, &u)?.to_vec1::<f32>()?;
+    let a = model.advantage_values(&x, &u)?;
     Ok(a.chunks(rows_per_candidate.max(1)).map(|c| c.iter().sum()).collect())
 }

@@ -21,6 +21,7 @@
 mod advantage;
 mod coverage_loss;
 mod error;
+mod exp;
 pub mod features;
 mod labels;
 mod mean_shift;

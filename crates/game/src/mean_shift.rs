@@ -11,7 +11,6 @@
 //! or the baseline) and runs the whole fit compiled for them; the result is bitwise the
 //! same on every path ([`MeanShift::fit_baseline`] runs the baseline one).
 
-mod exp;
 mod form;
 mod kernel;
 mod masks;

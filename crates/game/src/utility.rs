@@ -12,6 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::features::STATE_DIM;
 
+mod plain;
+
 /// Sizes and the action grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -112,16 +114,31 @@ impl UtilityModel {
         &self.cfg
     }
 
+    /// The state network's last hidden layer `[N, hidden]`.
+    fn state_hidden(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        self.state[1].forward(&self.state[0].forward(x)?.relu()?)?.relu()
+    }
+
     fn state_net(&self, x: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
-        let h = self.state[1].forward(&self.state[0].forward(x)?.relu()?)?.relu()?;
+        let h = self.state_hidden(x)?;
         Ok((self.state_out.forward(&h)?, self.bias_out.forward(&h)?.squeeze(D::Minus1)?))
     }
 
     fn action_net(&self, u: &Tensor) -> candle_core::Result<Tensor> {
-        // Actions enter scaled to about unit range.
-        let scale = Tensor::new(&[1.0f32 / 3.0, 2.0], u.device())?;
-        let u = u.broadcast_mul(&scale)?;
-        self.action[1].forward(&self.action[0].forward(&u)?.tanh()?)
+        self.action[1].forward(&self.action[0].forward(&Self::scaled(u)?)?.tanh()?)
+    }
+
+    /// [`action_net`](Self::action_net) with the `tanh` in plain f32 (no gradient).
+    fn action_values(&self, u: &Tensor) -> candle_core::Result<Tensor> {
+        let hidden = self.action[0].forward(&Self::scaled(u)?)?;
+        let mut values = hidden.flatten_all()?.to_vec1::<f32>()?;
+        plain::tanh_in_place(&mut values);
+        self.action[1].forward(&Tensor::from_vec(values, hidden.shape(), hidden.device())?)
+    }
+
+    /// Actions enter scaled to about unit range.
+    fn scaled(u: &Tensor) -> candle_core::Result<Tensor> {
+        u.broadcast_mul(&Tensor::new(&[1.0f32 / 3.0, 2.0], u.device())?)
     }
 
     /// `A(x, u) = Q(x, u) - V(x)`, the log density of action `u` in state `x`.
@@ -137,6 +154,27 @@ impl UtilityModel {
         q - (lse + self.log_cell)?
     }
 
+    /// [`advantage`](Self::advantage) as plain numbers, for scoring without gradients
+    /// (the coverage loss's candidates, `analyze`): equal up to float rounding (tested
+    /// within 1e-5 relative), but the value's log-sum-exp runs row by row in f32 instead of
+    /// through four `[N, G]` tensors and the library `exp` (whose underflow path most grid
+    /// cells of a trained model take). `c(x)` is left out: it is in `Q(x, u)` and in `V(x)`
+    /// alike.
+    ///
+    /// # Shapes
+    /// - `states`: `[N, STATE_DIM]`; `actions`: `[N, 2]`; returns `N` values.
+    pub fn advantage_values(&self, states: &Tensor, actions: &Tensor) -> candle_core::Result<Vec<f32>> {
+        let g = self.state_out.forward(&self.state_hidden(states)?)?;
+        let q = (&g * self.action_values(actions)?)?.sum(D::Minus1)?.to_vec1::<f32>()?;
+        let grid = g.matmul(&self.action_values(&self.grid)?.t()?)?;
+        let width = grid.dim(1)?;
+        let grid = grid.flatten_all()?.to_vec1::<f32>()?;
+        let mut value = vec![0f32; q.len()];
+        plain::log_sum_exp_rows(&grid, width, &mut value);
+        let log_cell = self.log_cell as f32;
+        Ok(q.iter().zip(&value).map(|(q, v)| q - (v + log_cell)).collect())
+    }
+
     /// The IRL loss: minus the mean log density of the logged actions (eq. 9).
     pub fn irl_loss(&self, states: &Tensor, actions: &Tensor) -> candle_core::Result<Tensor> {
         self.advantage(states, actions)?.mean_all()?.neg()
@@ -146,6 +184,45 @@ impl UtilityModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The plain-number advantage against the tensor one, on a fresh model and on the
+    /// same model made sharp (its state output scaled by 40, so that most grid cells lie
+    /// hundreds of nats below the best and their exponentials underflow, as in a trained
+    /// model).
+    #[test]
+    fn advantage_values_match_the_tensor_advantage() {
+        use candle_core::{DType, Device};
+        use candle_nn::VarMap;
+        let map = VarMap::new();
+        let model = UtilityModel::new(&UtilityConfig::default(), VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu))
+            .unwrap();
+        let n = 300;
+        let x: Vec<f32> = (0..n * STATE_DIM).map(|i| ((i * 7919 % 997) as f32 / 997.0 - 0.5) * 4.0).collect();
+        let u: Vec<f32> = (0..n).flat_map(|i| [(i % 11) as f32 - 6.0, ((i % 7) as f32 - 3.0) / 3.0]).collect();
+        let x = Tensor::from_vec(x, (n, STATE_DIM), &Device::Cpu).unwrap();
+        let u = Tensor::from_vec(u, (n, 2), &Device::Cpu).unwrap();
+        let compare = |sharp: bool| {
+            let want = model.advantage(&x, &u).unwrap().to_vec1::<f32>().unwrap();
+            let got = model.advantage_values(&x, &u).unwrap();
+            assert_eq!(got.len(), n);
+            let spread = want.iter().fold(0f32, |m, a| m.max(-a));
+            // Both sides subtract two f32 numbers as large as the batch's largest
+            // advantages (`q` and `V`), so they agree to a few ulps of those (2 measured:
+            // 7.6e-6 at a spread of 63, 4.9e-4 at 2,600); the bound allows about 10.
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g - w).abs() <= 1e-6 * (1.0 + spread) + 1e-5 * w.abs(), "sharp {sharp}: {g} vs {w}");
+            }
+            spread
+        };
+        let mild = compare(false);
+        for (name, var) in map.data().lock().unwrap().iter() {
+            if name.starts_with("state_out") {
+                var.set(&(var.as_tensor() * 40.0).unwrap()).unwrap();
+            }
+        }
+        let sharp = compare(true);
+        assert!(sharp > 100.0 && sharp > 10.0 * mild, "the sharp model's advantages reach {sharp} (mild {mild})");
+    }
 
     #[test]
     fn config_rules_name_the_field() {

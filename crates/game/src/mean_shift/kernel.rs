@@ -22,7 +22,7 @@
 //! - more agents: the sum of square roots.
 
 use super::endpoint_at;
-use super::exp::exp_nonpositive;
+use crate::exp::exp_nonpositive;
 use super::pool::Scratch;
 
 /// Walkers per block and candidates per chunk: one AVX-512 register of f32, two AVX2 or

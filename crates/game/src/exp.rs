@@ -1,4 +1,5 @@
-//! `exp` for the kernel's Boltzmann weights, in plain f32 arithmetic: no library call,
+//! `exp` for Mean Shift's Boltzmann weights and the utility model's log-sum-exp over its
+//! action grid, in plain f32 arithmetic: no library call,
 //! so a loop of it vectorises, and the same operations (no fused multiply-adds) give
 //! the same bits on every vector width.
 //!
@@ -20,7 +21,8 @@ const ROUNDER: f32 = 12_582_912.0;
 const FLOOR: f32 = -104.0;
 const P: [f32; 6] = [1.987_569_1e-4, 1.398_199_9e-3, 8.333_452e-3, 4.166_579_6e-2, 1.666_666_5e-1, 0.5];
 
-/// `e^x` for finite `x <= 0` (the kernel's `A_k - max A`); 0 below -104.
+/// `e^x` for finite `x <= 0` (the kernel's `A_k - max A`, a grid value minus its row's
+/// largest); 0 below -104.
 #[inline(always)]
 pub(crate) fn exp_nonpositive(x: f32) -> f32 {
     let x = x.max(FLOOR);
