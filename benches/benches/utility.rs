@@ -78,7 +78,9 @@ fn utility(c: &mut Criterion) {
         .collect();
     group.throughput(Throughput::Elements(CANDIDATES as u64));
     group.bench_function("cumulative_advantages", |b| {
-        b.iter(|| black_box(cumulative_advantages(&model, &scene, pair, &candidates, 0.1, &Device::Cpu).expect("scores")))
+        b.iter(|| {
+            black_box(cumulative_advantages(&model, &scene, pair, &candidates, 0.1, &Device::Cpu).expect("scores"))
+        })
     });
     group.finish();
 }

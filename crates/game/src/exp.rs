@@ -1,7 +1,7 @@
-//! `exp` for Mean Shift's Boltzmann weights and the utility model's log-sum-exp over its
-//! action grid, in plain f32 arithmetic: no library call,
-//! so a loop of it vectorises, and the same operations (no fused multiply-adds) give
-//! the same bits on every vector width.
+//! `exp` for Mean Shift's Boltzmann weights and the utility model's scoring (its
+//! log-sum-exp over the action grid and its `tanh`), in plain f32 arithmetic: no library
+//! call, so a loop of it vectorises, and the same operations (no fused multiply-adds)
+//! give the same bits on every vector width.
 //!
 //! The usual reduction: `x = n ln 2 + r` with `n` the nearest integer to `x / ln 2`
 //! (rounded by adding and subtracting `1.5 * 2^23`, which leaves it in the sum's low
@@ -22,7 +22,7 @@ const FLOOR: f32 = -104.0;
 const P: [f32; 6] = [1.987_569_1e-4, 1.398_199_9e-3, 8.333_452e-3, 4.166_579_6e-2, 1.666_666_5e-1, 0.5];
 
 /// `e^x` for finite `x <= 0` (the kernel's `A_k - max A`, a grid value minus its row's
-/// largest); 0 below -104.
+/// largest, `-2|x|` of a `tanh`); 0 below -104.
 #[inline(always)]
 pub(crate) fn exp_nonpositive(x: f32) -> f32 {
     let x = x.max(FLOOR);

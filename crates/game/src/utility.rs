@@ -155,11 +155,13 @@ impl UtilityModel {
     }
 
     /// [`advantage`](Self::advantage) as plain numbers, for scoring without gradients
-    /// (the coverage loss's candidates, `analyze`): equal up to float rounding (tested
-    /// within 1e-5 relative), but the value's log-sum-exp runs row by row in f32 instead of
-    /// through four `[N, G]` tensors and the library `exp` (whose underflow path most grid
-    /// cells of a trained model take). `c(x)` is left out: it is in `Q(x, u)` and in `V(x)`
-    /// alike.
+    /// (the coverage loss's candidates, `analyze`). Equal up to float rounding: both
+    /// subtract two f32 numbers as large as the batch's largest advantages, and agree to
+    /// a few ulps of those (tested). The value's log-sum-exp runs row by row in f32
+    /// instead of through four `[N, G]` tensors and the library `exp` (whose underflow
+    /// path most grid cells of a trained model take), and the action network's `tanh` in
+    /// f32 too. `c(x)` is left out: it is in `Q(x, u)` and in `V(x)` alike. Non-finite
+    /// values can differ: a grid row reaching `+inf` gives `-inf` here and NaN there.
     ///
     /// # Shapes
     /// - `states`: `[N, STATE_DIM]`; `actions`: `[N, 2]`; returns `N` values.
@@ -194,8 +196,9 @@ mod tests {
         use candle_core::{DType, Device};
         use candle_nn::VarMap;
         let map = VarMap::new();
-        let model = UtilityModel::new(&UtilityConfig::default(), VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu))
-            .unwrap();
+        let model =
+            UtilityModel::new(&UtilityConfig::default(), VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu))
+                .unwrap();
         let n = 300;
         let x: Vec<f32> = (0..n * STATE_DIM).map(|i| ((i * 7919 % 997) as f32 / 997.0 - 0.5) * 4.0).collect();
         let u: Vec<f32> = (0..n).flat_map(|i| [(i % 11) as f32 - 6.0, ((i % 7) as f32 - 3.0) / 3.0]).collect();

@@ -22,8 +22,8 @@
 //! - more agents: the sum of square roots.
 
 use super::endpoint_at;
-use crate::exp::exp_nonpositive;
 use super::pool::Scratch;
+use crate::exp::exp_nonpositive;
 
 /// Walkers per block and candidates per chunk: one AVX-512 register of f32, two AVX2 or
 /// four SSE registers.

@@ -3,13 +3,14 @@
 //! - the value's log-sum-exp over the action grid, row by row: one pass for the maximum,
 //!   one for the sum of exponentials, over 16 lanes. A trained model puts most grid cells
 //!   hundreds of nats below the best one, and the library `expf` takes its slow underflow
-//!   path (errno) for each of them; [`exp_nonpositive`] returns 0 there at the price of
-//!   any other value;
+//!   path (errno) for each of them; [`exp_nonpositive`] costs the same for every input,
+//!   and the negligible terms are taken as 0;
 //! - the action network's `tanh`, from the same exponential (the library `tanhf` is a
 //!   scalar call per value).
 
 use crate::exp::exp_nonpositive;
 
+/// Values per step of the loops: one 512-bit vector, two 256-bit ones.
 const LANES: usize = 16;
 
 /// `ln sum_j e^{v_ij}` of each row `i` of `values` (`[N, width]`, row-major) into `out`
@@ -19,7 +20,12 @@ const LANES: usize = 16;
 /// # Panics
 /// Where `values.len() != out.len() * width` or `width` is 0 (the caller's shapes).
 pub(crate) fn log_sum_exp_rows(values: &[f32], width: usize, out: &mut [f32]) {
-    assert!(width > 0 && values.len() == out.len() * width, "log-sum-exp rows: shapes do not match");
+    assert!(
+        width > 0 && values.len() == out.len() * width,
+        "log-sum-exp rows: {} values for {} rows of {width}",
+        values.len(),
+        out.len()
+    );
     pulp::Arch::new().dispatch(Rows { values, width, out })
 }
 
@@ -47,6 +53,7 @@ pub(crate) fn tanh_in_place(values: &mut [f32]) {
     pulp::Arch::new().dispatch(Tanh { values })
 }
 
+/// One call of [`tanh_in_place`], run inside [`pulp::Arch::dispatch`].
 struct Tanh<'a> {
     values: &'a mut [f32],
 }
@@ -68,16 +75,15 @@ impl pulp::WithSimd for Tanh<'_> {
 #[inline(always)]
 fn tanh(x: f32) -> f32 {
     let a = x.abs();
-    // From |x| = 9 on, tanh is 1 in f32; capping keeps `e^{-2|x|}` a normal number (a
-    // subnormal result costs a microcode assist per lane).
+    // From |x| = 9 on, tanh is within 1 ulp of 1 in f32 (exactly 1 from 13 ln 2 = 9.01);
+    // capping keeps `e^{-2|x|}` a normal number (a subnormal result costs a microcode
+    // assist per lane).
     let t = exp_nonpositive(-2.0 * a.min(9.0));
     let far = (1.0 - t) / (1.0 + t);
     let s = x * x;
-    let near = ((((-5.704_988_7e-3 * s + 2.063_908_9e-2) * s - 5.373_971_6e-2) * s + 1.333_144_2e-1) * s
-        - 3.333_328_2e-1)
-        * s
-        * a
-        + a;
+    let near =
+        ((((-5.704_988_7e-3 * s + 2.063_909e-2) * s - 5.373_971_6e-2) * s + 1.333_144_2e-1) * s - 3.333_328e-1) * s * a
+            + a;
     let y = if a < 0.625 { near } else { far };
     if x.is_nan() {
         x
@@ -86,7 +92,8 @@ fn tanh(x: f32) -> f32 {
     }
 }
 
-/// Below this, `e^d` (at most 6e-39 of a sum that is at least 1) cannot change the sum.
+/// Below this, `e^d` (under 1.7e-38; 441 of them are far below the last place of a sum
+/// that is at least 1) cannot change the sum.
 const NEGLIGIBLE: f32 = -87.0;
 
 /// `e^d` for `d <= 0`, or 0 where it is negligible. Computing those as 0 rather than as
@@ -103,6 +110,7 @@ fn term(d: f32) -> f32 {
     }
 }
 
+/// `ln sum_j e^{row_j}`, NaN for a row holding one, the maximum where it is infinite.
 #[inline(always)]
 fn log_sum_exp(row: &[f32]) -> f32 {
     let chunks = row.chunks_exact(LANES);
@@ -111,17 +119,16 @@ fn log_sum_exp(row: &[f32]) -> f32 {
     let mut high = [f32::NEG_INFINITY; LANES];
     let mut nan = [0u32; LANES];
     for chunk in chunks.clone() {
-        for l in 0..LANES {
-            let v = chunk[l];
-            high[l] = if v > high[l] { v } else { high[l] };
-            nan[l] |= u32::from(v.is_nan());
+        for ((h, n), &v) in high.iter_mut().zip(nan.iter_mut()).zip(chunk) {
+            *h = if v > *h { v } else { *h };
+            *n |= u32::from(v.is_nan());
         }
     }
     let mut max = f32::NEG_INFINITY;
     let mut any_nan = false;
-    for l in 0..LANES {
-        max = if high[l] > max { high[l] } else { max };
-        any_nan |= nan[l] != 0;
+    for (&h, &n) in high.iter().zip(&nan) {
+        max = if h > max { h } else { max };
+        any_nan |= n != 0;
     }
     for &v in rest {
         max = if v > max { v } else { max };
@@ -135,8 +142,8 @@ fn log_sum_exp(row: &[f32]) -> f32 {
     }
     let mut sums = [0f32; LANES];
     for chunk in chunks {
-        for l in 0..LANES {
-            sums[l] += term(chunk[l] - max);
+        for (s, &v) in sums.iter_mut().zip(chunk) {
+            *s += term(v - max);
         }
     }
     let mut sum: f32 = rest.iter().map(|&v| term(v - max)).sum();
@@ -198,7 +205,7 @@ mod tests {
 
     #[test]
     fn tanh_within_3e_7_relative_of_f64() {
-        // Every 2^-12 over [-20, 20] (327,681 values, both sides of the switch at 0.625),
+        // Every 2^-12 over [-20, 20] (163,841 values, both sides of the switch at 0.625),
         // and every 2^-20 near 0, against f64's tanh.
         let mut values: Vec<f32> = (-(20 << 12)..=(20 << 12)).map(|i| i as f32 / 4096.0).collect();
         values.extend((1..4096).map(|i| i as f32 / 1_048_576.0));
