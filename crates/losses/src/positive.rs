@@ -8,10 +8,13 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "snake_case")]
 pub enum PositiveMode {
     /// The mode whose predicted endpoints are nearest the ground truth's, averaged over
-    /// the two agents (the paper). This is the default.
-    #[default]
+    /// the two agents (the paper's wording), chosen per decoder layer. It lets one mode
+    /// win every scene early in training and then keeps training only that one (mode
+    /// collapse, docs/model.md).
     NearestPrediction,
-    /// The mode whose intention point is nearest the ground-truth endpoints (MTR).
+    /// The mode whose intention point is nearest the ground-truth endpoints, the same for
+    /// every decoder layer (MTR). This is the default.
+    #[default]
     NearestIntention,
 }
 

@@ -23,13 +23,13 @@ pub struct LossConfig {
     pub velocity: f64,
     /// Weight of the dense future loss (when the model predicts dense futures). By default, this is 1.
     pub dense: f64,
-    /// How the positive mode is chosen. By default, the nearest prediction (the paper).
+    /// How the positive mode is chosen. By default, the nearest intention point (MTR).
     pub positive: PositiveMode,
 }
 
 impl Default for LossConfig {
     fn default() -> Self {
-        Self { alpha: 1.0, beta: 1.0, velocity: 0.2, dense: 1.0, positive: PositiveMode::NearestPrediction }
+        Self { alpha: 1.0, beta: 1.0, velocity: 0.2, dense: 1.0, positive: PositiveMode::NearestIntention }
     }
 }
 

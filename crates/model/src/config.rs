@@ -18,6 +18,48 @@ pub enum Attention {
     },
 }
 
+/// The decoder's recipe: how queries move between layers and what the heads predict
+/// (DESIGN 4, "Training recipe"; each choice measured in docs/model.md).
+///
+/// Configs written before these choices existed read as [`DecoderRecipe::original`]
+/// (fixed anchors, absolute outputs), so old checkpoints load and predict as before;
+/// the presets use [`DecoderRecipe::default`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DecoderRecipe {
+    /// Each layer's anchors are the previous layer's predicted endpoints (detached), and
+    /// their position embedding enters that layer's attention queries (MTR's dynamic
+    /// query centres). By default, this is true.
+    pub refine_anchors: bool,
+    /// Positions are predicted as offsets from a reference path: for the first layer the
+    /// straight line from the agent to its intention point at constant speed, for later
+    /// layers (with `refine_anchors`) the previous layer's path (detached). Otherwise the
+    /// heads emit absolute metres. By default, this is true.
+    pub anchor_relative: bool,
+    /// Map segments each query cross-attends to, chosen by their distance to the query's
+    /// current path (the previous layer's prediction, or its reference path), besides all
+    /// agent tokens (MTR's map collection along each query's path); 0 attends to every
+    /// token. By default, this is 0.
+    pub map_along_path: usize,
+}
+
+impl Default for DecoderRecipe {
+    fn default() -> Self {
+        Self { refine_anchors: true, anchor_relative: true, map_along_path: 0 }
+    }
+}
+
+impl DecoderRecipe {
+    /// The decoder before the recipe was tuned: fixed anchors, absolute outputs, every token.
+    pub fn original() -> Self {
+        Self { refine_anchors: false, anchor_relative: false, map_along_path: 0 }
+    }
+}
+
+fn original_recipe() -> DecoderRecipe {
+    DecoderRecipe::original()
+}
+
 /// Sizes and choices of the predictor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -42,6 +84,9 @@ pub struct ModelConfig {
     pub n_queries: usize,
     /// Predict every agent's future from the encoder too (MTR's dense future prediction).
     pub dense_future: bool,
+    /// How the decoder's layers build on each other and what the heads emit.
+    #[serde(default = "original_recipe")]
+    pub decoder: DecoderRecipe,
     /// Joint intention points, `[n_queries][4]`: both targets' endpoints, each in its
     /// own frame (see `intention_points`). Empty until computed.
     #[serde(default)]
@@ -69,6 +114,7 @@ impl ModelConfig {
                 decoder_layers: 1,
                 n_queries: 16,
                 dense_future: false,
+                decoder: DecoderRecipe::default(),
                 intention_points: Vec::new(),
             },
             "small" => ModelConfig {
@@ -82,6 +128,7 @@ impl ModelConfig {
                 decoder_layers: 2,
                 n_queries: 32,
                 dense_future: true,
+                decoder: DecoderRecipe::default(),
                 intention_points: Vec::new(),
             },
             "paper" => ModelConfig {
@@ -95,6 +142,7 @@ impl ModelConfig {
                 decoder_layers: 3,
                 n_queries: 100,
                 dense_future: true,
+                decoder: DecoderRecipe::default(),
                 intention_points: Vec::new(),
             },
             other => {

@@ -2,9 +2,10 @@
 //! PointNet-like polyline encoder and a sinusoidal position embedding.
 
 use candle_core::{DType, Device, Module, Tensor, D};
-use candle_nn::{layer_norm, linear, LayerNorm, Linear, VarBuilder};
+use candle_nn::{linear, Linear, VarBuilder};
 
 use crate::error::Result;
+use crate::norm::LayerNorm;
 
 /// Large negative bias that masks attention scores and max-pooling.
 pub(crate) const NEG: f64 = -1e9;
@@ -67,16 +68,27 @@ impl MultiHeadAttention {
     /// - `bias`: broadcastable to `[batch, n_heads, n_query, n_key]` (e.g. `[batch, 1, 1, n_key]`)
     /// - returns `[batch, n_query, dim]`
     pub fn forward(&self, query: &Tensor, memory: &Tensor, bias: Option<&Tensor>) -> Result<Tensor> {
+        self.forward_qkv(query, memory, memory, bias)
+    }
+
+    /// Attention with keys and values from different inputs (e.g. keys with a position
+    /// embedding added, values without).
+    ///
+    /// # Shapes
+    /// - `query`: `[batch, n_query, dim]`; `key`, `value`: `[batch, n_key, dim]`
+    /// - `bias`: broadcastable to `[batch, n_heads, n_query, n_key]`
+    /// - returns `[batch, n_query, dim]`
+    pub fn forward_qkv(&self, query: &Tensor, key: &Tensor, value: &Tensor, bias: Option<&Tensor>) -> Result<Tensor> {
         let (b, nq, d) = query.dims3()?;
-        let nk = memory.dim(1)?;
+        let nk = key.dim(1)?;
         let h = self.n_heads;
         let dh = d / h;
         let split = |x: Tensor, n: usize| -> candle_core::Result<Tensor> {
             x.reshape((b, n, h, dh))?.transpose(1, 2)?.contiguous()
         };
         let q = split(self.q.forward(query)?, nq)?;
-        let k = split(self.k.forward(memory)?, nk)?;
-        let v = split(self.v.forward(memory)?, nk)?;
+        let k = split(self.k.forward(key)?, nk)?;
+        let v = split(self.v.forward(value)?, nk)?;
         let mut scores = (q.matmul(&k.t()?)? / (dh as f64).sqrt())?;
         if let Some(bias) = bias {
             scores = scores.broadcast_add(bias)?;
@@ -100,9 +112,9 @@ impl TransformerLayer {
     /// A layer of width `dim`, `n_heads` heads and a `4 * dim` feed-forward.
     pub fn new(dim: usize, n_heads: usize, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
-            norm1: layer_norm(dim, 1e-5, vb.pp("norm1"))?,
+            norm1: LayerNorm::new(dim, vb.pp("norm1"))?,
             attn: MultiHeadAttention::new(dim, n_heads, vb.pp("attn"))?,
-            norm2: layer_norm(dim, 1e-5, vb.pp("norm2"))?,
+            norm2: LayerNorm::new(dim, vb.pp("norm2"))?,
             ffn: Mlp::new(&[dim, 4 * dim, dim], vb.pp("ffn"))?,
         })
     }

@@ -13,10 +13,12 @@ mod input;
 mod intention;
 mod layers;
 mod model;
+mod norm;
 
-pub use config::{Attention, ModelConfig};
+pub use config::{Attention, DecoderRecipe, ModelConfig};
 pub use error::{Error, Result};
 pub use input::ModelInput;
 pub use intention::{endpoint_pair, intention_points};
 pub use layers::{position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
 pub use model::{LayerOutput, ModelOutput, NashFormer, TRAJECTORY_CHANNELS};
+pub use norm::LayerNorm;

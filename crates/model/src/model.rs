@@ -3,13 +3,14 @@
 //! layer predicts both agents' futures for K joint modes.
 
 use candle_core::{Module, Tensor, D};
-use candle_nn::{layer_norm, linear, LayerNorm, Linear, VarBuilder};
+use candle_nn::{linear, Linear, VarBuilder};
 use nashformer_scene::token::map_channel::MAP_CHANNELS;
 
 use crate::config::ModelConfig;
 use crate::error::{Error, Result};
 use crate::input::ModelInput;
 use crate::layers::{key_bias, position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
+use crate::norm::LayerNorm;
 
 /// Values per agent and future step of a trajectory head: mu_x, mu_y, log sigma_x,
 /// log sigma_y, rho, vx, vy.
@@ -23,6 +24,11 @@ pub struct LayerOutput {
     pub trajectories: Tensor,
     /// One logit per joint mode, `[B, K]`.
     pub logits: Tensor,
+    /// The anchors this layer's queries were centred on, each view's own agent's endpoint
+    /// in its frame, `[B, 2, K, 2]`: the intention points for the first layer and, with
+    /// [`DecoderRecipe::refine_anchors`](crate::DecoderRecipe), the previous layer's
+    /// predicted endpoints after it.
+    pub anchors: Tensor,
 }
 
 /// Everything a forward pass returns, in training and in evaluation.
@@ -65,7 +71,7 @@ impl SceneEncoder {
             layers: (0..cfg.encoder_layers)
                 .map(|i| TransformerLayer::new(d, cfg.n_heads, vb.pp(format!("layers.{i}"))))
                 .collect::<Result<_>>()?,
-            norm: layer_norm(d, 1e-5, vb.pp("norm"))?,
+            norm: LayerNorm::new(d, vb.pp("norm"))?,
         })
     }
 
@@ -113,7 +119,7 @@ struct DecoderLayer {
 impl DecoderLayer {
     fn new(cfg: &ModelConfig, vb: VarBuilder) -> Result<Self> {
         let d = cfg.hidden;
-        let ln = |name: &str| layer_norm(d, 1e-5, vb.pp(name));
+        let ln = |name: &str| LayerNorm::new(d, vb.pp(name));
         Ok(Self {
             norm_self: ln("norm_self")?,
             self_attn: MultiHeadAttention::new(d, cfg.n_heads, vb.pp("self_attn"))?,
@@ -129,19 +135,29 @@ impl DecoderLayer {
     }
 
     /// # Shapes
-    /// - `queries`: `[V, K, d]`; `tokens`: `[V, N, d]`; `token_bias`: `[V, 1, 1, N]`
-    /// - returns the updated queries `[V, K, d]`, trajectories `[V, K, F, 7]`, per-view logits `[V, K]`
+    /// - `queries`: `[V, K, d]`; `pos`: the anchors' embedding `[V, K, d]`, added to the
+    ///   attention queries (and self-attention keys) when given; `tokens`: `[V, N, d]`;
+    ///   `token_bias`: `[V, 1, 1, N]` or per query `[V, 1, K, N]`
+    /// - returns the updated queries `[V, K, d]`, head outputs `[V, K, F, 7]`, per-view logits `[V, K]`
     fn forward(
         &self,
         queries: &Tensor,
+        pos: Option<&Tensor>,
         tokens: &Tensor,
         token_bias: &Tensor,
         n_future: usize,
     ) -> Result<(Tensor, Tensor, Tensor)> {
         let (v, k, d) = queries.dims3()?;
+        let with_pos = |h: Tensor| -> Result<Tensor> {
+            Ok(match pos {
+                Some(p) => (h + p)?,
+                None => h,
+            })
+        };
         let h = self.norm_self.forward(queries)?;
-        let q = (queries + self.self_attn.forward(&h, &h, None)?)?;
-        let h = self.norm_cross.forward(&q)?;
+        let hp = with_pos(h.clone())?;
+        let q = (queries + self.self_attn.forward_qkv(&hp, &hp, &h, None)?)?;
+        let h = with_pos(self.norm_cross.forward(&q)?)?;
         let q = (&q + self.cross_attn.forward(&h, tokens, Some(token_bias))?)?;
         // Pair attention: for each scene and mode, the two agents' queries attend to each other.
         let h = self.norm_pair.forward(&q)?;
@@ -155,6 +171,62 @@ impl DecoderLayer {
         let logits = self.logit_head.forward(&q)?.squeeze(D::Minus1)?;
         Ok((q, trajectories, logits))
     }
+}
+
+/// `(t + 1) / F` for the future steps, `[1, 1, F, 1]`: a constant-speed path's share of
+/// the way to its endpoint.
+fn ramp(n_future: usize, device: &candle_core::Device) -> Result<Tensor> {
+    let steps: Vec<f32> = (1..=n_future).map(|t| t as f32 / n_future as f32).collect();
+    Ok(Tensor::from_vec(steps, (1, 1, n_future, 1), device)?)
+}
+
+/// Future steps between the path points by which a query's map segments are chosen (1 s).
+const PATH_STRIDE: usize = 10;
+
+/// Per-query cross-attention bias: every agent token, and the `n_segments` map segments
+/// nearest the query's path (its centroid's distance to the agent's position or any
+/// path point one second apart); other tokens and padding masked.
+///
+/// # Shapes
+/// - `path`: `[V, K, F, 2]` (detached, in the view's frame); returns `[V, 1, K, N]`
+fn path_bias(input: &ModelInput, path: &Tensor, n_segments: usize) -> Result<Tensor> {
+    let (v, k, f, _) = path.dims4()?;
+    let n = input.token_mask.dim(1)?;
+    let a = input.agents.dim(1)?;
+    let points = path.flatten_all()?.to_vec1::<f32>()?;
+    let xy = input.token_xy.flatten_all()?.to_vec1::<f32>()?;
+    let mask = input.token_mask.flatten_all()?.to_vec1::<f32>()?;
+    let mut bias = vec![crate::layers::NEG as f32; v * k * n];
+    let mut order: Vec<(f32, usize)> = Vec::with_capacity(n);
+    for view in 0..v {
+        let valid = |t: usize| mask[view * n + t] > 0.5;
+        for query in 0..k {
+            let row = &mut bias[(view * k + query) * n..(view * k + query + 1) * n];
+            let walk = &points[(view * k + query) * f * 2..(view * k + query + 1) * f * 2];
+            order.clear();
+            for t in a..n {
+                if !valid(t) {
+                    continue;
+                }
+                let (x, y) = (xy[(view * n + t) * 2], xy[(view * n + t) * 2 + 1]);
+                let nearest = (PATH_STRIDE - 1..f)
+                    .step_by(PATH_STRIDE)
+                    .map(|s| (walk[2 * s] - x).hypot(walk[2 * s + 1] - y))
+                    .fold(x.hypot(y), f32::min);
+                order.push((nearest, t));
+            }
+            order.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
+            for &(_, t) in order.iter().take(n_segments) {
+                row[t] = 0.0;
+            }
+            for (t, r) in row.iter_mut().enumerate().take(a) {
+                if valid(t) {
+                    *r = 0.0;
+                }
+            }
+        }
+    }
+    Ok(Tensor::from_vec(bias, (v, 1, k, n), path.device())?)
 }
 
 /// The joint predictor.
@@ -228,16 +300,48 @@ impl NashFormer {
         let other = own.index_select(&Tensor::new(swap.as_slice(), own.device())?, 0)?;
         let fused = self.fusion.forward(&Tensor::cat(&[&own, &other, &input.other_pose], D::Minus1)?)?;
         // Queries: each view's own anchors, embedded, plus the fused context.
-        let anchors = self.anchors.unsqueeze(0)?.repeat((b, 1, 1, 1))?.reshape((v, k, 2))?;
+        let mut anchors = self.anchors.unsqueeze(0)?.repeat((b, 1, 1, 1))?.reshape((v, k, 2))?;
         let mut queries =
             self.query_embedding.forward(&position_embedding(&anchors, d)?)?.broadcast_add(&fused.unsqueeze(1)?)?;
+        let recipe = self.cfg.decoder;
+        // The first layer's reference path: constant speed from the agent to its anchor.
+        let mut reference = match recipe.anchor_relative {
+            true => Some(anchors.unsqueeze(2)?.broadcast_mul(&ramp(f, anchors.device())?)?),
+            false => None,
+        };
         let token_bias = key_bias(&input.token_mask)?;
         let mut layers = Vec::with_capacity(self.decoder.len());
         for layer in &self.decoder {
-            let (q, trajectories, view_logits) = layer.forward(&queries, &tokens, &token_bias, f)?;
+            let pos = match recipe.refine_anchors {
+                true => Some(self.query_embedding.forward(&position_embedding(&anchors, d)?)?),
+                false => None,
+            };
+            let bias = match (recipe.map_along_path, &reference) {
+                (0, _) | (_, None) => token_bias.clone(),
+                (m, Some(path)) => path_bias(input, path, m)?,
+            };
+            let layer_anchors = anchors.reshape((b, 2, k, 2))?;
+            let (q, head, view_logits) = layer.forward(&queries, pos.as_ref(), &tokens, &bias, f)?;
             queries = q;
+            let trajectories = match &reference {
+                Some(path) => {
+                    Tensor::cat(&[(head.narrow(D::Minus1, 0, 2)? + path)?, head.narrow(D::Minus1, 2, 5)?], D::Minus1)?
+                }
+                None => head,
+            };
+            if recipe.refine_anchors {
+                let path = trajectories.narrow(D::Minus1, 0, 2)?.detach();
+                anchors = path.narrow(2, f - 1, 1)?.squeeze(2)?;
+                if recipe.anchor_relative {
+                    reference = Some(path);
+                }
+            }
             let logits = view_logits.reshape((b, 2, k))?.sum(1)?;
-            layers.push(LayerOutput { trajectories: trajectories.reshape((b, 2, k, f, 7))?, logits });
+            layers.push(LayerOutput {
+                trajectories: trajectories.reshape((b, 2, k, f, 7))?,
+                logits,
+                anchors: layer_anchors,
+            });
         }
         let dense_future = match &self.dense_head {
             Some(head) => {

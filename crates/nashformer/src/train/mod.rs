@@ -117,8 +117,10 @@ pub fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Mean WOMD headline metrics of the 6 most probable modes on a dataset, and the mean
-/// coverage KL when a utility model is given.
+/// Mean WOMD headline metrics of the 6 most probable modes on a dataset; how spread the
+/// modes are (`top_mode_entropy`: entropy of which mode is the most probable, over the
+/// scenes, ln K at most, 0 when one mode always wins; `mode_entropy`: mean entropy of a
+/// scene's mode probabilities); and the mean coverage KL when a utility model is given.
 pub fn validate(
     model: &NashFormer,
     data: &Dataset,
@@ -129,6 +131,8 @@ pub fn validate(
     let mut acc = MetricsAccumulator::new(MotionMetricsConfig::default())?;
     let mut means = coverage::CoverageMeans::default();
     let cfg = model.config();
+    let mut top_counts = vec![0usize; cfg.n_queries];
+    let mut entropy_sum = 0.0f64;
     for start in (0..data.len()).step_by(batch_size) {
         let indices: Vec<usize> = (start..(start + batch_size).min(data.len())).collect();
         let (input, _, batch) = data.batch(&indices, cfg, device)?;
@@ -142,6 +146,8 @@ pub fn validate(
         let modes = evaluate::world_modes(&batch, &pred.trajectories, &pred.logits)?;
         for (j, (all, probs)) in modes.into_iter().enumerate() {
             let top = evaluate::top_modes(&probs, evaluate::N_PREDICTIONS);
+            top_counts[top[0]] += 1;
+            entropy_sum += entropy(probs.iter().map(|&p| f64::from(p)));
             let total: f32 = top.iter().map(|&m| probs[m]).sum();
             let chosen: Vec<_> = top.iter().map(|&m| all[m].clone()).collect();
             let weights: Vec<f32> = top.iter().map(|&m| probs[m] / total.max(1e-12)).collect();
@@ -150,11 +156,22 @@ pub fn validate(
         }
     }
     let mut metrics = evaluate::headline(&acc.report());
+    let n_scenes: usize = top_counts.iter().sum();
+    if n_scenes > 0 {
+        let shares = top_counts.iter().map(|&c| c as f64 / n_scenes as f64);
+        metrics["top_mode_entropy"] = serde_json::json!(entropy(shares));
+        metrics["mode_entropy"] = serde_json::json!(entropy_sum / n_scenes as f64);
+    }
     if let (Some(kl), Some(equilibria)) = (means.kl(), means.equilibria()) {
         metrics["coverage_kl"] = serde_json::json!(kl);
         metrics["equilibria"] = serde_json::json!(equilibria);
     }
     Ok(metrics)
+}
+
+/// Shannon entropy (nats) of a distribution.
+fn entropy(p: impl Iterator<Item = f64>) -> f64 {
+    p.filter(|&x| x > 0.0).map(|x| -x * x.ln()).sum()
 }
 
 /// A trained predictor from a run directory's newest checkpoint, its config and its step.
