@@ -2,9 +2,10 @@
 //! PointNet-like polyline encoder and a sinusoidal position embedding.
 
 use candle_core::{DType, Device, Module, Tensor, D};
-use candle_nn::{linear, Linear, VarBuilder};
+use candle_nn::VarBuilder;
 
 use crate::error::Result;
+use crate::linear::Linear;
 use crate::norm::LayerNorm;
 
 /// Large negative bias that masks attention scores and max-pooling.
@@ -19,11 +20,8 @@ pub struct Mlp {
 impl Mlp {
     /// An MLP through the given widths (`dims[0]` in, `dims.last()` out).
     pub fn new(dims: &[usize], vb: VarBuilder) -> Result<Self> {
-        let layers = dims
-            .windows(2)
-            .enumerate()
-            .map(|(i, w)| linear(w[0], w[1], vb.pp(i)))
-            .collect::<candle_core::Result<_>>()?;
+        let layers =
+            dims.windows(2).enumerate().map(|(i, w)| Linear::new(w[0], w[1], vb.pp(i))).collect::<Result<_>>()?;
         Ok(Self { layers })
     }
 }
@@ -55,10 +53,10 @@ impl MultiHeadAttention {
     /// Attention of width `dim` with `n_heads` heads.
     pub fn new(dim: usize, n_heads: usize, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
-            q: linear(dim, dim, vb.pp("q"))?,
-            k: linear(dim, dim, vb.pp("k"))?,
-            v: linear(dim, dim, vb.pp("v"))?,
-            out: linear(dim, dim, vb.pp("out"))?,
+            q: Linear::new(dim, dim, vb.pp("q"))?,
+            k: Linear::new(dim, dim, vb.pp("k"))?,
+            v: Linear::new(dim, dim, vb.pp("v"))?,
+            out: Linear::new(dim, dim, vb.pp("out"))?,
             n_heads,
         })
     }
@@ -156,7 +154,7 @@ impl PolylineEncoder {
         Ok(Self {
             pre: Mlp::new(&[in_dim, hidden, hidden], vb.pp("pre"))?,
             post: Mlp::new(&[2 * hidden, hidden, hidden], vb.pp("post"))?,
-            out: linear(hidden, out_dim, vb.pp("out"))?,
+            out: Linear::new(hidden, out_dim, vb.pp("out"))?,
         })
     }
 

@@ -12,6 +12,7 @@ mod error;
 mod input;
 mod intention;
 mod layers;
+mod linear;
 mod model;
 mod norm;
 
@@ -20,5 +21,6 @@ pub use error::{Error, Result};
 pub use input::ModelInput;
 pub use intention::{endpoint_pair, intention_points};
 pub use layers::{position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
+pub use linear::Linear;
 pub use model::{LayerOutput, ModelOutput, NashFormer, TRAJECTORY_CHANNELS};
 pub use norm::LayerNorm;

@@ -3,13 +3,14 @@
 //! layer predicts both agents' futures for K joint modes.
 
 use candle_core::{Module, Tensor, D};
-use candle_nn::{linear, Linear, VarBuilder};
+use candle_nn::VarBuilder;
 use nashformer_scene::token::map_channel::MAP_CHANNELS;
 
 use crate::config::ModelConfig;
 use crate::error::{Error, Result};
 use crate::input::ModelInput;
 use crate::layers::{key_bias, position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
+use crate::linear::Linear;
 use crate::norm::LayerNorm;
 
 /// Values per agent and future step of a trajectory head: mu_x, mu_y, log sigma_x,
@@ -66,8 +67,8 @@ impl SceneEncoder {
         Ok(Self {
             agent_encoder: PolylineEncoder::new(cfg.tokenizer.agent_channels(), d, d, vb.pp("agent_encoder"))?,
             map_encoder: PolylineEncoder::new(MAP_CHANNELS, cfg.map_hidden, cfg.map_hidden, vb.pp("map_encoder"))?,
-            map_projection: linear(cfg.map_hidden, d, vb.pp("map_projection"))?,
-            position: linear(d, d, vb.pp("position"))?,
+            map_projection: Linear::new(cfg.map_hidden, d, vb.pp("map_projection"))?,
+            position: Linear::new(d, d, vb.pp("position"))?,
             layers: (0..cfg.encoder_layers)
                 .map(|i| TransformerLayer::new(d, cfg.n_heads, vb.pp(format!("layers.{i}"))))
                 .collect::<Result<_>>()?,
