@@ -8,6 +8,7 @@
 //! - [`game`]: Mean Shift over joint trajectories, nearest-LNE labels, histograms, the coverage loss.
 //! - [`sampling`]: choosing S joint samples from K: FPS, NMS, NES.
 //! - [`metrics`]: official WOMD joint metrics and the paper's coverage metrics.
+//! - [`baselines`]: non-learned predictors (constant velocity, braking, lane templates).
 //!
 //! ```
 //! use nashformer::scene::testdata::synthetic_crossing;
@@ -17,6 +18,7 @@
 //! assert_eq!(tokens.target_track_indices, [0, 1]);
 //! ```
 
+pub use nashformer_baselines as baselines;
 pub use nashformer_game as game;
 pub use nashformer_losses as losses;
 pub use nashformer_metrics as metrics;

@@ -178,7 +178,7 @@ pub struct MetricsInput {
 }
 
 /// A scenario in the JSON input.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JsonScenario {
     /// The scenario's id.
@@ -190,7 +190,7 @@ pub struct JsonScenario {
 }
 
 /// An object in the JSON input: `states` rows are `[x, y, length, width, heading, vx, vy, valid]`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JsonObject {
     /// Its id.
@@ -202,7 +202,7 @@ pub struct JsonObject {
 }
 
 /// A number, or a boolean for the `valid` column.
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum JsonNumber {
     /// A number.
@@ -212,7 +212,7 @@ pub enum JsonNumber {
 }
 
 /// A joint prediction in the JSON input.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JsonPrediction {
     /// The group's object ids.
@@ -222,7 +222,7 @@ pub struct JsonPrediction {
 }
 
 /// A joint mode in the JSON input.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JsonMode {
     /// Confidence.
@@ -232,6 +232,56 @@ pub struct JsonMode {
 }
 
 impl JsonScenario {
+    /// The JSON form of typed predictions, which [`JsonScenario::into_typed`] reads back
+    /// unchanged: numbers written at f32 precision (shortest decimal), `valid` as a boolean,
+    /// non-finite values of invalid states (which carry no information) as 0.
+    pub fn from_typed(scenario: &ScenarioPredictions) -> Self {
+        // The f64 nearest the f32's shortest decimal prints as that decimal and reads
+        // back as the same f32.
+        let number = |v: f32| v.to_string().parse::<f64>().unwrap_or(0.0);
+        let objects = scenario
+            .objects
+            .iter()
+            .map(|o| JsonObject {
+                object_id: o.object_id,
+                object_type: o.object_type,
+                states: o
+                    .states
+                    .iter()
+                    .map(|s| {
+                        let values = [s.x, s.y, s.length, s.width, s.heading, s.vx, s.vy];
+                        let mut row: Vec<JsonNumber> = values
+                            .iter()
+                            .map(|&v| JsonNumber::Number(if s.valid || v.is_finite() { number(v) } else { 0.0 }))
+                            .collect();
+                        row.push(JsonNumber::Bool(s.valid));
+                        row
+                    })
+                    .collect(),
+            })
+            .collect();
+        let predictions = scenario
+            .predictions
+            .iter()
+            .map(|p| JsonPrediction {
+                object_ids: p.object_ids.clone(),
+                joint: p
+                    .modes
+                    .iter()
+                    .map(|m| JsonMode {
+                        confidence: number(m.confidence),
+                        trajectories: m
+                            .trajectories
+                            .iter()
+                            .map(|t| t.iter().map(|&[x, y]| [number(x), number(y)]).collect())
+                            .collect(),
+                    })
+                    .collect(),
+            })
+            .collect();
+        JsonScenario { scenario_id: scenario.scenario_id.clone(), objects, predictions }
+    }
+
     /// Converts to the typed form, naming the field of any malformed row.
     pub fn into_typed(self) -> Result<ScenarioPredictions> {
         let id = self.scenario_id;
@@ -307,5 +357,45 @@ impl JsonScenario {
             })
             .collect();
         Ok(ScenarioPredictions { scenario_id: id, objects, predictions })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn typed_predictions_round_trip_through_json() {
+        let state = |x: f32, valid: bool| TrackState {
+            x,
+            y: -2.5e3 + 0.1,
+            length: 4.6,
+            width: 1.9,
+            heading: -3.1,
+            vx: 0.3,
+            vy: f32::MIN_POSITIVE,
+            valid,
+        };
+        let scenario = ScenarioPredictions {
+            scenario_id: "round_trip".into(),
+            objects: vec![ObjectTrack {
+                object_id: 7,
+                object_type: ObjectType::Cyclist,
+                states: vec![state(1234.567, true), state(0.1, false)],
+            }],
+            predictions: vec![JointPrediction {
+                object_ids: vec![7],
+                modes: vec![JointMode { confidence: 0.3, trajectories: vec![vec![[1.0e-7, 2999.999]]] }],
+            }],
+        };
+        let text = serde_json::to_string(&JsonScenario::from_typed(&scenario)).unwrap();
+        let back: JsonScenario = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.into_typed().unwrap(), scenario);
+        // Invalid states' non-finite values are written as 0, which JSON can hold.
+        let mut gap = scenario.clone();
+        gap.objects[0].states[1].x = f32::NAN;
+        let text = serde_json::to_string(&JsonScenario::from_typed(&gap)).unwrap();
+        let back: JsonScenario = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.into_typed().unwrap().objects[0].states[1].x, 0.0);
     }
 }

@@ -1,6 +1,7 @@
 //! Command-line arguments and dispatch.
 
 mod analyze;
+mod baseline;
 mod demo;
 mod eval;
 mod generate;
@@ -48,6 +49,9 @@ enum Command {
     Train(train::TrainArgs),
     /// Score joint predictions of any model with the official WOMD metrics (JSON in, JSON out).
     Metrics(metrics::MetricsArgs),
+    /// Predict with a non-learned baseline (cv, cv-braking, lane-templates); writes the
+    /// JSON input of `metrics`.
+    Baseline(baseline::BaselineArgs),
 }
 
 /// Runs a parsed command line.
@@ -59,6 +63,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Inspect(args) => inspect::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Metrics(args) => metrics::run(args),
+        Command::Baseline(args) => baseline::run(args),
         Command::Train(args) => train::run_cli(args),
         Command::Eval(args) => eval::run(args),
         Command::Analyze(args) => analyze::run(args),

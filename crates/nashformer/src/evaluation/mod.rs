@@ -4,6 +4,7 @@
 //! known, the coverage KL of the model's K samples, and how coverage and minADE grow with
 //! the number of chosen samples (the paper's Fig. 5).
 
+pub mod baselines;
 pub mod labels;
 mod summary;
 
