@@ -31,10 +31,11 @@ pub struct DecoderRecipe {
     /// their position embedding enters that layer's attention queries (MTR's dynamic
     /// query centres). By default, this is true.
     pub refine_anchors: bool,
-    /// Positions are predicted as offsets from a reference path: for the first layer the
-    /// straight line from the agent to its intention point at constant speed, for later
-    /// layers (with `refine_anchors`) the previous layer's path (detached). Otherwise the
-    /// heads emit absolute metres. By default, this is true.
+    /// Positions are predicted as offsets from a reference path: for the first layer a
+    /// curve from the agent along its heading, at its current speed, to its anchor
+    /// ([`crate::reference`]), for later layers (with `refine_anchors`) the previous
+    /// layer's path (detached). Otherwise the heads emit absolute metres. By default, this
+    /// is true.
     pub anchor_relative: bool,
     /// Map segments each query cross-attends to, chosen by their distance to the query's
     /// current path (the previous layer's prediction, or its reference path), besides all

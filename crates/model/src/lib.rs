@@ -15,6 +15,7 @@ mod layers;
 mod linear;
 mod model;
 mod norm;
+pub mod reference;
 
 pub use config::{Attention, DecoderRecipe, ModelConfig};
 pub use error::{Error, Result};

@@ -12,6 +12,8 @@ use crate::input::ModelInput;
 use crate::layers::{key_bias, position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
 use crate::linear::Linear;
 use crate::norm::LayerNorm;
+use crate::reference::reference_paths;
+use nashformer_scene::token::agent_channel as ac;
 
 /// Values per agent and future step of a trajectory head: mu_x, mu_y, log sigma_x,
 /// log sigma_y, rho, vx, vy.
@@ -174,11 +176,20 @@ impl DecoderLayer {
     }
 }
 
-/// `(t + 1) / F` for the future steps, `[1, 1, F, 1]`: a constant-speed path's share of
-/// the way to its endpoint.
-fn ramp(n_future: usize, device: &candle_core::Device) -> Result<Tensor> {
-    let steps: Vec<f32> = (1..=n_future).map(|t| t as f32 / n_future as f32).collect();
-    Ok(Tensor::from_vec(steps, (1, 1, n_future, 1), device)?)
+/// The first layer's reference paths from the anchors and each view's own agent's current
+/// speed (see [`crate::reference`]).
+///
+/// # Shapes
+/// - `anchors`: `[V, K, 2]`; returns `[V, K, F, 2]`
+fn first_reference(input: &ModelInput, anchors: &Tensor, n_future: usize) -> Result<Tensor> {
+    let (v, k, _) = anchors.dims3()?;
+    let (_, _, h, _) = input.agents.dims4()?;
+    let vx = ac::TIME_ONE_HOT + h + ac::after_time::VX;
+    let velocity = input.agents.narrow(1, 0, 1)?.narrow(2, h - 1, 1)?.narrow(3, vx, 2)?.flatten_all()?;
+    let velocity = velocity.to_vec1::<f32>()?;
+    let speeds: Vec<f32> = velocity.chunks(2).map(|c| c[0].hypot(c[1])).collect();
+    let paths = reference_paths(&anchors.flatten_all()?.to_vec1::<f32>()?, &speeds, n_future);
+    Ok(Tensor::from_vec(paths, (v, k, n_future, 2), anchors.device())?)
 }
 
 /// Future steps between the path points by which a query's map segments are chosen (1 s).
@@ -307,7 +318,7 @@ impl NashFormer {
         let recipe = self.cfg.decoder;
         // The first layer's reference path: constant speed from the agent to its anchor.
         let mut reference = match recipe.anchor_relative {
-            true => Some(anchors.unsqueeze(2)?.broadcast_mul(&ramp(f, anchors.device())?)?),
+            true => Some(first_reference(input, &anchors, f)?),
             false => None,
         };
         let token_bias = key_bias(&input.token_mask)?;

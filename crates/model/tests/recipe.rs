@@ -62,16 +62,27 @@ fn each_layer_is_anchored_at_the_previous_layer_s_endpoints() {
     for (layer, offset) in offsets.iter().enumerate() {
         constant_head(&map, layer, *offset);
     }
-    let out = model.forward(&input(&cfg, 2)).unwrap();
+    let inp = input(&cfg, 2);
+    let out = model.forward(&inp).unwrap();
     assert_eq!(out.layers.len(), 3);
-    // Expected by hand: layer 0 follows the constant-speed line to the intention point,
-    // (t + 1) / F of the way at step t, plus its head's constant; each later layer starts
-    // from the previous layer's path and adds its own constant.
+    // Each view's own agent's current speed, read from its history's last step.
+    let (_, _, h, c) = inp.agents.dims4().unwrap();
+    let agents = inp.agents.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let vx = nashformer_scene::token::agent_channel::TIME_ONE_HOT + h + 3;
+    let a = inp.agents.dim(1).unwrap();
+    let speed = |view: usize| {
+        let row = &agents[((view * a) * h + h - 1) * c..][..c];
+        row[vx].hypot(row[vx + 1])
+    };
+    // Expected: layer 0 follows the reference path to the intention point (tested on its
+    // own in `reference`), plus its head's constant; each later layer starts from the
+    // previous layer's path and adds its own constant.
     for b in 0..2 {
         for agent in 0..2 {
             for k in 0..4 {
                 let point = cfg.intention_points[k];
                 let anchor = [point[2 * agent], point[2 * agent + 1]];
+                let reference = reference::reference_paths(&anchor, &[speed(b * 2 + agent)], F);
                 let mut expected_anchor = anchor;
                 for (layer, output) in out.layers.iter().enumerate() {
                     let anchors = output.anchors.flatten_all().unwrap().to_vec1::<f32>().unwrap();
@@ -86,10 +97,9 @@ fn each_layer_is_anchored_at_the_previous_layer_s_endpoints() {
                     }
                     let traj = paths(&output.trajectories);
                     for t in 0..F {
-                        let share = (t + 1) as f32 / F as f32;
                         for c in 0..2 {
                             let sum: f32 = offsets[..=layer].iter().map(|o| o[c]).sum();
-                            let want = anchor[c] * share + sum;
+                            let want = reference[t * 2 + c] + sum;
                             let got = traj[b][agent][k][t][c];
                             assert!((got - want).abs() < 1e-4, "layer {layer} step {t} channel {c}: {got} != {want}");
                         }
