@@ -1,6 +1,6 @@
 //! `nashformer demo --quick` end to end on a small split, as a user runs it: every row
-//! and column of the report with finite numbers, the pictures, reuse on a rerun, and a
-//! clear error when the directory holds a different study.
+//! and column of the report with finite numbers, the baselines beside the models, the
+//! pictures, reuse on a rerun, and a clear error when the directory holds a different study.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -28,7 +28,7 @@ fn quick_demo_writes_every_row_column_and_picture() {
     assert!(out.status.success(), "{stderr}");
     let report_md = dir.join("report.md");
     assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), report_md.display().to_string());
-    assert!(stderr.contains("[7/7]"), "progress through every stage: {stderr}");
+    assert!(stderr.contains("[8/8]"), "progress through every stage: {stderr}");
 
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
@@ -68,7 +68,25 @@ fn quick_demo_writes_every_row_column_and_picture() {
     }
     assert!(!report["claims"].as_array().unwrap().is_empty());
 
+    // The baselines, scored on the same test scenes as the models.
+    let baselines = report["baselines"].as_array().unwrap();
+    let kinds: Vec<&str> = baselines.iter().map(|b| b["kind"].as_str().unwrap()).collect();
+    assert_eq!(kinds, ["cv", "cv-braking", "lane-templates"]);
+    let n_test = report["evaluations"]["base"]["n_scenes"].as_u64().unwrap();
+    for b in baselines {
+        assert_eq!(b["n_scenes"].as_u64(), Some(n_test), "{b}");
+        assert!(b["min_ade"].as_f64().is_some_and(f64::is_finite), "{}: {}", b["kind"], b["min_ade"]);
+    }
+    assert!(report["baseline_fit"]["n_fit_scenes"].as_u64().unwrap() > 0);
+    assert!(report["baseline_margins"][0]["ratio"].as_f64().is_some_and(f64::is_finite));
+
     let md = std::fs::read_to_string(&report_md).unwrap();
+    assert!(md.contains("## Baselines"), "{md}");
+    for row in ["| cv |", "| cv-braking |", "| lane-templates |", "| base (NMS 2.5) |", "| game-aware (NMS 2.5) |"] {
+        assert!(md.contains(row), "report.md's baselines table has {row}");
+    }
+    assert!(md.contains("base predictor (NMS 2.5 m) minADE = "), "{md}");
+    assert!(md.contains("| baselines |"), "the Stages table times the baselines");
     for c in &columns {
         assert!(md.contains(&format!(" {c} |")), "report.md has column {c}");
     }

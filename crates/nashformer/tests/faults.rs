@@ -1,5 +1,5 @@
 //! Faults at the command line: scenes with no valid target pair and a scene with one agent
-//! and no map (skipped with a count, inspected, drawn), a diverging run (the non-finite
+//! and no map (skipped with a count by the model and the baselines alike, inspected, drawn), a diverging run (the non-finite
 //! loss stops it naming the step and the last good checkpoint is kept and loads), a full
 //! disk while checkpointing (a clear error, the last good checkpoint kept), NaN and
 //! infinite values in prediction JSON.
@@ -93,6 +93,15 @@ fn scenes_without_a_pair_or_a_map_are_counted_and_drawn() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("eval.json")).unwrap()).unwrap();
     assert_eq!(report["n_scenes"], 2);
+    // The baselines are scored on exactly those scenes (the pair-less ones are out of both).
+    let baselines = report["baselines"].as_array().unwrap();
+    assert_eq!(baselines.len(), 3);
+    for b in baselines {
+        assert_eq!(b["n_scenes"], 2, "{b}");
+        assert_eq!(b["n_skipped"], 0, "{b}");
+        assert!(b["min_ade"].as_f64().is_some_and(f64::is_finite), "{b}");
+    }
+    assert_eq!(report["baseline_templates"]["source"], "default");
 
     // The lone agent is drawn (centred on it); asking for a missing id names the count.
     let png = dir.path().join("lonely.png");

@@ -105,18 +105,33 @@ fn training_with_the_coverage_loss_runs_and_reports_it() {
     assert!(val["validation"]["equilibria"].as_f64().unwrap() >= 1.0);
     let cfg: Value = serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
     assert_eq!(cfg["game"]["gamma"], 10.0);
-    // eval with NES takes the run's utility model for the equilibrium labels.
-    ok(bin()
+    // eval with NES takes the run's utility model for the equilibrium labels; the
+    // baselines' rows follow, lane templates fitted on the given scenes.
+    let out = ok(bin()
         .args(["eval", "--sampling", "nms", "nes", "fps:12", "--checkpoint"])
         .arg(&run)
         .arg("--data")
         .arg(&data)
+        .arg("--baseline-fit")
+        .arg(&data)
         .output()
         .unwrap());
+    let table = String::from_utf8_lossy(&out.stdout);
+    for row in ["NES 10", "cv-braking", "lane-templates"] {
+        assert!(table.lines().any(|l| l.starts_with(row)), "{row} in {table}");
+    }
     let report: Value = serde_json::from_str(&std::fs::read_to_string(run.join("eval.json")).unwrap()).unwrap();
     for method in ["NMS 2.5", "NES 10", "FPS top 12"] {
         assert!(report["results"][method]["womd"]["min_ade"].as_f64().is_some(), "{method}: {report}");
     }
+    let baselines = report["baselines"].as_array().unwrap();
+    assert_eq!(baselines.len(), 3);
+    for b in baselines {
+        assert_eq!(b["n_scenes"], report["n_scenes"], "{b}");
+        assert!(b["min_ade"].as_f64().is_some_and(f64::is_finite), "{b}");
+    }
+    let n_fit = report["baseline_templates"]["n_fit_scenes"].as_u64().unwrap();
+    assert!((1..=16).contains(&n_fit), "fitted on {n_fit} of the 16 scenes");
 }
 
 #[test]

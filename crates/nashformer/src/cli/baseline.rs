@@ -54,10 +54,26 @@ pub struct BaselineArgs {
 }
 
 /// Where the lane templates come from.
-enum TemplateSource {
+#[derive(Debug, Clone)]
+pub(crate) enum TemplateSource {
+    /// [`Templates::default`], unfitted.
     Default,
+    /// A templates JSON written by `--save-templates`.
     File(PathBuf),
+    /// Fitted on these scenario files or directories.
     Fit(Vec<PathBuf>),
+}
+
+impl TemplateSource {
+    /// What a `--fit`-style argument names: nothing (the default), one `.json` file
+    /// (saved templates), or scenario files and directories to fit on.
+    pub(crate) fn from_inputs(inputs: &[PathBuf]) -> Self {
+        match inputs {
+            [] => TemplateSource::Default,
+            [file] if file.extension().is_some_and(|e| e == "json") => TemplateSource::File(file.clone()),
+            inputs => TemplateSource::Fit(inputs.to_vec()),
+        }
+    }
 }
 
 pub fn run(args: BaselineArgs) -> anyhow::Result<ExitCode> {
@@ -66,12 +82,13 @@ pub fn run(args: BaselineArgs) -> anyhow::Result<ExitCode> {
     if !lane && (!args.fit.is_empty() || args.save_templates.is_some()) {
         bail!("--fit and --save-templates are for --kind lane-templates only, not {kind}");
     }
-    let source = match args.fit.as_slice() {
-        [] => TemplateSource::Default,
-        [file] if file.extension().is_some_and(|e| e == "json") => TemplateSource::File(file.clone()),
-        inputs => TemplateSource::Fit(inputs.to_vec()),
-    };
-    let templates = if lane { Some(resolve_templates(&source)?) } else { None };
+    let templates = if lane { Some(resolve_templates(&TemplateSource::from_inputs(&args.fit))?) } else { None };
+    if let Some(templates) = &templates {
+        // The head of the ranking: what most scenes get.
+        for t in templates.templates.iter().take(8) {
+            eprintln!("  {} + {}: confidence {:.3}", t.agents[0], t.agents[1], t.confidence);
+        }
+    }
     if let (Some(path), Some(templates)) = (&args.save_templates, &templates) {
         templates.save(path)?;
         eprintln!("templates written to {}", path.display());
@@ -95,10 +112,10 @@ pub fn run(args: BaselineArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// The lane templates to predict with, said on stderr.
-fn resolve_templates(source: &TemplateSource) -> anyhow::Result<Templates> {
+pub(crate) fn resolve_templates(source: &TemplateSource) -> anyhow::Result<Templates> {
     let templates = match source {
         TemplateSource::Default => {
-            eprintln!("lane templates: the unfitted default (no --fit)");
+            eprintln!("lane templates: the unfitted default");
             Templates::default()
         }
         TemplateSource::File(path) => {
@@ -115,9 +132,5 @@ fn resolve_templates(source: &TemplateSource) -> anyhow::Result<Templates> {
             templates
         }
     };
-    // The head of the ranking: what most scenes get.
-    for t in templates.templates.iter().take(8) {
-        eprintln!("  {} + {}: confidence {:.3}", t.agents[0], t.agents[1], t.confidence);
-    }
     Ok(templates)
 }

@@ -1,12 +1,17 @@
-//! `nashformer eval --checkpoint RUN_DIR --data FILES [--sampling nms ...]`.
+//! `nashformer eval --checkpoint RUN_DIR --data FILES [--sampling nms ...]
+//! [--baseline-fit FILES | --baseline-fit TEMPLATES.json]`: the model's table, then the
+//! baselines' on the same scenes.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{anyhow, bail};
 use candle_core::Device;
+use nashformer_baselines::Templates;
 use nashformer_sampling::Sampler;
 
+use super::baseline::{resolve_templates, TemplateSource};
+use crate::evaluation::baselines::{self, BaselineScore};
 use crate::evaluation::{self, BenchmarkLabels, EvalSettings};
 use crate::train::config::GameConfig;
 use crate::train::coverage::Coverage;
@@ -41,6 +46,11 @@ pub struct EvalArgs {
     /// Mean Shift bandwidth (m) for the equilibrium labels (NES, N_modes, H_Util).
     #[arg(long, default_value_t = 10.0)]
     bandwidth: f32,
+    /// The lane-templates baseline's templates: scenario files or directories to fit them
+    /// on (their logged futures, no labels), or one templates JSON from `baseline
+    /// --save-templates`. Without it, the unfitted default templates.
+    #[arg(long, num_args = 1..)]
+    baseline_fit: Vec<PathBuf>,
 }
 
 /// A sampling method from `nms[:THRESHOLD_M]`, `fps[:TOP_K]` or `nes[:THRESHOLD_M]`.
@@ -80,6 +90,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
         None => None,
     };
     let labels = BenchmarkLabels::find(&args.data)?;
+    // Before the model's evaluation, so that a bad --baseline-fit fails at once.
+    let template_source = TemplateSource::from_inputs(&args.baseline_fit);
+    let templates = resolve_templates(&template_source)?;
     eprintln!(
         "evaluating step {} of {} on {} scenes{}",
         step,
@@ -105,20 +118,64 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     })?;
     progress.finish();
     print!("{}", evaluation::table(&report));
+    let baseline_scores = score_baselines(&data, &templates)?;
+    print!("{}", baselines::table(&baseline_scores));
+    let out = args.out.unwrap_or_else(|| args.checkpoint.join("eval.json"));
+    let text = serde_json::to_string_pretty(&report_json(
+        step,
+        &report,
+        &baseline_scores,
+        template_origin(&template_source, &templates),
+    )?)?;
+    nashformer_scene::write_atomically(&out, |mut f| std::io::Write::write_all(&mut f, text.as_bytes()))?;
+    eprintln!("report: {}", out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// eval.json: the model's report per sampling method, then the baselines'.
+fn report_json(
+    step: usize,
+    report: &evaluation::EvalReport,
+    baselines: &[BaselineScore],
+    templates: serde_json::Value,
+) -> anyhow::Result<serde_json::Value> {
     let results: serde_json::Map<String, serde_json::Value> = report
         .samplers
         .iter()
         .map(|s| Ok((s.sampler.clone(), serde_json::to_value(s)?)))
         .collect::<anyhow::Result<_>>()?;
-    let out = args.out.unwrap_or_else(|| args.checkpoint.join("eval.json"));
-    let text = serde_json::to_string_pretty(&serde_json::json!({
+    Ok(serde_json::json!({
         "checkpoint_step": step,
-        "n_scenes": data.len(),
+        "n_scenes": report.n_scenes,
         "coverage_kl": report.coverage_kl,
         "equilibria": report.equilibria,
         "results": results,
-    }))?;
-    nashformer_scene::write_atomically(&out, |mut f| std::io::Write::write_all(&mut f, text.as_bytes()))?;
-    eprintln!("report: {}", out.display());
-    Ok(ExitCode::SUCCESS)
+        "baselines": baselines,
+        "baseline_templates": templates,
+    }))
+}
+
+/// The baselines scored on exactly the scenes the model was (the dataset's: scenes
+/// without a target pair are out of both).
+fn score_baselines(data: &Dataset, templates: &Templates) -> anyhow::Result<Vec<BaselineScore>> {
+    let scores = baselines::score_all(&data.scenarios, templates)?;
+    if let Some(s) = scores.iter().find(|s| s.n_scenes != data.len()) {
+        bail!(
+            "baseline {} scored {} scenes, the model {}: they must be the same scenes",
+            s.kind,
+            s.n_scenes,
+            data.len()
+        );
+    }
+    Ok(scores)
+}
+
+/// Where the lane templates came from, for eval.json.
+fn template_origin(source: &TemplateSource, templates: &Templates) -> serde_json::Value {
+    let source = match source {
+        TemplateSource::Default => serde_json::json!("default"),
+        TemplateSource::File(path) => serde_json::json!({ "file": path }),
+        TemplateSource::Fit(inputs) => serde_json::json!({ "fit": inputs }),
+    };
+    serde_json::json!({ "source": source, "n_fit_scenes": templates.n_fit_scenes })
 }

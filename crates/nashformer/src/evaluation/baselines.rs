@@ -80,6 +80,32 @@ pub fn run_baseline(
     Ok(BaselineRun { predictions, score })
 }
 
+/// Every baseline ([`BaselineKind::ALL`], in that order) scored on `scenarios`, lane
+/// templates from `templates`: the rows every evaluation shows beside a model's.
+pub fn score_all(scenarios: &[Scenario], templates: &Templates) -> anyhow::Result<Vec<BaselineScore>> {
+    BaselineKind::ALL.into_iter().map(|kind| Ok(run_baseline(kind, scenarios, Some(templates))?.score)).collect()
+}
+
+/// A plain-text table of baseline scores: the WOMD columns of [`crate::evaluation::table`]
+/// and the scenes scored.
+pub fn table(scores: &[BaselineScore]) -> String {
+    let g = |v: Option<f32>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
+    let mut out =
+        format!("{:<14} {:>7} {:>7} {:>6} {:>6} {:>7}\n", "baseline", "minADE", "minFDE", "MR", "mAP", "scenes");
+    for s in scores {
+        out += &format!(
+            "{:<14} {:>7} {:>7} {:>6} {:>6} {:>7}\n",
+            s.kind.name(),
+            g(s.min_ade),
+            g(s.min_fde),
+            g(s.miss_rate),
+            g(s.map),
+            s.n_scenes
+        );
+    }
+    out
+}
+
 /// One scenario's ground truth and the baseline's joint prediction, `None` when it has
 /// no target pair.
 pub fn scenario_predictions(

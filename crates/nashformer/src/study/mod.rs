@@ -1,13 +1,14 @@
 //! The ablation study of the paper's Table 2 on the built-in benchmark: generate splits,
 //! compute joint intention points, train the utility model, train a base predictor
 //! (gamma = 0) and a game-aware one (gamma > 0) from the same seed, evaluate both with
-//! FPS (top 24, top 12), NMS (2.5 m, 10 m) and NES (10 m), and write `report.md`,
-//! `report.json` and pictures. `nashformer demo` and `nashformer experiment ablation`
-//! run it with different [`Plan`]s.
+//! FPS (top 24, top 12), NMS (2.5 m, 10 m) and NES (10 m), score the non-learned
+//! baselines on the same test scenes, and write `report.md`, `report.json` and pictures.
+//! `nashformer demo` and `nashformer experiment ablation` run it with different [`Plan`]s.
 //!
 //! Every stage leaves its output in the study directory and a rerun reuses what is
 //! complete (an interrupted training resumes from its checkpoint).
 
+mod baselines;
 mod figures;
 pub mod plan;
 mod report;
@@ -29,6 +30,7 @@ use crate::train::coverage::Coverage;
 use crate::train::data::{tfrecord_files, Dataset};
 use crate::train::{checkpoint, load_trained, TrainRun};
 
+pub use baselines::StudyBaselines;
 pub use plan::Plan;
 
 /// The two predictors of the study.
@@ -73,6 +75,8 @@ pub struct StudyResults {
     pub reports: Vec<EvalReport>,
     /// Per model: the kept test scenes.
     pub details: Vec<Vec<SceneDetail>>,
+    /// The baselines on the test split's scenes.
+    pub baselines: StudyBaselines,
     /// The test split.
     pub test: Dataset,
     /// Stage wall times.
@@ -202,7 +206,7 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
         plan.n_queries,
         plan.predictor_steps
     );
-    let mut stages = Stages { times: Vec::new(), n: 7, done: 0 };
+    let mut stages = Stages { times: Vec::new(), n: 8, done: 0 };
     let data = dir.join("data");
     let (train_dir, val_dir, test_dir) = (data.join("train"), data.join("val"), data.join("test"));
 
@@ -308,6 +312,10 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
     }
     stages.finish("evaluate", t, false);
 
+    let t = stages.start("the baselines on the test split (lane templates fitted on the training split)");
+    let baselines = baselines::run(&train_dir, &test, &dir.join(baselines::TEMPLATES_FILE))?;
+    stages.finish("baselines", t, false);
+
     let t = stages.start("the report and pictures");
     let mut results = StudyResults {
         plan: plan.clone(),
@@ -315,6 +323,7 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
         utility,
         reports,
         details,
+        baselines,
         test,
         times: Vec::new(),
         total_seconds: 0.0,

@@ -1,11 +1,12 @@
-//! `report.md` and `report.json`: the ablation table, the paper's numbers for the same
-//! rows, and which of the paper's claims this run supports.
+//! `report.md` and `report.json`: the ablation table, the baselines beside the models,
+//! the paper's numbers for the same rows, and which of the paper's claims this run supports.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use super::baselines;
 use super::figures::Picture;
 use super::{sampler_index, StudyResults, MODELS};
 use crate::evaluation::SamplerReport;
@@ -130,7 +131,8 @@ fn round3(v: f64) -> f64 {
     }
 }
 
-fn fmt(v: Option<f64>) -> String {
+/// A value as the report's tables show it (three decimals, `-` when not measured).
+pub(super) fn fmt(v: Option<f64>) -> String {
     v.map_or("-".into(), |v| format!("{:.3}", round3(v)))
 }
 
@@ -306,6 +308,7 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
            labelers; recall is the share of the scene's ground-truth outcomes (probability >= 0.05) that some \
            chosen sample realises, plain and probability-weighted. minADE, minFDE, miss rate and mAP are the \
            official WOMD joint metrics of the 6 chosen modes (mean over the reported breakdowns).\n\n";
+    md += &baselines::section(results);
     md += "## The paper's numbers for the same rows (WOMD interactive validation, quoted as reference)\n\n";
     md += &markdown_table(&rows, true);
     md += "\nKL, minADE, N_modes and the entropies from the paper's Table 2 (ablation); minFDE, miss rate and mAP \
@@ -353,7 +356,8 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
     let _ = writeln!(
         md,
         "Files: `plan.json`, `data/` (the splits), `intention_points.json`, `utility/`, `runs/base` and `runs/game` \
-         (checkpoints, `metrics.jsonl`), `report.json`, `pictures/`."
+         (checkpoints, `metrics.jsonl`), `{}`, `report.json`, `pictures/`.",
+        baselines::TEMPLATES_FILE
     );
     let dir = &results.dir;
     let evaluations = MODELS
@@ -367,6 +371,10 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
         "rows": rows,
         "claims": claims,
         "evaluations": evaluations,
+        "baselines": results.baselines.scores,
+        "baseline_fit": { "split": "train", "n_fit_scenes": results.baselines.n_fit_scenes,
+                          "n_skipped": results.baselines.n_fit_skipped },
+        "baseline_margins": baselines::margins(results),
         "utility": results.utility,
         "stages": results.times,
         "total_seconds": results.total_seconds,
