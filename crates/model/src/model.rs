@@ -317,7 +317,10 @@ impl NashFormer {
             self.query_embedding.forward(&position_embedding(&anchors, d)?)?.broadcast_add(&fused.unsqueeze(1)?)?;
         let recipe = self.cfg.decoder;
         // The first layer's reference path: constant speed from the agent to its anchor.
-        let mut reference = match recipe.anchor_relative {
+        // The path each query is on: where its map segments are gathered (see
+        // `DecoderRecipe::map_along_path`), and, with `anchor_relative`, what it predicts
+        // offsets from.
+        let mut path = match recipe.anchor_relative || recipe.map_along_path > 0 {
             true => Some(first_reference(input, &anchors, f)?),
             false => None,
         };
@@ -328,25 +331,26 @@ impl NashFormer {
                 true => Some(self.query_embedding.forward(&position_embedding(&anchors, d)?)?),
                 false => None,
             };
-            let bias = match (recipe.map_along_path, &reference) {
+            let bias = match (recipe.map_along_path, &path) {
                 (0, _) | (_, None) => token_bias.clone(),
-                (m, Some(path)) => path_bias(input, path, m)?,
+                (m, Some(p)) => path_bias(input, p, m)?,
             };
             let layer_anchors = anchors.reshape((b, 2, k, 2))?;
             let (q, head, view_logits) = layer.forward(&queries, pos.as_ref(), &tokens, &bias, f)?;
             queries = q;
-            let trajectories = match &reference {
-                Some(path) => {
-                    Tensor::cat(&[(head.narrow(D::Minus1, 0, 2)? + path)?, head.narrow(D::Minus1, 2, 5)?], D::Minus1)?
+            let trajectories = match (&path, recipe.anchor_relative) {
+                (Some(p), true) => {
+                    Tensor::cat(&[(head.narrow(D::Minus1, 0, 2)? + p)?, head.narrow(D::Minus1, 2, 5)?], D::Minus1)?
                 }
-                None => head,
+                _ => head,
             };
+            let predicted = trajectories.narrow(D::Minus1, 0, 2)?.detach();
             if recipe.refine_anchors {
-                let path = trajectories.narrow(D::Minus1, 0, 2)?.detach();
-                anchors = path.narrow(2, f - 1, 1)?.squeeze(2)?;
-                if recipe.anchor_relative {
-                    reference = Some(path);
-                }
+                anchors = predicted.narrow(2, f - 1, 1)?.squeeze(2)?;
+            }
+            // Without refinement, relative outputs keep the first reference in every layer.
+            if recipe.refine_anchors || !recipe.anchor_relative {
+                path = Some(predicted);
             }
             let logits = view_logits.reshape((b, 2, k))?.sum(1)?;
             layers.push(LayerOutput {

@@ -55,7 +55,7 @@ fn paths(t: &Tensor) -> Vec<Vec<Vec<Vec<Vec<f32>>>>> {
 
 #[test]
 fn each_layer_is_anchored_at_the_previous_layer_s_endpoints() {
-    let cfg = config(DecoderRecipe::default());
+    let cfg = config(DecoderRecipe { refine_anchors: true, anchor_relative: true, map_along_path: 0 });
     let map = VarMap::new();
     let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
     let offsets = [[1.0, 0.0], [0.0, 2.0], [-0.5, 0.25]];
@@ -136,11 +136,42 @@ fn the_original_recipe_keeps_the_anchors_and_emits_absolute_positions() {
 }
 
 #[test]
+fn absolute_outputs_are_refined_at_their_endpoints() {
+    let cfg = config(DecoderRecipe::default());
+    assert!(cfg.decoder.refine_anchors && !cfg.decoder.anchor_relative);
+    let map = VarMap::new();
+    let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+    let offsets = [[4.0, 1.0], [-2.0, 0.5], [7.0, 7.0]];
+    for (layer, offset) in offsets.iter().enumerate() {
+        constant_head(&map, layer, *offset);
+    }
+    let out = model.forward(&input(&cfg, 1)).unwrap();
+    // Each head emits its constant in metres; the next layer is anchored there.
+    for (layer, output) in out.layers.iter().enumerate() {
+        let anchors = output.anchors.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let traj = paths(&output.trajectories);
+        for agent in 0..2 {
+            for k in 0..4 {
+                let want = match layer {
+                    0 => [cfg.intention_points[k][2 * agent], cfg.intention_points[k][2 * agent + 1]],
+                    _ => offsets[layer - 1],
+                };
+                assert_eq!(&anchors[(agent * 4 + k) * 2..][..2], &want, "layer {layer} agent {agent} mode {k}");
+                assert_eq!(&traj[0][agent][k][F - 1][..2], &offsets[layer]);
+            }
+        }
+    }
+}
+
+#[test]
 fn gradients_reach_every_layer() {
+    let relative = DecoderRecipe { anchor_relative: true, ..DecoderRecipe::default() };
     for decoder in [
         DecoderRecipe::original(),
         DecoderRecipe::default(),
+        relative,
         DecoderRecipe { map_along_path: 8, ..DecoderRecipe::default() },
+        DecoderRecipe { map_along_path: 8, ..relative },
     ] {
         let cfg = config(decoder);
         let map = VarMap::new();

@@ -250,3 +250,65 @@ fn the_gpu_follows_the_cpu() {
         assert!((g - c).abs() <= 1e-3 * c.abs(), "{key}: GPU {g}, CPU {c}");
     }
 }
+
+/// The predictor's regression guard: sizes of a run that the default recipe (`train
+/// --preset tiny`, stopped after `GUARD_STEPS` steps) must pass, and the floor of its
+/// mode spread. With candle-nn's layer norm (no gradient into
+/// the encoder) and the positive mode chosen per layer by the nearest prediction, the
+/// same run failed both checks (see docs/model.md, "The regression guard").
+const GUARD_TRAIN_SCENES: u32 = 400;
+const GUARD_VAL_SCENES: u32 = 60;
+const GUARD_STEPS: usize = 300;
+/// Entropy (nats) of which mode is the most probable across the validation scenes; 0
+/// when one mode always wins, ln 16 = 2.77 at most for the `tiny` preset's 16 queries.
+const GUARD_ENTROPY_FLOOR: f64 = 1.0;
+
+/// The mean minADE of a `metrics` report over its rows.
+fn report_min_ade(report: &serde_json::Value) -> f64 {
+    report["mean"]["min_ade"].as_f64().expect("a mean minADE")
+}
+
+#[test]
+fn the_default_recipe_beats_the_braking_baseline_without_collapsing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train_dir, val_dir) = (dir.path().join("train"), dir.path().join("val"));
+    generate(&train_dir, GUARD_TRAIN_SCENES, 61);
+    generate(&val_dir, GUARD_VAL_SCENES, 62);
+    let predictions = dir.path().join("braking.json");
+    let out = bin()
+        .args(["baseline", "--kind", "cv-braking", "--data"])
+        .arg(&val_dir)
+        .arg("--out")
+        .arg(&predictions)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = bin().args(["metrics", "--input"]).arg(&predictions).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let baseline = report_min_ade(&serde_json::from_slice(&out.stdout).unwrap());
+
+    // `train --preset tiny` as a user runs it, stopped early: its schedule and periods.
+    let run = dir.path().join("run");
+    let out = bin()
+        .args(["train", "--preset", "tiny", "--seed", "7", "--max-steps", &GUARD_STEPS.to_string(), "--data"])
+        .arg(&train_dir)
+        .arg("--val")
+        .arg(&val_dir)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let last = text
+        .lines()
+        .rev()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|v| v.get("validation").is_some())
+        .expect("a validation line");
+    let model = last["validation"]["min_ade"].as_f64().unwrap();
+    let entropy = last["validation"]["top_mode_entropy"].as_f64().unwrap();
+    eprintln!("validation minADE {model:.3} m against cv-braking {baseline:.3} m; top-mode entropy {entropy:.3} nats");
+    assert!(model < baseline, "the model's validation minADE {model} is not below cv-braking's {baseline}");
+    assert!(entropy > GUARD_ENTROPY_FLOOR, "the modes collapsed: top-mode entropy {entropy} <= {GUARD_ENTROPY_FLOOR}");
+}

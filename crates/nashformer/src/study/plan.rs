@@ -58,7 +58,7 @@ impl Plan {
             utility_steps: 300,
             predictor_steps: 1200,
             batch_size: 8,
-            learning_rate: 1e-3,
+            learning_rate: 3e-3,
             gamma: 10.0,
             bandwidth: 10.0,
             rho: 1.0,
@@ -98,6 +98,8 @@ impl Plan {
             test_scenes: 1000,
             utility_steps: 600,
             predictor_steps: 4000,
+            // 3e-3 is measured for `tiny` only (docs/model.md); the larger presets keep 1e-3.
+            learning_rate: 1e-3,
             validate_every: 500,
             n_pictures: 4,
             ..Self::demo()

@@ -5,11 +5,14 @@ use nashformer_losses::LossConfig;
 use nashformer_model::ModelConfig;
 use serde::{Deserialize, Serialize};
 
+/// The `tiny` preset's peak learning rate.
+pub const TINY_LEARNING_RATE: f64 = 3e-3;
+
 /// Optimiser and schedule.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OptimConfig {
-    /// Peak learning rate. By default, 1e-3.
+    /// Peak learning rate. By default, 1e-3 ([`TINY_LEARNING_RATE`] in the `tiny` preset).
     pub learning_rate: f64,
     /// AdamW weight decay. By default, 0.01.
     pub weight_decay: f64,
@@ -114,13 +117,16 @@ fn default_rho() -> f32 {
 }
 
 impl TrainConfig {
-    /// A preset model with default training settings.
+    /// A preset model with default training settings; the `tiny` preset trains at a peak
+    /// learning rate of 3e-3 (measured against 1e-3 in docs/model.md), the others at the
+    /// default 1e-3.
     pub fn preset(name: &str) -> anyhow::Result<Self> {
+        let learning_rate = if name == "tiny" { TINY_LEARNING_RATE } else { OptimConfig::default().learning_rate };
         Ok(Self {
             model: ModelConfig::preset(name)?,
             game: None,
             loss: LossConfig::default(),
-            optim: OptimConfig::default(),
+            optim: OptimConfig { learning_rate, ..OptimConfig::default() },
             seed: 0,
         })
     }
