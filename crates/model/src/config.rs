@@ -40,13 +40,14 @@ pub struct DecoderRecipe {
     /// Map segments each query cross-attends to, chosen by their distance to the query's
     /// current path (the previous layer's prediction; for the first layer the reference
     /// path of `anchor_relative`), besides all agent tokens (MTR's map collection along
-    /// each query's path); 0 attends to every token. By default, this is 0.
+    /// each query's path); 0 attends to every token. By default, this is 16 (measured on
+    /// the `tiny` preset's 48 segments, docs/model.md).
     pub map_along_path: usize,
 }
 
 impl Default for DecoderRecipe {
     fn default() -> Self {
-        Self { refine_anchors: true, anchor_relative: false, map_along_path: 0 }
+        Self { refine_anchors: true, anchor_relative: false, map_along_path: 16 }
     }
 }
 

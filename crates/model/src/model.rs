@@ -370,3 +370,57 @@ impl NashFormer {
         Ok(ModelOutput { layers, dense_future })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{DType, Device};
+
+    use super::*;
+
+    /// Two agents and four segments (the last padding); query 0 drives along +x to 80 m,
+    /// query 1 along +y. Distances worked out by hand from the path points one second
+    /// apart (10, 20, ..., 80 m) and the agent's position: for query 0 the segments at
+    /// (10, 0) and (50, 0) lie on the path (0 m) and (10, 30) is 30 m off; for query 1,
+    /// (10, 0) is 10 m from the agent, (10, 30) 10 m from (0, 30), (50, 0) 50 m away.
+    #[test]
+    fn each_query_sees_the_agents_and_the_segments_nearest_its_path() {
+        let dev = Device::Cpu;
+        let (v, a, s, f) = (2, 2, 4, 80);
+        let n = a + s;
+        let xy: Vec<f32> = [[0.0, 0.0], [5.0, 5.0], [10.0, 0.0], [50.0, 0.0], [10.0, 30.0], [0.0, -3.0]]
+            .iter()
+            .flatten()
+            .copied()
+            .collect();
+        let mask = [1f32, 1.0, 1.0, 1.0, 1.0, 0.0];
+        let zeros = |shape: &[usize]| Tensor::zeros(shape, DType::F32, &dev).unwrap();
+        let input = ModelInput {
+            batch_size: 1,
+            agents: zeros(&[v, a, 1, 1]),
+            agents_valid: zeros(&[v, a, 1]),
+            map: zeros(&[v, s, 1, 1]),
+            map_valid: zeros(&[v, s, 1]),
+            token_mask: Tensor::from_vec([mask, mask].concat(), (v, n), &dev).unwrap(),
+            token_xy: Tensor::from_vec([xy.clone(), xy].concat(), (v, n, 2), &dev).unwrap(),
+            local_bias: None,
+            other_pose: zeros(&[v, 4]),
+        };
+        let mut path = Vec::new();
+        for _view in 0..v {
+            for axis in 0..2 {
+                for t in 1..=f {
+                    let d = t as f32;
+                    path.extend(if axis == 0 { [d, 0.0] } else { [0.0, d] });
+                }
+            }
+        }
+        let path = Tensor::from_vec(path, (v, 2, f, 2), &dev).unwrap();
+        let bias = path_bias(&input, &path, 2).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let open = |row: &[f32]| row.iter().map(|&b| b == 0.0).collect::<Vec<_>>();
+        for view in 0..v {
+            let rows = &bias[view * 2 * n..(view + 1) * 2 * n];
+            assert_eq!(open(&rows[..n]), [true, true, true, true, false, false], "query 0");
+            assert_eq!(open(&rows[n..]), [true, true, true, false, true, false], "query 1");
+        }
+    }
+}

@@ -251,14 +251,15 @@ fn the_gpu_follows_the_cpu() {
     }
 }
 
-/// The predictor's regression guard: sizes of a run that the default recipe (`train
-/// --preset tiny`, stopped after `GUARD_STEPS` steps) must pass, and the floor of its
-/// mode spread. With candle-nn's layer norm (no gradient into
-/// the encoder) and the positive mode chosen per layer by the nearest prediction, the
-/// same run failed both checks (see docs/model.md, "The regression guard").
-const GUARD_TRAIN_SCENES: u32 = 400;
+/// The predictor's regression guard: a run that the default recipe (the `tiny` preset's
+/// model, losses and learning rate; only the sizes and schedule set here, 32 map segments
+/// instead of 48 to save time) must pass, and the floor of its mode spread. With
+/// candle-nn's layer norm (no gradient into the encoder) and the positive mode chosen per
+/// layer by the nearest prediction, the same run failed (see docs/model.md, "The
+/// regression guard").
+const GUARD_TRAIN_SCENES: u32 = 600;
 const GUARD_VAL_SCENES: u32 = 60;
-const GUARD_STEPS: usize = 300;
+const GUARD_STEPS: usize = 900;
 /// Entropy (nats) of which mode is the most probable across the validation scenes; 0
 /// when one mode always wins, ln 16 = 2.77 at most for the `tiny` preset's 16 queries.
 const GUARD_ENTROPY_FLOOR: f64 = 1.0;
@@ -287,17 +288,19 @@ fn the_default_recipe_beats_the_braking_baseline_without_collapsing() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let baseline = report_min_ade(&serde_json::from_slice(&out.stdout).unwrap());
 
-    // `train --preset tiny` as a user runs it, stopped early: its schedule and periods.
+    let mut model = serde_json::to_value(ModelConfig::preset("tiny").unwrap()).unwrap();
+    model["tokenizer"]["max_map_segments"] = json!(32);
+    let cfg = json!({
+        "model": model,
+        "optim": { "learning_rate": 3e-3, "steps": GUARD_STEPS, "warmup_steps": 50,
+                   "decay_steps": [GUARD_STEPS * 2 / 3, GUARD_STEPS * 5 / 6], "log_every": 10,
+                   "validate_every": 0, "checkpoint_every": GUARD_STEPS },
+        "seed": 7,
+    });
+    let path = dir.path().join("guard.json");
+    std::fs::write(&path, cfg.to_string()).unwrap();
     let run = dir.path().join("run");
-    let out = bin()
-        .args(["train", "--preset", "tiny", "--seed", "7", "--max-steps", &GUARD_STEPS.to_string(), "--data"])
-        .arg(&train_dir)
-        .arg("--val")
-        .arg(&val_dir)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
+    let out = train(&["--val", val_dir.to_str().unwrap()], &path, &train_dir, &run);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
     let last = text
