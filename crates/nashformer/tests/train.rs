@@ -153,16 +153,22 @@ const COVERAGE_STEPS: usize = 200;
 const COVERAGE_BANDWIDTH: f32 = 1.0;
 const COVERAGE_MAX_RATIO: f64 = 0.7;
 
-/// The final validation's coverage KL and equilibria per scene of a run.
-fn final_validation(run: &Path) -> (f64, f64) {
+/// The last validation of a run's `metrics.jsonl`.
+fn last_validation(run: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
-    let v = text
+    let line = text
         .lines()
         .rev()
         .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
         .find(|v| v.get("validation").is_some())
         .expect("a validation line");
-    (v["validation"]["coverage_kl"].as_f64().unwrap(), v["validation"]["equilibria"].as_f64().unwrap())
+    line["validation"].clone()
+}
+
+/// The final validation's coverage KL and equilibria per scene of a run.
+fn final_validation(run: &Path) -> (f64, f64) {
+    let v = last_validation(run);
+    (v["coverage_kl"].as_f64().unwrap(), v["equilibria"].as_f64().unwrap())
 }
 
 #[test]
@@ -254,9 +260,10 @@ fn the_gpu_follows_the_cpu() {
 /// The predictor's regression guard: a run that the default recipe (the `tiny` preset's
 /// model, losses and learning rate; only the sizes and schedule set here, 32 map segments
 /// instead of 48 to save time) must pass, and the floor of its mode spread. With
-/// candle-nn's layer norm (no gradient into the encoder) and the positive mode chosen per
-/// layer by the nearest prediction, the same run failed (see docs/model.md, "The
-/// regression guard").
+/// candle-nn's layer norm (no gradient into the encoder), the positive mode chosen per
+/// layer by the nearest prediction and fixed anchors, the same run failed: validation
+/// minADE 4.39 m at the old learning rate 1e-3 and 3.48 m at 3e-3, against cv-braking's
+/// 3.19 m; the recipe of 2026-12-18 reached 2.62 m (release build, 2026-12-18).
 const GUARD_TRAIN_SCENES: u32 = 600;
 const GUARD_VAL_SCENES: u32 = 60;
 const GUARD_STEPS: usize = 900;
@@ -302,15 +309,9 @@ fn the_default_recipe_beats_the_braking_baseline_without_collapsing() {
     let run = dir.path().join("run");
     let out = train(&["--val", val_dir.to_str().unwrap()], &path, &train_dir, &run);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
-    let last = text
-        .lines()
-        .rev()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
-        .find(|v| v.get("validation").is_some())
-        .expect("a validation line");
-    let model = last["validation"]["min_ade"].as_f64().unwrap();
-    let entropy = last["validation"]["top_mode_entropy"].as_f64().unwrap();
+    let last = last_validation(&run);
+    let model = last["min_ade"].as_f64().unwrap();
+    let entropy = last["top_mode_entropy"].as_f64().unwrap();
     eprintln!("validation minADE {model:.3} m against cv-braking {baseline:.3} m; top-mode entropy {entropy:.3} nats");
     assert!(model < baseline, "the model's validation minADE {model} is not below cv-braking's {baseline}");
     assert!(entropy > GUARD_ENTROPY_FLOOR, "the modes collapsed: top-mode entropy {entropy} <= {GUARD_ENTROPY_FLOOR}");
