@@ -316,7 +316,6 @@ impl NashFormer {
         let mut queries =
             self.query_embedding.forward(&position_embedding(&anchors, d)?)?.broadcast_add(&fused.unsqueeze(1)?)?;
         let recipe = self.cfg.decoder;
-        // The first layer's reference path: constant speed from the agent to its anchor.
         // The path each query is on: where its map segments are gathered (see
         // `DecoderRecipe::map_along_path`), and, with `anchor_relative`, what it predicts
         // offsets from.
@@ -327,6 +326,9 @@ impl NashFormer {
         let token_bias = key_bias(&input.token_mask)?;
         let mut layers = Vec::with_capacity(self.decoder.len());
         for layer in &self.decoder {
+            // With refinement, each layer's attention also sees its anchors' embedding (for
+            // the first layer computed again rather than shared with the queries', which
+            // would change the order gradients are summed in).
             let pos = match recipe.refine_anchors {
                 true => Some(self.query_embedding.forward(&position_embedding(&anchors, d)?)?),
                 false => None,

@@ -12,7 +12,7 @@ use nashformer_baselines::{predict, BaselineKind, Error as BaselineError, Templa
 use nashformer_metrics::womd::{
     JsonScenario, MetricsAccumulator, MetricsReport, MotionMetricsConfig, ScenarioPredictions,
 };
-use nashformer_scene::{ReadOptions, Scenario, ScenarioReader};
+use nashformer_scene::Scenario;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -141,9 +141,7 @@ pub fn scenario_predictions(
 pub fn load_scenarios(inputs: &[PathBuf]) -> anyhow::Result<Vec<Scenario>> {
     let mut scenarios = Vec::new();
     for file in tfrecord_files(inputs)? {
-        for scenario in ScenarioReader::open(&file, ReadOptions::default())? {
-            scenarios.push(scenario?);
-        }
+        scenarios.extend(nashformer_scene::read_scenarios(&file)?);
     }
     Ok(scenarios)
 }
