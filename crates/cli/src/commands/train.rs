@@ -1,0 +1,97 @@
+//! `nashformer train`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context};
+
+use nashformer_train::config::TrainConfig;
+use nashformer_train::data::tfrecord_files;
+use nashformer_train::predictor::{train_predictor as run, TrainRun};
+
+/// Arguments of `train`.
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// A model preset: tiny, small or paper (ignored with --config or --resume).
+    #[arg(long, default_value = "tiny")]
+    preset: String,
+    /// A JSON training config (unknown keys are rejected).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Training data: Scenario TFRecord files or directories of them (e.g. from `generate`).
+    #[arg(long, required = true, num_args = 1..)]
+    data: Vec<PathBuf>,
+    /// Validation data, scored with the WOMD metrics.
+    #[arg(long, num_args = 1..)]
+    val: Vec<PathBuf>,
+    /// The run directory: config.json, metrics.jsonl, checkpoint/.
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed (overrides the config's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Continue the run in --out from its checkpoint, with its saved config.
+    #[arg(long)]
+    resume: bool,
+    /// Stop after this many optimiser steps in all (a checkpoint is written there).
+    #[arg(long)]
+    max_steps: Option<usize>,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// A frozen utility model (`train-utility`'s output) for the coverage loss.
+    #[arg(long)]
+    utility: Option<PathBuf>,
+    /// Weight of the coverage loss (10 by default with --utility; 0 measures it only).
+    #[arg(long, requires = "utility")]
+    gamma: Option<f64>,
+    /// Intention points from `nashformer intention-points` (by default computed from --data).
+    #[arg(long)]
+    intention_points: Option<PathBuf>,
+}
+
+pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
+    let mut cfg = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            serde_json::from_str::<TrainConfig>(&text)
+                .with_context(|| format!("{}: invalid training config", path.display()))?
+        }
+        None => TrainConfig::preset(&args.preset)?,
+    };
+    if let Some(seed) = args.seed {
+        cfg.seed = seed;
+    }
+    if let Some(path) = &args.intention_points {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let value: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+        cfg.model.intention_points = serde_json::from_value(value["points"].clone())
+            .with_context(|| format!("{}: `points` must be a list of [x0, y0, x1, y1]", path.display()))?;
+        cfg.model.n_queries = cfg.model.intention_points.len();
+    }
+    if let Some(utility) = &args.utility {
+        cfg.game = Some(nashformer_train::config::GameConfig {
+            utility: utility.clone(),
+            gamma: args.gamma.unwrap_or(10.0),
+            bandwidth: 10.0,
+            rho: 1.0,
+            scale: Default::default(),
+        });
+    }
+    if args.max_steps == Some(0) {
+        bail!("--max-steps must be at least 1");
+    }
+    let job = TrainRun {
+        cfg,
+        train_files: tfrecord_files(&args.data)?,
+        val_files: tfrecord_files(&args.val)?,
+        out: args.out,
+        resume: args.resume,
+        max_steps: args.max_steps,
+        device: nashformer_train::parse_device(&args.device)?,
+    };
+    let out = run(job)?;
+    println!("{}", out.display());
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,318 @@
+//! `nashformer train` as a user runs it: a tiny model overfits a few scenes, a stopped and
+//! resumed run ends with the same weights as an uninterrupted one, bad configs are named.
+
+use std::path::Path;
+use std::process::Command;
+
+use nashformer_model::ModelConfig;
+use serde_json::json;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_nashformer"))
+}
+
+fn generate(dir: &Path, scenes: u32, seed: u32) {
+    let out = bin()
+        .args(["generate", "--scenes", &scenes.to_string(), "--seed", &seed.to_string(), "--out"])
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+fn config(dir: &Path, steps: usize, batch_size: usize, lr: f64) -> std::path::PathBuf {
+    let mut model = serde_json::to_value(ModelConfig::preset("tiny").unwrap()).unwrap();
+    model["tokenizer"]["max_map_segments"] = json!(32);
+    let cfg = json!({
+        "model": model,
+        "optim": { "learning_rate": lr, "warmup_steps": 10, "steps": steps, "batch_size": batch_size, "log_every": 5,
+                   "validate_every": 0, "checkpoint_every": 1000 },
+        "seed": 3,
+    });
+    let path = dir.join("train.json");
+    std::fs::write(&path, cfg.to_string()).unwrap();
+    path
+}
+
+fn losses(run: &Path) -> Vec<f64> {
+    std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter_map(|v| v["loss"].as_f64())
+        .collect()
+}
+
+fn train(args: &[&str], cfg: &Path, data: &Path, out: &Path) -> std::process::Output {
+    bin()
+        .arg("train")
+        .arg("--config")
+        .arg(cfg)
+        .arg("--data")
+        .arg(data)
+        .arg("--out")
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_tiny_model_overfits_a_few_scenes() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&data, 4, 1);
+    let cfg = config(dir.path(), 120, 4, 3e-3);
+    let run = dir.path().join("run");
+    let out = train(&[], &cfg, &data, &run);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let l = losses(&run);
+    let (first, last) = (l[0], *l.last().unwrap());
+    // The loss starts in the hundreds (a random model's Gaussians sit far from the truth)
+    // and must fall by at least 20x on four memorised scenes.
+    assert!(last < first / 20.0, "loss {first} -> {last}");
+}
+
+#[test]
+fn a_resumed_run_ends_with_the_same_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&data, 12, 2);
+    let cfg = config(dir.path(), 24, 4, 1e-3);
+    let whole = dir.path().join("whole");
+    assert!(train(&[], &cfg, &data, &whole).status.success());
+    let parts = dir.path().join("parts");
+    let first = train(&["--max-steps", "10"], &cfg, &data, &parts);
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(parts.join("checkpoint/state.json")).unwrap()).unwrap();
+    assert_eq!(state["step"], 10);
+    let second = bin().arg("train").arg("--data").arg(&data).arg("--out").arg(&parts).arg("--resume").output().unwrap();
+    assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
+    let a = std::fs::read(whole.join("checkpoint/weights.safetensors")).unwrap();
+    let b = std::fs::read(parts.join("checkpoint/weights.safetensors")).unwrap();
+    assert!(a == b, "weights differ after resuming");
+}
+
+#[test]
+fn bad_configs_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&data, 2, 3);
+    let cfg = config(dir.path(), 5, 2, 1e-3);
+    let mut value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&cfg).unwrap()).unwrap();
+    value["optim"]["learning_rat"] = json!(0.1);
+    std::fs::write(&cfg, value.to_string()).unwrap();
+    let out = train(&[], &cfg, &data, &dir.path().join("run"));
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("unknown field `learning_rat`"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    value["optim"].as_object_mut().unwrap().remove("learning_rat");
+    value["optim"]["batch_size"] = json!(0);
+    std::fs::write(&cfg, value.to_string()).unwrap();
+    let out = train(&[], &cfg, &data, &dir.path().join("run"));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("optim.batch_size = 0"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = bin()
+        .args(["train", "--resume", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(dir.path().join("nothing"))
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("has no checkpoint"));
+    let cfg = config(dir.path(), 5, 2, 1e-3);
+    let with_device = |device: &str| {
+        let out = train(&["--device", device], &cfg, &data, &dir.path().join("run"));
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    for bad in ["gpu", "cuda:x", "cuda1"] {
+        let err = with_device(bad);
+        assert!(err.contains(&format!("--device {bad}: use cpu, cuda or cuda:N")), "{err}");
+    }
+    // A build without the `cuda` feature says how to get one.
+    #[cfg(not(feature = "cuda"))]
+    {
+        let err = with_device("cuda:0");
+        assert!(err.contains("--device cuda:0: this build has no CUDA") && err.contains("--features cuda"), "{err}");
+    }
+}
+
+/// The gamma comparison's sizes. Measured with these (release build, 2 cores, 46 s for
+/// both runs): held-out KL 2.92 with gamma = 0 (5.3 equilibria per scene) against 1.05
+/// with gamma = 10 (2.4), a ratio of 0.36.
+const COVERAGE_TRAIN_SCENES: u32 = 128;
+const COVERAGE_STEPS: usize = 200;
+const COVERAGE_BANDWIDTH: f32 = 1.0;
+const COVERAGE_MAX_RATIO: f64 = 0.7;
+
+/// The last validation of a run's `metrics.jsonl`.
+fn last_validation(run: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let line = text
+        .lines()
+        .rev()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|v| v.get("validation").is_some())
+        .expect("a validation line");
+    line["validation"].clone()
+}
+
+/// The final validation's coverage KL and equilibria per scene of a run.
+fn final_validation(run: &Path) -> (f64, f64) {
+    let v = last_validation(run);
+    (v["coverage_kl"].as_f64().unwrap(), v["equilibria"].as_f64().unwrap())
+}
+
+#[test]
+fn the_coverage_loss_lowers_the_held_out_kl() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train_dir, val_dir) = (dir.path().join("train"), dir.path().join("val"));
+    generate(&train_dir, COVERAGE_TRAIN_SCENES, 31);
+    generate(&val_dir, 24, 32);
+    let utility = dir.path().join("utility");
+    let out = bin()
+        .args(["train-utility", "--steps", "60", "--batch-size", "1024", "--data"])
+        .arg(&train_dir)
+        .arg("--out")
+        .arg(&utility)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut kl = Vec::new();
+    for gamma in [0.0, 10.0] {
+        let path = config(dir.path(), COVERAGE_STEPS, 8, 2e-3);
+        let mut cfg: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        // A small bandwidth gives several equilibria per scene early in training.
+        cfg["game"] = json!({ "utility": utility.join("utility"), "gamma": gamma, "bandwidth": COVERAGE_BANDWIDTH });
+        std::fs::write(&path, cfg.to_string()).unwrap();
+        let run = dir.path().join(format!("gamma{gamma}"));
+        let out = train(&["--val", val_dir.to_str().unwrap()], &path, &train_dir, &run);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        kl.push(final_validation(&run));
+    }
+    let ((kl_base, modes_base), (kl_game, modes_game)) = (kl[0], kl[1]);
+    eprintln!(
+        "held-out KL: gamma 0 {kl_base:.3} ({modes_base:.2} equilibria), gamma 10 {kl_game:.3} ({modes_game:.2})"
+    );
+    // The comparison means something only when the held-out scenes have several equilibria.
+    assert!(modes_base > 1.5 && modes_game > 1.5, "equilibria per scene {modes_base} / {modes_game}");
+    assert!(
+        kl_game < COVERAGE_MAX_RATIO * kl_base,
+        "held-out KL(q || q*): gamma 10 {kl_game} against gamma 0 {kl_base}"
+    );
+}
+
+/// The `--device cuda` path, compiled only into a `--features cuda` build: on a machine
+/// without a usable GPU it must stop with the driver's reason (and the test says it
+/// skipped the rest); with one, the GPU must follow the CPU. Ten steps of the same run
+/// on both must log losses within 1 % of each other (cuBLAS and gemm sum in different
+/// orders, and AdamW carries the difference on), and evaluating the CPU's checkpoint on
+/// the GPU must give its minADE and minFDE within 1e-3 relative (one forward pass).
+#[cfg(feature = "cuda")]
+#[test]
+fn the_gpu_follows_the_cpu() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&data, 8, 5);
+    let cfg = config(dir.path(), 10, 4, 1e-3);
+    let gpu = train(&["--device", "cuda"], &cfg, &data, &dir.path().join("gpu"));
+    if !gpu.status.success() {
+        let err = String::from_utf8_lossy(&gpu.stderr);
+        assert!(err.contains("--device cuda: CUDA device 0 could not start"), "{err}");
+        eprintln!("SKIPPED the GPU comparison: no usable GPU here ({})", err.trim());
+        return;
+    }
+    let cpu_run = dir.path().join("cpu");
+    assert!(train(&["--device", "cpu"], &cfg, &data, &cpu_run).status.success());
+    let (on_gpu, on_cpu) = (losses(&dir.path().join("gpu")), losses(&cpu_run));
+    assert_eq!(on_gpu.len(), on_cpu.len());
+    for (g, c) in on_gpu.iter().zip(&on_cpu) {
+        assert!((g - c).abs() <= 1e-2 * c.abs(), "losses: GPU {on_gpu:?}, CPU {on_cpu:?}");
+    }
+    let eval = |device: &str| -> serde_json::Value {
+        let out = bin()
+            .args(["eval", "--sampling", "fps:12", "--device", device, "--checkpoint"])
+            .arg(&cpu_run)
+            .arg("--data")
+            .arg(&data)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(cpu_run.join("eval.json")).unwrap()).unwrap();
+        report["results"]["FPS top 12"]["womd"].clone()
+    };
+    let (c, g) = (eval("cpu"), eval("cuda"));
+    for key in ["min_ade", "min_fde"] {
+        let (c, g) = (c[key].as_f64().unwrap(), g[key].as_f64().unwrap());
+        assert!((g - c).abs() <= 1e-3 * c.abs(), "{key}: GPU {g}, CPU {c}");
+    }
+}
+
+/// The predictor's regression guard: a run that the default recipe (the `tiny` preset's
+/// model, losses and learning rate; only the sizes and schedule set here, 32 map segments
+/// instead of 48 to save time) must pass, and the floor of its mode spread. With
+/// candle-nn's layer norm (no gradient into the encoder), the positive mode chosen per
+/// layer by the nearest prediction and fixed anchors, the same run failed: validation
+/// minADE 4.39 m at the old learning rate 1e-3 and 3.48 m at 3e-3, against cv-braking's
+/// 3.19 m; the recipe of 2026-12-18 reached 2.62 m (release build, 2026-12-18).
+const GUARD_TRAIN_SCENES: u32 = 600;
+const GUARD_VAL_SCENES: u32 = 60;
+const GUARD_STEPS: usize = 900;
+/// Entropy (nats) of which mode is the most probable across the validation scenes; 0
+/// when one mode always wins, ln 16 = 2.77 at most for the `tiny` preset's 16 queries.
+const GUARD_ENTROPY_FLOOR: f64 = 1.0;
+
+/// The mean minADE of a `metrics` report over its rows.
+fn report_min_ade(report: &serde_json::Value) -> f64 {
+    report["mean"]["min_ade"].as_f64().expect("a mean minADE")
+}
+
+#[test]
+fn the_default_recipe_beats_the_braking_baseline_without_collapsing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train_dir, val_dir) = (dir.path().join("train"), dir.path().join("val"));
+    generate(&train_dir, GUARD_TRAIN_SCENES, 61);
+    generate(&val_dir, GUARD_VAL_SCENES, 62);
+    let predictions = dir.path().join("braking.json");
+    let out = bin()
+        .args(["baseline", "--kind", "cv-braking", "--data"])
+        .arg(&val_dir)
+        .arg("--out")
+        .arg(&predictions)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = bin().args(["metrics", "--input"]).arg(&predictions).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let baseline = report_min_ade(&serde_json::from_slice(&out.stdout).unwrap());
+
+    let mut model = serde_json::to_value(ModelConfig::preset("tiny").unwrap()).unwrap();
+    model["tokenizer"]["max_map_segments"] = json!(32);
+    let cfg = json!({
+        "model": model,
+        "optim": { "learning_rate": 3e-3, "steps": GUARD_STEPS, "warmup_steps": 50,
+                   "decay_steps": [GUARD_STEPS * 2 / 3, GUARD_STEPS * 5 / 6], "log_every": 10,
+                   "validate_every": 0, "checkpoint_every": GUARD_STEPS },
+        "seed": 7,
+    });
+    let path = dir.path().join("guard.json");
+    std::fs::write(&path, cfg.to_string()).unwrap();
+    let run = dir.path().join("run");
+    let out = train(&["--val", val_dir.to_str().unwrap()], &path, &train_dir, &run);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let last = last_validation(&run);
+    let model = last["min_ade"].as_f64().unwrap();
+    let entropy = last["top_mode_entropy"].as_f64().unwrap();
+    eprintln!("validation minADE {model:.3} m against cv-braking {baseline:.3} m; top-mode entropy {entropy:.3} nats");
+    assert!(model < baseline, "the model's validation minADE {model} is not below cv-braking's {baseline}");
+    assert!(entropy > GUARD_ENTROPY_FLOOR, "the modes collapsed: top-mode entropy {entropy} <= {GUARD_ENTROPY_FLOOR}");
+}

@@ -1,0 +1,153 @@
+//! The study's baselines stage and its report section: `cv`, `cv-braking` and
+//! `lane-templates` (templates fitted on the training split's logged futures, no labels)
+//! scored on the test scenes the models are scored on, and their rows beside both models'
+//! under NMS (2.5 m).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{bail, Context};
+use nashformer_baselines::{fit_templates, LaneTemplateParams};
+use serde::Serialize;
+
+use super::report::fmt;
+use super::{sampler_index, StudyResults, MODELS};
+use nashformer_train::data::Dataset;
+use nashformer_train::evaluation::baselines::{load_scenarios, score_all, table, BaselineScore};
+
+/// The sampling method the models' rows beside the baselines use.
+pub const COMPARED_SAMPLER: &str = "NMS 2.5";
+
+/// Where the fitted templates are written, relative to the study directory.
+pub const TEMPLATES_FILE: &str = "baselines/lane_templates.json";
+
+/// The baselines' scores on the test split.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyBaselines {
+    /// Per baseline, in `BaselineKind::ALL` order (cv, cv-braking, lane-templates).
+    pub scores: Vec<BaselineScore>,
+    /// Training scenes the lane templates were fitted on.
+    pub n_fit_scenes: usize,
+    /// Training scenes the fit skipped (no target pair, or no logged future of both).
+    pub n_fit_skipped: usize,
+}
+
+/// How a model's minADE compares with the best baseline's.
+#[derive(Debug, Clone, Serialize)]
+pub struct Margin {
+    /// The model (`MODELS`).
+    pub model: String,
+    /// Its sampling method.
+    pub sampler: String,
+    /// Its minADE (m).
+    pub min_ade: Option<f64>,
+    /// The baseline with the lowest minADE.
+    pub best_baseline: Option<String>,
+    /// That baseline's minADE (m).
+    pub best_min_ade: Option<f64>,
+    /// `min_ade / best_min_ade`: below 1, the model is the more accurate.
+    pub ratio: Option<f64>,
+}
+
+/// Fits the lane templates on the scenarios of `train_dir` (writing them to
+/// `templates_path`) and scores every baseline on the scenes of `test`.
+pub fn run(train_dir: &Path, test: &Dataset, templates_path: &Path) -> anyhow::Result<StudyBaselines> {
+    let train = load_scenarios(&[train_dir.to_path_buf()])?;
+    let templates = fit_templates(&train, &LaneTemplateParams::default())
+        .with_context(|| format!("fitting the lane templates on {}", train_dir.display()))?;
+    drop(train);
+    if let Some(parent) = templates_path.parent() {
+        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    }
+    templates.save(templates_path)?;
+    let scores = score_all(&test.scenarios, &templates)?;
+    if let Some(s) = scores.iter().find(|s| s.n_scenes != test.len()) {
+        bail!(
+            "baseline {} scored {} test scenes, the models {}: they must be the same scenes",
+            s.kind,
+            s.n_scenes,
+            test.len()
+        );
+    }
+    eprint!("{}", table(&scores));
+    Ok(StudyBaselines { scores, n_fit_scenes: templates.n_fit_scenes, n_fit_skipped: templates.n_skipped_scenes })
+}
+
+/// Each model's minADE under [`COMPARED_SAMPLER`] against the best baseline's.
+pub fn margins(results: &StudyResults) -> Vec<Margin> {
+    let best = results
+        .baselines
+        .scores
+        .iter()
+        .filter_map(|s| s.min_ade.map(|v| (f64::from(v), s.kind.name())))
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    MODELS
+        .iter()
+        .zip(&results.reports)
+        .map(|(model, report)| {
+            let min_ade = report.samplers[sampler_index(COMPARED_SAMPLER)].womd.min_ade.map(f64::from);
+            Margin {
+                model: model.to_string(),
+                sampler: COMPARED_SAMPLER.into(),
+                min_ade,
+                best_baseline: best.map(|b| b.1.to_string()),
+                best_min_ade: best.map(|b| b.0),
+                ratio: min_ade.zip(best).map(|(m, b)| m / b.0),
+            }
+        })
+        .collect()
+}
+
+/// The report's "Baselines" section.
+pub fn section(results: &StudyResults) -> String {
+    let b = &results.baselines;
+    let test = &results.test;
+    let mut md = String::from("## Baselines\n\n");
+    let _ = writeln!(
+        md,
+        "The non-learned predictors of `nashformer-baselines` on the same {} test scenes as the models ({} without a \
+         target pair skipped by all); `lane-templates` fitted on {} scenes of the training split ({} skipped), from \
+         their logged futures, no labels (`{TEMPLATES_FILE}`). The models' rows use NMS (2.5 m).\n",
+        test.len(),
+        test.skipped,
+        b.n_fit_scenes,
+        b.n_fit_skipped
+    );
+    md += "| predictor | minADE | minFDE | miss rate | mAP |\n|---|---:|---:|---:|---:|\n";
+    let f = |v: Option<f32>| fmt(v.map(f64::from));
+    for s in &b.scores {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} |",
+            s.kind.name(),
+            f(s.min_ade),
+            f(s.min_fde),
+            f(s.miss_rate),
+            f(s.map)
+        );
+    }
+    for (m, report) in results.reports.iter().enumerate() {
+        let w = &report.samplers[sampler_index(COMPARED_SAMPLER)].womd;
+        let name = if MODELS[m] == "game" { "game-aware" } else { MODELS[m] };
+        let _ = writeln!(
+            md,
+            "| {name} ({COMPARED_SAMPLER}) | {} | {} | {} | {} |",
+            f(w.min_ade),
+            f(w.min_fde),
+            f(w.miss_rate),
+            f(w.map)
+        );
+    }
+    let margins = margins(results);
+    let ratio = |m: &Margin| m.ratio.map_or("-".to_string(), |r| format!("{r:.2}"));
+    if let [base, game] = margins.as_slice() {
+        let _ = writeln!(
+            md,
+            "\nbase predictor (NMS 2.5 m) minADE = {} x the best baseline's ({}); game-aware: {} x.\n",
+            ratio(base),
+            base.best_baseline.as_deref().unwrap_or("-"),
+            ratio(game)
+        );
+    }
+    md
+}

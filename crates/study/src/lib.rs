@@ -1,0 +1,338 @@
+//! The ablation study of the paper's Table 2 on the built-in benchmark: generate splits,
+//! compute joint intention points, train the utility model, train a base predictor
+//! (gamma = 0) and a game-aware one (gamma > 0) from the same seed, evaluate both with
+//! FPS (top 24, top 12), NMS (2.5 m, 10 m) and NES (10 m), score the non-learned
+//! baselines on the same test scenes, and write `report.md`, `report.json` and pictures.
+//! `nashformer demo` and `nashformer experiment ablation` run it with different [`Plan`]s.
+//!
+//! Every stage leaves its output in the study directory and a rerun reuses what is
+//! complete (an interrupted training resumes from its checkpoint).
+
+mod baselines;
+mod figures;
+pub mod plan;
+mod report;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use candle_core::Device;
+use nashformer_model::{endpoint_pair, intention_points};
+use nashformer_sampling::Sampler;
+use nashformer_sim::{generate, GenerateOptions, SimConfig};
+
+use nashformer_train::config::{GameConfig, TrainConfig};
+use nashformer_train::data::{tfrecord_files, Dataset};
+use nashformer_train::evaluation::{self, BenchmarkLabels, EvalReport, EvalSettings, SceneDetail};
+use nashformer_train::game::GameModule;
+use nashformer_train::predictor::TrainRun;
+use nashformer_train::progress::Progress;
+use nashformer_train::utility::{train_utility, UtilityJob, UtilitySummary};
+use nashformer_train::{checkpoint, load_trained};
+
+pub use baselines::StudyBaselines;
+pub use plan::Plan;
+
+/// The two predictors of the study.
+pub const MODELS: [&str; 2] = ["base", "game"];
+
+/// The sampling methods of the paper's ablation, in table order.
+pub fn samplers() -> Vec<Sampler> {
+    vec![
+        Sampler::Fps { top_k: 24 },
+        Sampler::Fps { top_k: 12 },
+        Sampler::Nms { threshold: 2.5 },
+        Sampler::Nms { threshold: 10.0 },
+        Sampler::Nes { threshold: 10.0 },
+    ]
+}
+
+/// Index of a sampler (by label, e.g. `NMS 2.5`) in [`samplers`].
+pub fn sampler_index(label: &str) -> usize {
+    samplers().iter().position(|s| s.label() == label).expect("the study's sampler list has it")
+}
+
+/// Wall time of one stage.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct StageTime {
+    /// The stage.
+    pub stage: String,
+    /// Seconds it took in this run (0 when its output was reused).
+    pub seconds: f64,
+    /// Whether a previous run's output was reused.
+    pub reused: bool,
+}
+
+/// What a finished study holds, for the report.
+pub struct StudyResults {
+    /// The plan.
+    pub plan: Plan,
+    /// The study directory.
+    pub dir: PathBuf,
+    /// The utility model's training summary.
+    pub utility: UtilitySummary,
+    /// Per model (`MODELS` order): its evaluation on the test split.
+    pub reports: Vec<EvalReport>,
+    /// Per model: the kept test scenes.
+    pub details: Vec<Vec<SceneDetail>>,
+    /// The baselines on the test split's scenes.
+    pub baselines: StudyBaselines,
+    /// The test split.
+    pub test: Dataset,
+    /// Stage wall times.
+    pub times: Vec<StageTime>,
+    /// Total wall time (s).
+    pub total_seconds: f64,
+}
+
+struct Stages {
+    times: Vec<StageTime>,
+    n: usize,
+    done: usize,
+}
+
+impl Stages {
+    fn start(&mut self, what: &str) -> Instant {
+        self.done += 1;
+        eprintln!("\n[{}/{}] {what}", self.done, self.n);
+        Instant::now()
+    }
+
+    fn finish(&mut self, what: &str, started: Instant, reused: bool) {
+        let seconds = if reused { 0.0 } else { started.elapsed().as_secs_f64() };
+        if reused {
+            eprintln!("  (reused from an earlier run)");
+        }
+        self.times.push(StageTime { stage: what.into(), seconds, reused });
+    }
+}
+
+/// Generates a split unless the directory already holds it (same size and seed).
+fn split(dir: &Path, n_scenes: u64, seed: u64) -> anyhow::Result<bool> {
+    let manifest = dir.join("manifest.json");
+    if let Ok(text) = std::fs::read_to_string(&manifest) {
+        let m: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+        if m["n_scenes"] == n_scenes && m["seed"] == seed {
+            return Ok(true);
+        }
+    }
+    let opts =
+        GenerateOptions { out: dir.to_path_buf(), n_scenes, seed, shard_size: 500, config: SimConfig::default() };
+    let mut progress = Progress::stderr();
+    generate(&opts, &mut |done, total| progress.update(&format!("  {}: {done}/{total} scenes", dir.display())))
+        .map_err(|e| anyhow::anyhow!("generating {}: {e}", dir.display()))?;
+    progress.finish();
+    Ok(false)
+}
+
+/// The training config of one of the study's predictors.
+fn predictor_config(plan: &Plan, points: &[[f32; 4]], utility: &Path, gamma: f64) -> anyhow::Result<TrainConfig> {
+    let mut cfg = TrainConfig::preset(&plan.preset)?;
+    cfg.model.n_queries = points.len();
+    cfg.model.intention_points = points.to_vec();
+    cfg.seed = plan.seed;
+    cfg.optim.steps = plan.predictor_steps;
+    cfg.optim.batch_size = plan.batch_size;
+    cfg.optim.learning_rate = plan.learning_rate;
+    cfg.optim.warmup_steps = (plan.predictor_steps / 20).clamp(1, 50);
+    // Halve the rate for the last third, and again for the last sixth.
+    cfg.optim.decay_steps = vec![plan.predictor_steps * 2 / 3, plan.predictor_steps * 5 / 6];
+    cfg.optim.log_every = (plan.predictor_steps / 100).clamp(1, 10);
+    cfg.optim.validate_every = plan.validate_every;
+    cfg.optim.checkpoint_every = plan.validate_every.max(1);
+    // Both predictors carry the utility model so that validation reports the coverage KL;
+    // only the game-aware one trains with it (gamma = 0 measures it only).
+    cfg.game = Some(GameConfig {
+        utility: utility.to_path_buf(),
+        gamma,
+        bandwidth: plan.bandwidth,
+        rho: plan.rho,
+        scale: plan.scale,
+    });
+    Ok(cfg)
+}
+
+/// Trains one predictor, resuming or reusing what an earlier run left.
+fn train_predictor(cfg: TrainConfig, data: [&Path; 2], out: &Path) -> anyhow::Result<bool> {
+    let mut resume = false;
+    if let Some(found) = checkpoint::latest(out) {
+        let saved = checkpoint::load_config(&found)?;
+        if saved != cfg {
+            bail!("{} holds a run with a different config; remove it or choose another --out", out.display());
+        }
+        if checkpoint::load_state(&found)?.step >= cfg.optim.steps {
+            return Ok(true);
+        }
+        resume = true;
+    }
+    nashformer_train::train_predictor(TrainRun {
+        cfg,
+        train_files: tfrecord_files(&[data[0].to_path_buf()])?,
+        val_files: tfrecord_files(&[data[1].to_path_buf()])?,
+        out: out.to_path_buf(),
+        resume,
+        max_steps: None,
+        device: Device::Cpu,
+    })?;
+    Ok(false)
+}
+
+/// Runs every stage of the study in `dir`; returns the results and writes the report.
+pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
+    plan.check()?;
+    let started = Instant::now();
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let plan_path = dir.join("plan.json");
+    if let Ok(text) = std::fs::read_to_string(&plan_path) {
+        let saved: Option<Plan> = serde_json::from_str(&text).ok();
+        if saved.as_ref() != Some(plan) {
+            bail!(
+                "{} holds a study with a different plan ({}); remove it or choose another --out",
+                dir.display(),
+                plan_path.display()
+            );
+        }
+    }
+    let text = serde_json::to_string_pretty(plan)?;
+    nashformer_scene::write_atomically(&plan_path, |mut f| std::io::Write::write_all(&mut f, text.as_bytes()))?;
+    eprintln!(
+        "study `{}` in {}: {} train / {} val / {} test scenes, preset {} with K = {}, {} steps per predictor",
+        plan.name,
+        dir.display(),
+        plan.train_scenes,
+        plan.val_scenes,
+        plan.test_scenes,
+        plan.preset,
+        plan.n_queries,
+        plan.predictor_steps
+    );
+    let mut stages = Stages { times: Vec::new(), n: 8, done: 0 };
+    let data = dir.join("data");
+    let (train_dir, val_dir, test_dir) = (data.join("train"), data.join("val"), data.join("test"));
+
+    let t = stages.start("generating the benchmark splits");
+    let mut reused = split(&train_dir, plan.train_scenes, plan.seed)?;
+    reused &= split(&val_dir, plan.val_scenes, plan.seed + 1)?;
+    reused &= split(&test_dir, plan.test_scenes, plan.seed + 2)?;
+    stages.finish("generate", t, reused);
+
+    let t = stages.start("joint intention points (k-means over the training endpoints)");
+    let model_cfg = TrainConfig::preset(&plan.preset)?.model;
+    let train = Dataset::load(&tfrecord_files(std::slice::from_ref(&train_dir))?, &model_cfg)?;
+    let pairs: Vec<[f32; 4]> = train.tokens.iter().filter_map(endpoint_pair).collect();
+    if pairs.is_empty() {
+        bail!("{}: no scene with a target pair to compute intention points from", train_dir.display());
+    }
+    let points = intention_points(&pairs, plan.n_queries, plan.seed);
+    drop(train);
+    let text = serde_json::to_string_pretty(&serde_json::json!({ "k": plan.n_queries, "points": points }))?;
+    nashformer_scene::write_atomically(&dir.join("intention_points.json"), |mut f| {
+        std::io::Write::write_all(&mut f, text.as_bytes())
+    })?;
+    eprintln!("  {} points from {} endpoint pairs", points.len(), pairs.len());
+    stages.finish("intention points", t, false);
+
+    let t = stages.start("the utility model (IRL loss on the training split's logged trajectories)");
+    let utility_dir = dir.join("utility");
+    let summary_path = utility_dir.join("summary.json");
+    let (utility, reused) = match std::fs::read_to_string(&summary_path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<UtilitySummary>(&t).ok())
+        .filter(|_| utility_dir.join("utility").join("config.json").is_file())
+    {
+        Some(s) => (s, true),
+        None => {
+            let job = UtilityJob {
+                data: tfrecord_files(std::slice::from_ref(&train_dir))?,
+                val: tfrecord_files(std::slice::from_ref(&val_dir))?,
+                out: utility_dir.clone(),
+                steps: plan.utility_steps,
+                batch_size: 2048,
+                learning_rate: 3e-3,
+                seed: plan.seed,
+                resume: false,
+                checkpoint_every: 100,
+                max_steps: None,
+            };
+            let s = train_utility(&job)?;
+            let text = serde_json::to_string_pretty(&s)?;
+            nashformer_scene::write_atomically(&summary_path, |mut f| {
+                std::io::Write::write_all(&mut f, text.as_bytes())
+            })?;
+            (s, false)
+        }
+    };
+    stages.finish("utility model", t, reused);
+
+    let utility_model = utility_dir.join("utility");
+    for (name, gamma) in [("base", 0.0), ("game", plan.gamma)] {
+        let what = if gamma > 0.0 {
+            format!("the game-aware predictor (gamma = {gamma})")
+        } else {
+            "the base predictor (gamma = 0)".to_string()
+        };
+        let t = stages.start(&what);
+        let cfg = predictor_config(plan, &points, &utility_model, gamma)?;
+        let reused = train_predictor(cfg, [&train_dir, &val_dir], &dir.join("runs").join(name))?;
+        stages.finish(&format!("train {name}"), t, reused);
+    }
+
+    let t = stages.start("evaluating both predictors on the test split");
+    let device = Device::Cpu;
+    let test = Dataset::load(&tfrecord_files(std::slice::from_ref(&test_dir))?, &model_cfg)?;
+    let labels = BenchmarkLabels::find(std::slice::from_ref(&test_dir))?;
+    let game_cfg = GameConfig {
+        utility: utility_model.clone(),
+        gamma: 0.0,
+        bandwidth: plan.bandwidth,
+        rho: plan.rho,
+        scale: plan.scale,
+    };
+    let game = GameModule::load(&game_cfg)?;
+    let keep: Vec<usize> = (0..test.len().min(40)).collect();
+    let (mut reports, mut details) = (Vec::new(), Vec::new());
+    for name in MODELS {
+        let (model, _, _) = load_trained(&dir.join("runs").join(name), &device)?;
+        let settings = EvalSettings {
+            samplers: samplers(),
+            batch_size: 16,
+            game: Some(&game),
+            labels: Some(&labels),
+            keep: keep.clone(),
+            device: device.clone(),
+        };
+        let mut progress = Progress::stderr();
+        let (report, kept) = evaluation::evaluate(&model, &test, &settings, &mut |done, total| {
+            progress.update(&format!("  {name}: {done}/{total} scenes"))
+        })?;
+        progress.finish();
+        eprint!("{}", evaluation::table(&report));
+        reports.push(report);
+        details.push(kept);
+    }
+    stages.finish("evaluate", t, false);
+
+    let t = stages.start("the baselines on the test split (lane templates fitted on the training split)");
+    let baselines = baselines::run(&train_dir, &test, &dir.join(baselines::TEMPLATES_FILE))?;
+    stages.finish("baselines", t, false);
+
+    let t = stages.start("the report and pictures");
+    let mut results = StudyResults {
+        plan: plan.clone(),
+        dir: dir.to_path_buf(),
+        utility,
+        reports,
+        details,
+        baselines,
+        test,
+        times: Vec::new(),
+        total_seconds: 0.0,
+    };
+    let pictures = figures::draw_all(&results)?;
+    stages.finish("report", t, false);
+    results.times = stages.times;
+    results.total_seconds = started.elapsed().as_secs_f64();
+    let path = report::write(&results, &pictures)?;
+    Ok(path)
+}

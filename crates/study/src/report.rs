@@ -1,0 +1,392 @@
+//! `report.md` and `report.json`: the ablation table, the baselines beside the models,
+//! the paper's numbers for the same rows, and which of the paper's claims this run supports.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::baselines;
+use super::figures::Picture;
+use super::{sampler_index, StudyResults, MODELS};
+use nashformer_train::evaluation::SamplerReport;
+
+/// The report's columns, in order.
+pub const COLUMNS: [&str; 13] = [
+    "KL",
+    "minADE",
+    "minFDE",
+    "miss rate",
+    "mAP",
+    "N_modes",
+    "H_Util",
+    "H_Yield",
+    "H_Follow",
+    "H_TTC",
+    "recall",
+    "weighted recall",
+    "scenes",
+];
+
+/// One row of the ablation table.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    /// Whether the predictor trained with the coverage loss (the paper's "GT loss").
+    pub gt_loss: bool,
+    /// The sampling method.
+    pub method: String,
+    /// Values in [`COLUMNS`] order (`None`: not measured).
+    pub values: Vec<Option<f64>>,
+    /// The paper's numbers for this row in the same columns, where it gives them.
+    pub paper: Vec<Option<f64>>,
+}
+
+/// A claim of the paper and whether this run supports it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Claim {
+    /// The claim, in words.
+    pub claim: String,
+    /// What the paper reports for it.
+    pub paper: String,
+    /// What this run measured.
+    pub measured: String,
+    /// Whether the measurement supports it.
+    pub supported: bool,
+}
+
+/// The paper's Table 2 (ablation: KL, minADE, N_modes, H_Util, H_Yield, H_Follow, H_TTC)
+/// and, for the rows it has, Table 1 (validation minFDE, miss rate, mAP).
+fn paper_row(gt_loss: bool, method: &str) -> Vec<Option<f64>> {
+    let table2: Option<[f64; 7]> = match (gt_loss, method) {
+        (false, "FPS top 24") => Some([0.302, 1.370, 1.512, 0.182, 0.035, 0.018, 0.018]),
+        (false, "FPS top 12") => Some([0.302, 1.168, 1.529, 0.573, 0.090, 0.053, 0.055]),
+        (false, "NMS 2.5") => Some([0.302, 0.961, 1.575, 1.193, 0.142, 0.094, 0.086]),
+        (false, "NMS 10") => Some([0.301, 1.166, 1.546, 0.700, 0.142, 0.073, 0.072]),
+        (false, "NES 10") => Some([0.303, 0.944, 1.544, 1.228, 0.142, 0.096, 0.086]),
+        (true, "NMS 2.5") => Some([0.104, 0.984, 2.069, 1.362, 0.162, 0.120, 0.120]),
+        (true, "NMS 10") => Some([0.104, 1.203, 2.018, 1.015, 0.146, 0.116, 0.129]),
+        (true, "NES 10") => Some([0.103, 0.978, 2.150, 1.374, 0.162, 0.121, 0.129]),
+        _ => None,
+    };
+    let table1: Option<[f64; 3]> = match (gt_loss, method) {
+        (false, "NMS 2.5") => Some([2.198, 0.508, 0.192]),
+        (true, "NMS 2.5") => Some([2.238, 0.495, 0.182]),
+        (true, "NES 10") => Some([2.146, 0.483, 0.193]),
+        _ => None,
+    };
+    let t2 = |i: usize| table2.map(|t| t[i]);
+    let t1 = |i: usize| table1.map(|t| t[i]);
+    vec![t2(0), t2(1), t1(0), t1(1), t1(2), t2(2), t2(3), t2(4), t2(5), t2(6), None, None, None]
+}
+
+fn row_values(kl: Option<f64>, s: &SamplerReport) -> Vec<Option<f64>> {
+    let f = |v: Option<f32>| v.map(f64::from);
+    vec![
+        kl,
+        f(s.womd.min_ade),
+        f(s.womd.min_fde),
+        f(s.womd.miss_rate),
+        f(s.womd.map),
+        s.coverage.n_modes,
+        s.coverage.h_util,
+        Some(s.coverage.h_yield),
+        Some(s.coverage.h_follow),
+        Some(s.coverage.h_ttc),
+        s.recall.map(|r| r.recall),
+        s.recall.map(|r| r.weighted_recall),
+        s.recall.map(|r| r.n_scenes as f64),
+    ]
+}
+
+/// The table's rows: (GT loss off, on) x the study's samplers.
+pub fn rows(results: &StudyResults) -> Vec<Row> {
+    let mut rows = Vec::new();
+    for (m, _) in MODELS.iter().enumerate() {
+        let report = &results.reports[m];
+        for s in &report.samplers {
+            rows.push(Row {
+                gt_loss: m == 1,
+                method: s.sampler.clone(),
+                values: row_values(report.coverage_kl, s),
+                paper: paper_row(m == 1, &s.sampler),
+            });
+        }
+    }
+    rows
+}
+
+fn value(rows: &[Row], gt_loss: bool, method: &str, column: &str) -> Option<f64> {
+    let c = COLUMNS.iter().position(|&x| x == column)?;
+    rows.iter().find(|r| r.gt_loss == gt_loss && r.method == method).and_then(|r| r.values[c])
+}
+
+/// Rounds to the report's three decimals, so that "-0.000" reads 0.000 and comparisons
+/// between rows only see differences the table shows.
+fn round3(v: f64) -> f64 {
+    let r = (v * 1000.0).round() / 1000.0;
+    if r == 0.0 {
+        0.0
+    } else {
+        r
+    }
+}
+
+/// A value as the report's tables show it (three decimals, `-` when not measured).
+pub(super) fn fmt(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{:.3}", round3(v)))
+}
+
+/// The paper's claims, checked against this run's rows.
+pub fn claims(results: &StudyResults, rows: &[Row]) -> Vec<Claim> {
+    let v = |g: bool, m: &str, c: &str| value(rows, g, m, c).map(round3);
+    let mut out = Vec::new();
+    let mut push = |claim: &str, paper: &str, measured: String, supported: Option<bool>| {
+        out.push(Claim { claim: claim.into(), paper: paper.into(), measured, supported: supported.unwrap_or(false) });
+    };
+    let (kl0, kl1) = (v(false, "NMS 2.5", "KL"), v(true, "NMS 2.5", "KL"));
+    push(
+        "The coverage loss lowers the held-out KL(q || q*).",
+        "0.302 -> 0.104",
+        format!("{} -> {}", fmt(kl0), fmt(kl1)),
+        kl0.zip(kl1).map(|(a, b)| b < a),
+    );
+    let (n0, n1) = (v(false, "NMS 2.5", "N_modes"), v(true, "NMS 2.5", "N_modes"));
+    push(
+        "With the coverage loss, NMS (2.5 m) covers more equilibria.",
+        "N_modes 1.575 -> 2.069",
+        format!("N_modes {} -> {}", fmt(n0), fmt(n1)),
+        n0.zip(n1).map(|(a, b)| b > a),
+    );
+    let best = rows
+        .iter()
+        .filter_map(|r| r.values[5].map(|n| (round3(n), r)))
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(n, r)| (n, format!("{} {}", if r.gt_loss { "game-aware" } else { "base" }, r.method)));
+    let nes = v(true, "NES 10", "N_modes");
+    push(
+        "The coverage loss with NES covers the most equilibria of all rows.",
+        "N_modes 2.150, the highest",
+        format!(
+            "{} (highest: {} with {})",
+            fmt(nes),
+            best.as_ref().map_or("-".into(), |b| b.1.clone()),
+            fmt(best.as_ref().map(|b| b.0))
+        ),
+        nes.zip(best.as_ref()).map(|(n, b)| n >= b.0),
+    );
+    let entropies = ["H_Util", "H_Yield", "H_Follow", "H_TTC"];
+    let pairs: Vec<(Option<f64>, Option<f64>)> =
+        entropies.iter().map(|c| (v(false, "NMS 2.5", c), v(true, "NMS 2.5", c))).collect();
+    push(
+        "The coverage loss raises all four semantic-diversity entropies (NMS 2.5 m).",
+        "H_Util 1.193 -> 1.362, H_Yield 0.142 -> 0.162, H_Follow 0.094 -> 0.120, H_TTC 0.086 -> 0.120",
+        entropies
+            .iter()
+            .zip(&pairs)
+            .map(|(c, (a, b))| format!("{c} {} -> {}", fmt(*a), fmt(*b)))
+            .collect::<Vec<_>>()
+            .join(", "),
+        pairs
+            .iter()
+            .map(|(a, b)| a.zip(*b).map(|(a, b)| b > a))
+            .collect::<Option<Vec<bool>>>()
+            .map(|v| v.iter().all(|&x| x)),
+    );
+    let (a0, a1) = (v(false, "NMS 2.5", "minADE"), v(true, "NMS 2.5", "minADE"));
+    push(
+        "The coverage loss costs little accuracy: minADE (NMS 2.5 m) rises by at most 5 %.",
+        "0.961 -> 0.984 m (+2.4 %)",
+        format!(
+            "{} -> {} m ({})",
+            fmt(a0),
+            fmt(a1),
+            a0.zip(a1).map_or("-".into(), |(a, b)| format!("{:+.1} %", 100.0 * (b / a - 1.0)))
+        ),
+        a0.zip(a1).map(|(a, b)| b <= a * 1.05),
+    );
+    let (f24, nms) = (v(false, "FPS top 24", "minADE"), v(false, "NMS 2.5", "minADE"));
+    push(
+        "FPS gives up accuracy: on the base model FPS (top 24) has a higher minADE than NMS (2.5 m).",
+        "1.370 against 0.961 m",
+        format!("{} against {} m", fmt(f24), fmt(nms)),
+        f24.zip(nms).map(|(a, b)| a > b),
+    );
+    let nes0 = v(false, "NES 10", "minADE");
+    push(
+        "NES alone (base model) is at least as accurate as NMS (2.5 m).",
+        "minADE 0.944 against 0.961 m",
+        format!("minADE {} against {} m", fmt(nes0), fmt(nms)),
+        nes0.zip(nms).map(|(a, b)| a <= b),
+    );
+    let base = &results.reports[0].samplers[sampler_index("NMS 2.5")];
+    let game = &results.reports[1].samplers[sampler_index("NES 10")];
+    let curve: Vec<(usize, Option<f64>, Option<f64>)> =
+        base.curve.iter().zip(&game.curve).map(|(b, g)| (b.n_samples, b.n_modes, g.n_modes)).collect();
+    let last = curve.last().and_then(|(_, b, g)| b.zip(*g)).map(|(b, g)| round3(g) > round3(b));
+    let never_below = curve
+        .iter()
+        .map(|(_, b, g)| b.zip(*g).map(|(b, g)| round3(g) >= round3(b)))
+        .collect::<Option<Vec<bool>>>()
+        .map(|v| v.iter().all(|&x| x));
+    push(
+        "The game-aware predictor with NES covers at least as many equilibria as the base with NMS at every number of chosen samples, and more at 6 (Fig. 5).",
+        "no plateau for NashFormer; the base plateaus around the fourth sample",
+        curve.iter().map(|(n, b, g)| format!("{n}: {} vs {}", fmt(*g), fmt(*b))).collect::<Vec<_>>().join("; "),
+        last.zip(never_below).map(|(a, b)| a && b),
+    );
+    let (r0, r1) = (v(false, "NMS 2.5", "recall"), v(true, "NES 10", "recall"));
+    push(
+        "(The benchmark's own question, not a claim of the paper) Game-aware + NES recalls more of the ground-truth outcomes than base + NMS (2.5 m).",
+        "not measured in the paper (WOMD has one logged future per scene)",
+        format!("recall {} -> {}", fmt(r0), fmt(r1)),
+        r0.zip(r1).map(|(a, b)| b > a),
+    );
+    out
+}
+
+fn markdown_table(rows: &[Row], paper: bool) -> String {
+    let mut s = String::from("| GT loss | method |");
+    for c in COLUMNS {
+        let _ = write!(s, " {c} |");
+    }
+    s += "\n|---|---|";
+    s += &"---:|".repeat(COLUMNS.len());
+    s += "\n";
+    for r in rows {
+        let values = if paper { &r.paper } else { &r.values };
+        if paper && values.iter().all(Option::is_none) {
+            continue;
+        }
+        let _ = write!(s, "| {} | {} |", if r.gt_loss { "yes" } else { "no" }, r.method);
+        for (c, v) in COLUMNS.iter().zip(values) {
+            let text = match (*c, v) {
+                ("scenes", Some(v)) => format!("{v:.0}"),
+                _ => fmt(*v),
+            };
+            let _ = write!(s, " {text} |");
+        }
+        s += "\n";
+    }
+    s
+}
+
+/// Writes `report.md` and `report.json` into the study directory; returns the markdown's path.
+pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<PathBuf> {
+    let rows = rows(results);
+    let claims = claims(results, &rows);
+    let plan = &results.plan;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut md = String::new();
+    let _ = writeln!(md, "# NashFormer ablation on the built-in interactive benchmark (`{}`)\n", plan.name);
+    let _ = writeln!(
+        md,
+        "{} training, {} validation and {} test scenes of the built-in benchmark (seeds {}, {}, {}); \
+         predictor preset `{}` with K = {} joint queries, {} steps of {} scenes for each predictor, the same seed; \
+         coverage loss weight gamma = {} for the game-aware one; Mean Shift bandwidth {} m. \
+         Ran in {:.0} s on {} CPU core(s) ({}).\n",
+        plan.train_scenes,
+        plan.val_scenes,
+        plan.test_scenes,
+        plan.seed,
+        plan.seed + 1,
+        plan.seed + 2,
+        plan.preset,
+        plan.n_queries,
+        plan.predictor_steps,
+        plan.batch_size,
+        plan.gamma,
+        plan.bandwidth,
+        results.total_seconds,
+        cores,
+        std::env::consts::ARCH
+    );
+    md += "## This run\n\n";
+    md += &markdown_table(&rows, false);
+    md += "\nKL: the coverage loss KL(q || q*) of the model's K joint samples on the test scenes (the same for every \
+           sampling method of a model). N_modes and H_Util use each scene's equilibria found by Mean Shift on the \
+           model's own K samples scored by the utility model; H_Yield, H_Follow and H_TTC use the post-hoc \
+           labelers; recall is the share of the scene's ground-truth outcomes (probability >= 0.05) that some \
+           chosen sample realises, plain and probability-weighted. minADE, minFDE, miss rate and mAP are the \
+           official WOMD joint metrics of the 6 chosen modes (mean over the reported breakdowns).\n\n";
+    md += &baselines::section(results);
+    md += "## The paper's numbers for the same rows (WOMD interactive validation, quoted as reference)\n\n";
+    md += &markdown_table(&rows, true);
+    md += "\nKL, minADE, N_modes and the entropies from the paper's Table 2 (ablation); minFDE, miss rate and mAP \
+           from its Table 1 where it has the row (its Table 1 gives the game-aware NMS row a minADE of 0.978, \
+           Table 2 0.984). The scales differ: the paper's predictor is trained for days on WOMD, this one for \
+           minutes on the built-in benchmark, so compare directions, not values.\n\n";
+    md += "## The paper's claims against this run\n\n| claim | paper | this run | supported |\n|---|---|---|---|\n";
+    for c in &claims {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} |",
+            c.claim,
+            c.paper,
+            c.measured,
+            if c.supported { "yes" } else { "**no**" }
+        );
+    }
+    let n_yes = claims.iter().filter(|c| c.supported).count();
+    let _ = writeln!(
+        md,
+        "\n{n_yes} of {} supported by this run. One seed and one run per model: differences smaller than a few \
+         hundredths are within what another seed could change.\n",
+        claims.len()
+    );
+    md += "## Pictures\n\n";
+    for p in pictures {
+        let _ = writeln!(md, "![{}]({})\n\n{}\n", p.path, p.path, p.caption);
+    }
+    md += "## Stages\n\n| stage | seconds |\n|---|---:|\n";
+    for t in &results.times {
+        let _ =
+            writeln!(md, "| {} | {} |", t.stage, if t.reused { "reused".into() } else { format!("{:.1}", t.seconds) });
+    }
+    let u = &results.utility;
+    let _ = writeln!(
+        md,
+        "\nUtility model: {} training (state, action) pairs, IRL loss {:.3} -> {:.3}{}.\n",
+        u.pairs,
+        u.first_loss,
+        u.last_loss,
+        u.held_out.map_or(String::new(), |[a, b]| format!(
+            "; held-out mean log-likelihood of the logged actions {a:.3} against {b:.3} with 1.5 m/s^2 more acceleration"
+        ))
+    );
+    let _ = writeln!(
+        md,
+        "Files: `plan.json`, `data/` (the splits), `intention_points.json`, `utility/`, `runs/base` and `runs/game` \
+         (checkpoints, `metrics.jsonl`), `{}`, `report.json`, `pictures/`.",
+        baselines::TEMPLATES_FILE
+    );
+    let dir = &results.dir;
+    let evaluations = MODELS
+        .iter()
+        .zip(&results.reports)
+        .map(|(m, r)| Ok((m.to_string(), serde_json::to_value(r)?)))
+        .collect::<serde_json::Result<serde_json::Map<_, _>>>()?;
+    let json = serde_json::json!({
+        "plan": plan,
+        "columns": COLUMNS,
+        "rows": rows,
+        "claims": claims,
+        "evaluations": evaluations,
+        "baselines": results.baselines.scores,
+        "baseline_fit": { "split": "train", "n_fit_scenes": results.baselines.n_fit_scenes,
+                          "n_skipped": results.baselines.n_fit_skipped },
+        "baseline_margins": baselines::margins(results),
+        "utility": results.utility,
+        "stages": results.times,
+        "total_seconds": results.total_seconds,
+        "pictures": pictures,
+    });
+    write_text(&dir.join("report.json"), &serde_json::to_string_pretty(&json)?)?;
+    let path = dir.join("report.md");
+    write_text(&path, &md)?;
+    Ok(path)
+}
+
+fn write_text(path: &Path, text: &str) -> anyhow::Result<()> {
+    nashformer_scene::write_atomically(path, |mut f| std::io::Write::write_all(&mut f, text.as_bytes()))?;
+    Ok(())
+}

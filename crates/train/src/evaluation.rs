@@ -1,0 +1,206 @@
+//! Evaluating a trained predictor on held-out scenes, per sampling method: the WOMD joint
+//! metrics of the chosen samples, their coverage (N_modes, H_Util, H_Yield, H_Follow,
+//! H_TTC, paper eq. 18), ground-truth outcome recall where the benchmark's labels are
+//! known, the coverage KL of the model's K samples, and how coverage and minADE grow with
+//! the number of chosen samples (the paper's Fig. 5).
+
+pub mod baselines;
+pub mod labels;
+pub mod predictions;
+mod summary;
+
+use anyhow::Context;
+use candle_core::Device;
+use nashformer_game::MeanShiftResult;
+use nashformer_metrics::coverage::{coverage, distinct_labels, InteractionConfig};
+use nashformer_metrics::womd::{MetricsAccumulator, MotionMetricsConfig, ScenarioPredictions};
+use nashformer_model::NashFormer;
+use nashformer_sampling::{JointSamples, Sampler};
+use nashformer_scene::Scenario;
+use nashformer_sim::SceneLabels;
+use rayon::prelude::*;
+
+use crate::data::Dataset;
+use crate::game::{world_paths, GameMeans, GameModule};
+use predictions::{JointPath, N_PREDICTIONS};
+
+pub use labels::BenchmarkLabels;
+pub use summary::{table, CurvePoint, EvalReport, SamplerReport};
+
+use summary::SamplerTotals;
+
+/// Seconds between the full-resolution future steps.
+const DT: f32 = 0.1;
+
+/// What to evaluate and how.
+pub struct EvalSettings<'a> {
+    /// The sampling methods, each choosing [`N_PREDICTIONS`] of the K joint samples.
+    pub samplers: Vec<Sampler>,
+    /// Scenes per forward pass.
+    pub batch_size: usize,
+    /// The frozen utility model with Mean Shift: equilibrium labels (NES, N_modes, H_Util)
+    /// and the coverage KL. Without it those are not reported.
+    pub game: Option<&'a GameModule>,
+    /// The benchmark's labels, for outcome recall (scenes without labels are not counted).
+    pub labels: Option<&'a BenchmarkLabels>,
+    /// Dataset indices of scenes whose selections are returned in full (for pictures).
+    pub keep: Vec<usize>,
+    /// Where the tensors live.
+    pub device: Device,
+}
+
+/// One kept scene: every joint sample of the final layer, its label and each sampler's choice.
+#[derive(Debug, Clone)]
+pub struct SceneDetail {
+    /// Index in the dataset.
+    pub index: usize,
+    /// The K samples in the world frame at every future step: `[K][2][F]`.
+    pub samples: Vec<JointPath>,
+    /// Each sample's equilibrium label, `[K]` (all 0 without a utility model).
+    pub labels: Vec<usize>,
+    /// Number of equilibria Mean Shift found.
+    pub n_equilibria: usize,
+    /// Each sampler's chosen sample indices, in `samplers` order.
+    pub chosen: Vec<Vec<usize>>,
+}
+
+/// Evaluates `model` on every scene of `data`.
+pub fn evaluate(
+    model: &NashFormer,
+    data: &Dataset,
+    settings: &EvalSettings,
+    progress: &mut dyn FnMut(usize, usize),
+) -> anyhow::Result<(EvalReport, Vec<SceneDetail>)> {
+    if settings.batch_size == 0 {
+        anyhow::bail!("the evaluation batch size must be at least 1");
+    }
+    let cfg = model.config();
+    let has_lne = settings.game.is_some();
+    let mut totals: Vec<SamplerTotals> = settings
+        .samplers
+        .iter()
+        .map(|_| SamplerTotals::new(MotionMetricsConfig::default(), N_PREDICTIONS, has_lne))
+        .collect::<Result<_, _>>()?;
+    let mut means = GameMeans::default();
+    let mut details = Vec::new();
+    for start in (0..data.len()).step_by(settings.batch_size) {
+        let indices: Vec<usize> = (start..(start + settings.batch_size).min(data.len())).collect();
+        let (input, _, batch) = data.batch(&indices, cfg, &settings.device)?;
+        let out = model.forward(&input)?;
+        let scenes: Vec<_> =
+            indices.iter().map(|&i| (&data.scenarios[i], data.tokens[i].target_track_indices)).collect();
+        if let Some(game) = settings.game {
+            means.add(game, &out, &batch, &scenes)?;
+        }
+        let pred = out.prediction();
+        let coarse = predictions::world_modes(&batch, &pred.trajectories, &pred.logits)?;
+        let full = world_paths(&batch, &pred.trajectories)?;
+        // The equilibria of each scene's K samples, scenes in parallel.
+        let fits: Vec<Option<MeanShiftResult>> = full
+            .par_iter()
+            .zip(&scenes)
+            .map(|(paths, (scenario, pair))| settings.game.map(|g| g.equilibria(scenario, *pair, paths)).transpose())
+            .collect::<anyhow::Result<_>>()?;
+        for (j, (((modes, probs), paths), fit)) in coarse.into_iter().zip(full).zip(fits).enumerate() {
+            let (scenario, pair) = scenes[j];
+            let flat: Vec<f32> =
+                modes.iter().flat_map(|m| m.iter().flat_map(|a| a.iter().flatten().copied())).collect();
+            let scene = Scene {
+                scenario,
+                pair,
+                modes: &modes,
+                samples: JointSamples::new(&flat, &probs, 2, modes[0][0].len())?,
+                paths: &paths,
+                lne: fit.as_ref().map(|f| f.labels.as_slice()),
+                labels: settings.labels.and_then(|l| l.get(&scenario.id)),
+            };
+            // The ground truth once per scene; each selection only replaces the prediction.
+            let mut truth = ScenarioPredictions {
+                scenario_id: scenario.id.clone(),
+                objects: predictions::ground_truth(scenario),
+                predictions: Vec::new(),
+            };
+            let chosen: Vec<Vec<usize>> = settings
+                .samplers
+                .iter()
+                .zip(&mut totals)
+                .map(|(sampler, total)| score_sampler(sampler, &scene, &mut truth, total))
+                .collect::<anyhow::Result<_>>()?;
+            let index = indices[j];
+            if settings.keep.contains(&index) {
+                details.push(SceneDetail {
+                    index,
+                    labels: fit.as_ref().map_or_else(|| vec![0; paths.len()], |f| f.labels.clone()),
+                    n_equilibria: fit.as_ref().map_or(1, |f| f.modes.len()),
+                    samples: paths,
+                    chosen,
+                });
+            }
+        }
+        progress(indices.last().map_or(0, |i| i + 1), data.len());
+    }
+    let report = EvalReport {
+        n_scenes: data.len(),
+        coverage_kl: means.kl(),
+        equilibria: means.equilibria(),
+        samplers: settings.samplers.iter().zip(&totals).map(|(s, t)| t.report(s)).collect(),
+    };
+    Ok((report, details))
+}
+
+/// One scene as the samplers and the metrics read it.
+struct Scene<'a> {
+    scenario: &'a Scenario,
+    pair: [usize; 2],
+    /// The K samples at the 2 Hz prediction steps (what the samplers and WOMD metrics read).
+    modes: &'a [JointPath],
+    samples: JointSamples<'a>,
+    /// The K samples at every future step (what the coverage labelers and recall read).
+    paths: &'a [JointPath],
+    /// Each sample's equilibrium label, with a utility model.
+    lne: Option<&'a [usize]>,
+    /// The benchmark's labels of the scene, if known.
+    labels: Option<&'a SceneLabels>,
+}
+
+/// Scores one sampler's choices of 1..=N_PREDICTIONS samples of a scene into `total`
+/// (`truth` holds the scene's ground truth); returns the indices of the full choice.
+fn score_sampler(
+    sampler: &Sampler,
+    scene: &Scene,
+    truth: &mut ScenarioPredictions,
+    total: &mut SamplerTotals,
+) -> anyhow::Result<Vec<usize>> {
+    let context = || predictions::score_context(scene.scenario);
+    let mut add = |acc: &mut MetricsAccumulator, indices: &[usize], weights: &[f32]| -> anyhow::Result<()> {
+        let picked: Vec<JointPath> = indices.iter().map(|&k| scene.modes[k].clone()).collect();
+        truth.predictions = vec![predictions::joint_prediction(scene.scenario, scene.pair, &picked, weights)];
+        acc.add(truth).with_context(context)
+    };
+    for n in 1..N_PREDICTIONS {
+        let chosen = sampler.select(&scene.samples, scene.lne, n)?;
+        add(&mut total.curve[n - 1], &chosen.indices, &chosen.weights)?;
+        if let Some(lne) = scene.lne {
+            total.curve_modes[n - 1] +=
+                distinct_labels(&chosen.indices.iter().map(|&k| lne[k]).collect::<Vec<_>>()) as f64;
+        }
+    }
+    let chosen = sampler.select(&scene.samples, scene.lne, N_PREDICTIONS)?;
+    add(&mut total.curve[N_PREDICTIONS - 1], &chosen.indices, &chosen.weights)?;
+    add(&mut total.womd, &chosen.indices, &chosen.weights)?;
+    let lne: Vec<usize> = match scene.lne {
+        Some(l) => chosen.indices.iter().map(|&k| l[k]).collect(),
+        None => vec![0; chosen.indices.len()],
+    };
+    if scene.lne.is_some() {
+        total.curve_modes[N_PREDICTIONS - 1] += distinct_labels(&lne) as f64;
+    }
+    let fine: Vec<&JointPath> = chosen.indices.iter().map(|&k| &scene.paths[k]).collect();
+    let values: Vec<f32> = fine.iter().flat_map(|p| p.iter().flat_map(|a| a.iter().flatten().copied())).collect();
+    let n_steps = scene.paths[0][0].len();
+    total.add_coverage(&coverage(&values, &chosen.weights, &lne, n_steps, DT, &InteractionConfig::default())?);
+    if let Some(r) = scene.labels.and_then(|l| labels::scene_recall(l, scene.scenario, &fine, DT)) {
+        total.add_recall(&r);
+    }
+    Ok(chosen.indices)
+}

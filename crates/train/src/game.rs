@@ -1,0 +1,153 @@
+//! The coverage loss in training (DESIGN 5.3): Mean Shift on the earlier decoder layers'
+//! joint samples (detached, scored by the frozen utility model), nearest-LNE labels for
+//! the final layer's samples, and `KL(q || q*)` on the final mode logits.
+
+use candle_core::{Device, Tensor};
+use nashformer_game::{
+    coverage_loss, cumulative_advantages, nearest_modes, target_histogram, MeanShift, MeanShiftResult,
+    PredictedHistogram, UtilityModel,
+};
+use nashformer_model::ModelOutput;
+use nashformer_scene::{Batch, Scenario};
+use rayon::prelude::*;
+
+use crate::config::GameConfig;
+use crate::evaluation::predictions::JointPath;
+
+/// The frozen utility model and the Mean Shift settings.
+pub struct GameModule {
+    utility: UtilityModel,
+    mean_shift: MeanShift,
+    /// The settings.
+    pub cfg: GameConfig,
+}
+
+/// Scene-weighted means over batches of the coverage KL and of the equilibria per scene.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct GameMeans {
+    kl_sum: f64,
+    equilibria_sum: f64,
+    n_scenes: usize,
+}
+
+impl GameMeans {
+    /// Adds a batch of `scenes`.
+    pub fn add(
+        &mut self,
+        coverage: &GameModule,
+        out: &ModelOutput,
+        batch: &Batch,
+        scenes: &[(&Scenario, [usize; 2])],
+    ) -> anyhow::Result<()> {
+        let (kl, equilibria) = coverage.loss_and_modes(out, batch, scenes)?;
+        let n = scenes.len() as f64;
+        self.kl_sum += f64::from(kl.to_scalar::<f32>()?) * n;
+        self.equilibria_sum += equilibria * n;
+        self.n_scenes += scenes.len();
+        Ok(())
+    }
+
+    /// The mean KL(q || q*), if any scene was added.
+    pub fn kl(&self) -> Option<f64> {
+        (self.n_scenes > 0).then(|| self.kl_sum / self.n_scenes as f64)
+    }
+
+    /// The mean number of equilibria per scene, if any scene was added.
+    pub fn equilibria(&self) -> Option<f64> {
+        (self.n_scenes > 0).then(|| self.equilibria_sum / self.n_scenes as f64)
+    }
+}
+
+/// Every mode of one layer in world coordinates at every future step, per scene: `[K][2][F]`.
+pub fn world_paths(batch: &Batch, trajectories: &Tensor) -> anyhow::Result<Vec<Vec<JointPath>>> {
+    let (b, _, k, f, c) = trajectories.dims5()?;
+    let v = trajectories.detach().flatten_all()?.to_vec1::<f32>()?;
+    Ok((0..b)
+        .map(|s| {
+            (0..k)
+                .map(|m| {
+                    [0, 1].map(|a| {
+                        let frame = batch.frames[s * 2 + a];
+                        (0..f)
+                            .map(|t| {
+                                let i = ((((s * 2 + a) * k + m) * f) + t) * c;
+                                let (x, y) = frame.to_world(f64::from(v[i]), f64::from(v[i + 1]));
+                                [x as f32, y as f32]
+                            })
+                            .collect()
+                    })
+                })
+                .collect()
+        })
+        .collect())
+}
+
+/// The `[K, 2, T, 2]` values of K joint paths, flattened.
+pub fn flatten(paths: &[JointPath]) -> Vec<f32> {
+    paths.iter().flat_map(|p| p.iter().flat_map(|a| a.iter().flatten().copied())).collect()
+}
+
+impl GameModule {
+    /// Loads the utility model named by the config onto the CPU, whatever device the
+    /// predictor is on: it scores each scene's detached candidates on CPU tensors, scenes
+    /// in parallel; only the KL is built on the logits' device.
+    pub fn load(cfg: &GameConfig) -> anyhow::Result<Self> {
+        let (utility, _) = crate::utility::load_utility(&cfg.utility, &Device::Cpu)?;
+        Ok(Self { utility, mean_shift: MeanShift::params(cfg.bandwidth).check()?, cfg: cfg.clone() })
+    }
+
+    /// The equilibria of K joint candidates of one scene (world frame, every future step):
+    /// their cumulative advantages under the utility model, then Mean Shift.
+    pub fn equilibria(
+        &self,
+        scenario: &Scenario,
+        pair: [usize; 2],
+        candidates: &[JointPath],
+    ) -> anyhow::Result<MeanShiftResult> {
+        let scores = cumulative_advantages(&self.utility, scenario, pair, candidates, 0.1, &Device::Cpu)?;
+        let n_steps = candidates.first().map_or(0, |c| c[0].len());
+        Ok(self.mean_shift.fit(&flatten(candidates), &scores, 2, n_steps)?)
+    }
+
+    /// `L_cov` of a batch (mean over scenes).
+    pub fn loss(&self, out: &ModelOutput, batch: &Batch, scenes: &[(&Scenario, [usize; 2])]) -> anyhow::Result<Tensor> {
+        Ok(self.loss_and_modes(out, batch, scenes)?.0)
+    }
+
+    /// `L_cov` of a batch and the mean number of equilibria Mean Shift found per scene.
+    pub fn loss_and_modes(
+        &self,
+        out: &ModelOutput,
+        batch: &Batch,
+        scenes: &[(&Scenario, [usize; 2])],
+    ) -> anyhow::Result<(Tensor, f64)> {
+        let mut n_modes = 0usize;
+        let n = out.layers.len();
+        let earlier = if n > 1 { &out.layers[..n - 1] } else { &out.layers[..] };
+        let final_layer = out.prediction();
+        let per_layer: Vec<Vec<Vec<JointPath>>> =
+            earlier.iter().map(|l| world_paths(batch, &l.trajectories)).collect::<anyhow::Result<_>>()?;
+        let finals = world_paths(batch, &final_layer.trajectories)?;
+        let f = batch.n_future;
+        // Scenes are independent: score them in parallel (results in scene order).
+        let fits: Vec<(Vec<usize>, Vec<f32>, usize)> = scenes
+            .par_iter()
+            .enumerate()
+            .map(|(s, (scenario, pair))| -> anyhow::Result<_> {
+                let candidates: Vec<JointPath> = per_layer.iter().flat_map(|l| l[s].iter().cloned()).collect();
+                let fit = self.equilibria(scenario, *pair, &candidates)?;
+                let mode_scores: Vec<f32> = fit.modes.iter().map(|m| m.score).collect();
+                let labels = nearest_modes(&fit.modes, &flatten(&finals[s]), 2, f)?;
+                Ok((labels, target_histogram(&self.cfg.scale.apply(&mode_scores), self.cfg.rho), fit.modes.len()))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        let (mut labels, mut targets) = (Vec::new(), Vec::new());
+        for (l, t, m) in fits {
+            labels.push(l);
+            targets.push(t);
+            n_modes += m;
+        }
+        let loss = coverage_loss(&final_layer.logits, &labels, &targets, PredictedHistogram::SummedProbabilities)?;
+        Ok((loss, n_modes as f64 / scenes.len().max(1) as f64))
+    }
+}
