@@ -26,7 +26,6 @@ fn dir(run: &Path) -> PathBuf {
 /// Writes a checkpoint of the run (`cfg`: the run's resolved config, saved beside the weights).
 pub fn save(run: &Path, map: &VarMap, optimizer: &AdamW, cfg: &impl Serialize, state: RunState) -> anyhow::Result<()> {
     let tmp = run.join(".checkpoint.tmp");
-    let old = run.join("checkpoint.old");
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     let write = || -> anyhow::Result<()> {
@@ -43,12 +42,21 @@ pub fn save(run: &Path, map: &VarMap, optimizer: &AdamW, cfg: &impl Serialize, s
         let _ = std::fs::remove_dir_all(&tmp);
         return Err(e.context(format!("writing a checkpoint in {}", run.display())));
     }
-    let current = dir(run);
+    install_dir(&tmp, &dir(run))
+}
+
+/// Swaps the complete directory `tmp` in as `dest` by renames (the old `dest` moved to
+/// `dest.old` first and removed last), so that a crash leaves a complete `dest` or
+/// `dest.old`.
+pub fn install_dir(tmp: &Path, dest: &Path) -> anyhow::Result<()> {
+    let mut old = dest.as_os_str().to_owned();
+    old.push(".old");
+    let old = PathBuf::from(old);
     let _ = std::fs::remove_dir_all(&old);
-    if current.exists() {
-        std::fs::rename(&current, &old).with_context(|| format!("moving {} aside", current.display()))?;
+    if dest.exists() {
+        std::fs::rename(dest, &old).with_context(|| format!("moving {} aside", dest.display()))?;
     }
-    std::fs::rename(&tmp, &current).with_context(|| format!("installing {}", current.display()))?;
+    std::fs::rename(tmp, dest).with_context(|| format!("installing {}", dest.display()))?;
     let _ = std::fs::remove_dir_all(&old);
     Ok(())
 }

@@ -76,6 +76,11 @@ impl Dataset {
         self.tokens.is_empty()
     }
 
+    /// The scenarios at `indices` with their target pairs (track indices).
+    pub fn scenes(&self, indices: &[usize]) -> Vec<(&Scenario, [usize; 2])> {
+        indices.iter().map(|&i| (&self.scenarios[i], self.tokens[i].target_track_indices)).collect()
+    }
+
     /// The model input and targets of the scenes at `indices`.
     pub fn batch(
         &self,

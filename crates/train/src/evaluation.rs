@@ -87,8 +87,7 @@ pub fn evaluate(
         let indices: Vec<usize> = (start..(start + settings.batch_size).min(data.len())).collect();
         let (input, _, batch) = data.batch(&indices, cfg, &settings.device)?;
         let out = model.forward(&input)?;
-        let scenes: Vec<_> =
-            indices.iter().map(|&i| (&data.scenarios[i], data.tokens[i].target_track_indices)).collect();
+        let scenes = data.scenes(&indices);
         if let Some(game) = settings.game {
             means.add(game, &out, &batch, &scenes)?;
         }

@@ -29,6 +29,7 @@ pub mod device;
 pub mod evaluation;
 pub mod game;
 pub mod init;
+pub mod learner;
 pub mod optimizer;
 pub mod predictor;
 pub mod progress;

@@ -1,25 +1,23 @@
 //! Training the joint predictor: data, deterministic initialisation, the optimisation
 //! loop, logging, validation and checkpoints.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
 use nashformer_losses::total_loss;
 use nashformer_metrics::womd::{MetricsAccumulator, MotionMetricsConfig};
 use nashformer_model::{endpoint_pair, intention_points, NashFormer};
 
-use crate::checkpoint::{self, RunState};
+use crate::checkpoint;
 use crate::config::TrainConfig;
-use crate::data::{epoch_order, Dataset};
+use crate::data::Dataset;
 use crate::evaluation::predictions as evaluate;
-use crate::game::{self as coverage};
+use crate::game::{GameMeans, GameModule};
 use crate::init::deterministic_init;
+use crate::learner::{fit, log_line, Learner, RunDir, Schedule, StepLoss};
 use crate::optimizer::AdamW;
-use crate::progress::Progress;
 
 /// What `train` was asked to do, resolved.
 pub struct TrainRun {
@@ -39,17 +37,6 @@ pub struct TrainRun {
     pub device: Device,
 }
 
-/// Appends one JSON line to a run's `metrics.jsonl`.
-pub fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .with_context(|| format!("opening {}", path.display()))?;
-    writeln!(f, "{value}").with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
-}
-
 /// Mean WOMD headline metrics of the 6 most probable modes on a dataset; how spread the
 /// modes are (`top_mode_entropy`: entropy of which mode is the most probable, over the
 /// scenes, ln K at most, 0 when one mode always wins; `mode_entropy`: mean entropy of a
@@ -59,10 +46,10 @@ pub fn validate(
     data: &Dataset,
     batch_size: usize,
     device: &Device,
-    coverage: Option<&coverage::GameModule>,
+    coverage: Option<&GameModule>,
 ) -> anyhow::Result<serde_json::Value> {
     let mut acc = MetricsAccumulator::new(MotionMetricsConfig::default())?;
-    let mut means = coverage::GameMeans::default();
+    let mut means = GameMeans::default();
     let cfg = model.config();
     let mut top_counts = vec![0usize; cfg.n_queries];
     let mut entropy_sum = 0.0f64;
@@ -71,9 +58,7 @@ pub fn validate(
         let (input, _, batch) = data.batch(&indices, cfg, device)?;
         let out = model.forward(&input)?;
         if let Some(cov) = coverage {
-            let scenes: Vec<_> =
-                indices.iter().map(|&i| (&data.scenarios[i], data.tokens[i].target_track_indices)).collect();
-            means.add(cov, &out, &batch, &scenes)?;
+            means.add(cov, &out, &batch, &data.scenes(&indices))?;
         }
         let pred = out.prediction();
         let modes = evaluate::world_modes(&batch, &pred.trajectories, &pred.logits)?;
@@ -118,18 +103,20 @@ pub fn load_trained(run: &Path, device: &Device) -> anyhow::Result<(NashFormer, 
     Ok((model, cfg, state.step))
 }
 
-/// Runs (or resumes) training; returns the run directory.
+impl TrainRun {
+    /// A fresh run of `cfg` on `train_files` into `out`: no validation, on the CPU.
+    pub fn new(cfg: TrainConfig, train_files: Vec<PathBuf>, out: PathBuf) -> Self {
+        Self { cfg, train_files, val_files: Vec::new(), out, resume: false, max_steps: None, device: Device::Cpu }
+    }
+}
+
+/// Trains (or resumes) the predictor of `job`; returns the run directory, which holds
+/// `config.json`, `metrics.jsonl` and `checkpoint/`.
 pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
-    let device = job.device.clone();
-    std::fs::create_dir_all(&job.out).with_context(|| format!("creating {}", job.out.display()))?;
-    let resume_from = if job.resume {
-        let found = checkpoint::latest(&job.out)
-            .with_context(|| format!("--resume: {} has no checkpoint", job.out.display()))?;
-        job.cfg = checkpoint::load_config(&found)?;
-        Some(found)
-    } else {
-        None
-    };
+    let run = RunDir::open(&job.out, job.resume)?;
+    if let Some(saved) = run.saved_config()? {
+        job.cfg = saved;
+    }
     job.cfg.check()?;
     let train = Dataset::load(&job.train_files, &job.cfg.model)?;
     let val = if job.val_files.is_empty() { None } else { Some(Dataset::load(&job.val_files, &job.cfg.model)?) };
@@ -139,87 +126,105 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
         train.skipped,
         val.as_ref().map_or(String::new(), |v| format!(", validating on {}", v.len()))
     );
-    if job.cfg.model.intention_points.is_empty() {
-        let pairs: Vec<[f32; 4]> = train.tokens.iter().filter_map(endpoint_pair).collect();
-        job.cfg.model.intention_points = intention_points(&pairs, job.cfg.model.n_queries, job.cfg.seed);
-        eprintln!("computed {} joint intention points from {} endpoint pairs", job.cfg.model.n_queries, pairs.len());
-    }
-    let cfg = job.cfg.clone();
+    fill_intention_points(&mut job.cfg, &train);
+    let cfg = job.cfg;
     std::fs::write(job.out.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
+    let device = job.device;
     let mut map = VarMap::new();
     let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, &device))?;
     deterministic_init(&map, cfg.seed)?;
     let mut optimizer = AdamW::new(&map, cfg.optim.weight_decay)?;
-    let coverage = cfg.game.as_ref().map(coverage::GameModule::load).transpose()?;
-    let mut state = RunState { step: 0 };
-    if let Some(found) = &resume_from {
-        state = checkpoint::load(found, &mut map, Some(&mut optimizer), &device)?;
-        eprintln!("resumed from {} at step {}", found.display(), state.step);
-    }
-    let metrics_path = job.out.join("metrics.jsonl");
-    if resume_from.is_some() {
-        checkpoint::truncate_log(&metrics_path, state.step)?;
-    } else {
-        let _ = std::fs::remove_file(&metrics_path);
-    }
-    let bs = cfg.optim.batch_size.min(train.len());
-    let per_epoch = (train.len() / bs).max(1);
-    let last_step = job.max_steps.map_or(cfg.optim.steps, |m| m.min(cfg.optim.steps));
-    let started = Instant::now();
-    let first_step = state.step;
-    let mut progress = Progress::stderr();
-    while state.step < last_step {
-        let step = state.step + 1;
-        let epoch = ((step - 1) / per_epoch) as u64;
-        let pos = (step - 1) % per_epoch;
-        let order = epoch_order(train.len(), cfg.seed, epoch);
-        let indices = &order[pos * bs..(pos + 1) * bs];
-        let (input, targets, batch) = train.batch(indices, &cfg.model, &device)?;
-        let out = model.forward(&input)?;
-        let mut loss = total_loss(&out, &targets, &cfg.model.intention_points, &cfg.loss)?;
-        let mut coverage_value = None;
-        if let Some(cov) = coverage.as_ref().filter(|c| c.cfg.gamma > 0.0) {
-            let scenes: Vec<_> =
-                indices.iter().map(|&i| (&train.scenarios[i], train.tokens[i].target_track_indices)).collect();
-            let l_cov = cov.loss(&out, &batch, &scenes)?;
-            coverage_value = Some(l_cov.to_scalar::<f32>()?);
-            loss.total = (loss.total + (l_cov * cov.cfg.gamma)?)?;
-        }
-        let value = loss.total.to_scalar::<f32>()?;
-        if !value.is_finite() {
-            let kept = checkpoint::latest(&job.out)
-                .map_or("none was written yet".to_string(), |p| format!("the last good one is {}", p.display()));
-            bail!("non-finite loss ({value}) at step {step}; training stopped and no checkpoint was written for it ({kept})");
-        }
-        let lr = cfg.optim.learning_rate_at(step);
-        let grad_norm = optimizer.step(&loss.total, lr, cfg.optim.grad_clip)?;
-        state.step = step;
-        let elapsed = started.elapsed().as_secs_f64().max(1e-9);
-        let scenes_per_s = ((step - first_step) * bs) as f64 / elapsed;
-        if step % cfg.optim.log_every == 0 || step == last_step {
-            log_line(
-                &metrics_path,
-                &serde_json::json!({
-                    "step": step, "loss": value, "nll": loss.nll, "classification": loss.classification,
-                    "velocity": loss.velocity, "dense": loss.dense, "coverage": coverage_value, "lr": lr, "grad_norm": grad_norm, "scenes_per_s": scenes_per_s,
-                }),
-            )?;
-            let eta = (last_step - step) as f64 * elapsed / (step - first_step) as f64;
-            progress.update(&format!(
-                "  step {step}/{last_step}  loss {value:.3}  {scenes_per_s:.0} scenes/s  ETA {eta:.0} s"
-            ));
-        }
-        let validate_now = cfg.optim.validate_every > 0 && step % cfg.optim.validate_every == 0;
-        if let Some(v) = &val {
-            if validate_now || step == last_step {
-                let metrics = validate(&model, v, bs, &device, coverage.as_ref())?;
-                log_line(&metrics_path, &serde_json::json!({ "step": step, "validation": metrics }))?;
-            }
-        }
-        if step % cfg.optim.checkpoint_every == 0 || step == last_step {
-            checkpoint::save(&job.out, &map, &optimizer, &cfg, state)?;
-        }
-    }
-    progress.finish();
+    let game = cfg.game.as_ref().map(GameModule::load).transpose()?;
+    let steps_done = run.restore(&mut map, &mut optimizer, &device)?;
+    let schedule = Schedule {
+        steps_done,
+        last_step: job.max_steps.map_or(cfg.optim.steps, |m| m.min(cfg.optim.steps)),
+        n_rows: train.len(),
+        batch_size: cfg.optim.batch_size,
+        seed: cfg.seed,
+        checkpoint_every: cfg.optim.checkpoint_every,
+    };
+    let batch_size = cfg.optim.batch_size.min(train.len());
+    let mut learner = Predictor {
+        model: &model,
+        cfg: &cfg,
+        train: &train,
+        val: val.as_ref(),
+        game: game.as_ref(),
+        device,
+        batch_size,
+    };
+    fit(&mut learner, &run, &map, &mut optimizer, &schedule)?;
     Ok(job.out)
+}
+
+/// Computes the joint intention points from the training set's endpoint pairs when the
+/// config has none.
+fn fill_intention_points(cfg: &mut TrainConfig, train: &Dataset) {
+    if cfg.model.intention_points.is_empty() {
+        let pairs: Vec<[f32; 4]> = train.tokens.iter().filter_map(endpoint_pair).collect();
+        cfg.model.intention_points = intention_points(&pairs, cfg.model.n_queries, cfg.seed);
+        eprintln!("computed {} joint intention points from {} endpoint pairs", cfg.model.n_queries, pairs.len());
+    }
+}
+
+/// The predictor as [`fit`] trains it: the paper's losses, the coverage loss with a
+/// utility model (gamma > 0), validation every `validate_every` steps and at the end.
+struct Predictor<'a> {
+    model: &'a NashFormer,
+    cfg: &'a TrainConfig,
+    train: &'a Dataset,
+    val: Option<&'a Dataset>,
+    game: Option<&'a GameModule>,
+    device: Device,
+    batch_size: usize,
+}
+
+impl Learner for Predictor<'_> {
+    type Config = TrainConfig;
+    const LOSS: &'static str = "loss";
+    const ROWS: &'static str = "scenes";
+
+    fn config(&self) -> &TrainConfig {
+        self.cfg
+    }
+
+    fn loss(&mut self, _step: usize, rows: &[usize]) -> anyhow::Result<StepLoss> {
+        let (input, targets, batch) = self.train.batch(rows, &self.cfg.model, &self.device)?;
+        let out = self.model.forward(&input)?;
+        let mut loss = total_loss(&out, &targets, &self.cfg.model.intention_points, &self.cfg.loss)?;
+        let mut coverage = None;
+        if let Some(game) = self.game.filter(|g| g.cfg.gamma > 0.0) {
+            let l_cov = game.loss(&out, &batch, &self.train.scenes(rows))?;
+            coverage = Some(l_cov.to_scalar::<f32>()?);
+            loss.total = (loss.total + (l_cov * game.cfg.gamma)?)?;
+        }
+        let terms = serde_json::json!({
+            "nll": loss.nll, "classification": loss.classification, "velocity": loss.velocity,
+            "dense": loss.dense, "coverage": coverage,
+        });
+        let serde_json::Value::Object(terms) = terms else { unreachable!("a JSON object") };
+        Ok(StepLoss { total: loss.total, terms })
+    }
+
+    fn learning_rate(&self, step: usize) -> f64 {
+        self.cfg.optim.learning_rate_at(step)
+    }
+
+    fn grad_clip(&self) -> f64 {
+        self.cfg.optim.grad_clip
+    }
+
+    fn logs(&self, step: usize, last_step: usize) -> bool {
+        step % self.cfg.optim.log_every == 0 || step == last_step
+    }
+
+    fn after_step(&mut self, step: usize, last_step: usize, log: &Path) -> anyhow::Result<()> {
+        let every = self.cfg.optim.validate_every;
+        if let Some(val) = self.val.filter(|_| (every > 0 && step % every == 0) || step == last_step) {
+            let metrics = validate(self.model, val, self.batch_size, &self.device, self.game)?;
+            log_line(log, &serde_json::json!({ "step": step, "validation": metrics }))?;
+        }
+        Ok(())
+    }
 }

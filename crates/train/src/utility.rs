@@ -2,7 +2,6 @@
 //! (what `nashformer train-utility` runs), saved and loaded.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use anyhow::{bail, Context};
 use candle_core::{DType, Device, Tensor};
@@ -11,11 +10,10 @@ use nashformer_game::features::{logged_pairs, STATE_DIM};
 use nashformer_game::{UtilityConfig, UtilityModel};
 use nashformer_scene::{ReadOptions, ScenarioReader};
 
-use crate::checkpoint;
-use crate::data::epoch_order;
+use crate::checkpoint::install_dir;
 use crate::init::deterministic_init;
+use crate::learner::{fit, log_line, Learner, RunDir, Schedule, StepLoss};
 use crate::optimizer::AdamW;
-use crate::predictor::log_line;
 
 /// The settings of a utility run, saved with its checkpoints.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -61,22 +59,21 @@ fn mean_log_likelihood(
     Ok(model.advantage(&xs, &us)?.mean_all()?.to_scalar::<f32>()?)
 }
 
-/// Writes the model atomically as `out/utility/`.
+/// Writes the model atomically as `out/utility/` (`weights.safetensors`, `config.json`).
 pub fn save_utility(out: &Path, map: &VarMap, cfg: &UtilityConfig) -> anyhow::Result<()> {
     let tmp = out.join(".utility.tmp");
     let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp)?;
-    map.save(tmp.join("weights.safetensors"))?;
-    std::fs::write(tmp.join("config.json"), serde_json::to_string_pretty(cfg)?)?;
-    let dest = out.join("utility");
-    let old = out.join("utility.old");
-    let _ = std::fs::remove_dir_all(&old);
-    if dest.exists() {
-        std::fs::rename(&dest, &old)?;
+    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let write = || -> anyhow::Result<()> {
+        map.save(tmp.join("weights.safetensors"))?;
+        std::fs::write(tmp.join("config.json"), serde_json::to_string_pretty(cfg)?)?;
+        Ok(())
+    };
+    if let Err(e) = write() {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e.context(format!("writing the utility model in {}", out.display())));
     }
-    std::fs::rename(&tmp, &dest).with_context(|| format!("installing {}", dest.display()))?;
-    let _ = std::fs::remove_dir_all(&old);
-    Ok(())
+    install_dir(&tmp, &out.join("utility"))
 }
 
 /// Loads a model saved by `train-utility` (the run directory or its `utility/`).
@@ -142,17 +139,9 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
     if n == 0 {
         bail!("no vehicle with three consecutive observed steps in the data");
     }
-    std::fs::create_dir_all(&job.out).with_context(|| format!("creating {}", job.out.display()))?;
-    let resume_from = if job.resume {
-        Some(
-            checkpoint::latest(&job.out)
-                .with_context(|| format!("--resume: {} has no checkpoint", job.out.display()))?,
-        )
-    } else {
-        None
-    };
-    let run_cfg = match &resume_from {
-        Some(found) => checkpoint::load_any_config::<UtilityRunConfig>(found)?,
+    let run = RunDir::open(&job.out, job.resume)?;
+    let run_cfg = match run.saved_config::<UtilityRunConfig>()? {
+        Some(saved) => saved,
         None => UtilityRunConfig {
             utility: UtilityConfig::default(),
             steps: job.steps,
@@ -167,73 +156,93 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
     let model = UtilityModel::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &device))?;
     deterministic_init(&map, run_cfg.seed)?;
     let mut optimizer = AdamW::new(&map, 0.0)?;
-    let clamped: Vec<f32> = u.chunks(2).flat_map(|a| cfg.clamp([a[0], a[1]])).collect();
-    let bs = run_cfg.batch_size.min(n);
-    let per_epoch = (n / bs).max(1);
-    let metrics = job.out.join("metrics.jsonl");
-    let mut first_step = 1;
-    match &resume_from {
-        Some(found) => {
-            let state = checkpoint::load(found, &mut map, Some(&mut optimizer), &device)?;
-            checkpoint::truncate_log(&metrics, state.step)?;
-            eprintln!("resumed from {} at step {}", found.display(), state.step);
-            first_step = state.step + 1;
-        }
-        None => {
-            let _ = std::fs::remove_file(&metrics);
-        }
+    let steps_done = run.restore(&mut map, &mut optimizer, &device)?;
+    let actions: Vec<f32> = u.chunks(2).flat_map(|a| cfg.clamp([a[0], a[1]])).collect();
+    let schedule = Schedule {
+        steps_done,
+        last_step: job.max_steps.map_or(run_cfg.steps, |m| m.min(run_cfg.steps)),
+        n_rows: n,
+        batch_size: run_cfg.batch_size,
+        seed: run_cfg.seed,
+        checkpoint_every: job.checkpoint_every,
+    };
+    let mut learner = Utility { model: &model, cfg: &run_cfg, states: &x, actions: &actions, device: &device };
+    let fitted = fit(&mut learner, &run, &map, &mut optimizer, &schedule)?;
+    let summary =
+        UtilitySummary { pairs: n, first_loss: fitted.first_loss, last_loss: fitted.last_loss, held_out: None };
+    if schedule.last_step < run_cfg.steps {
+        eprintln!("stopped at step {} of {} (--max-steps); continue with --resume", schedule.last_step, run_cfg.steps);
+        return Ok(summary);
     }
-    let started = Instant::now();
-    let mut progress = crate::progress::Progress::stderr();
-    let mut order = Vec::new();
-    let (mut first_loss, mut last_loss) = (f32::NAN, f32::NAN);
-    let last_step = job.max_steps.map_or(run_cfg.steps, |m| m.min(run_cfg.steps));
-    for step in first_step..=last_step {
-        if order.is_empty() || (step - 1) % per_epoch == 0 {
-            order = epoch_order(n, run_cfg.seed, ((step - 1) / per_epoch) as u64);
-        }
-        let pos = (step - 1) % per_epoch;
-        let rows = &order[pos * bs..(pos + 1) * bs];
-        let bx: Vec<f32> = rows.iter().flat_map(|&r| x[r * STATE_DIM..(r + 1) * STATE_DIM].iter().copied()).collect();
-        let bu: Vec<f32> = rows.iter().flat_map(|&r| clamped[2 * r..2 * r + 2].iter().copied()).collect();
-        let loss = model
-            .irl_loss(&Tensor::from_vec(bx, (bs, STATE_DIM), &device)?, &Tensor::from_vec(bu, (bs, 2), &device)?)?;
-        let value = loss.to_scalar::<f32>()?;
-        if !value.is_finite() {
-            bail!("non-finite IRL loss at step {step}; no model was written for it");
-        }
-        optimizer.step(&loss, run_cfg.learning_rate, 1.0)?;
-        if step == first_step {
-            first_loss = value;
-        }
-        last_loss = value;
-        if step == 1 || step % 20 == 0 || step == run_cfg.steps {
-            let done = (step + 1 - first_step) * bs;
-            let line = serde_json::json!({ "step": step, "irl_loss": value, "pairs_per_s": done as f64 / started.elapsed().as_secs_f64() });
-            log_line(&metrics, &line)?;
-            progress.update(&format!("  step {step}/{}  IRL loss {value:.3}", run_cfg.steps));
-        }
-        if step % job.checkpoint_every.max(1) == 0 || step == last_step {
-            checkpoint::save(&job.out, &map, &optimizer, &run_cfg, checkpoint::RunState { step })?;
-        }
-    }
-    progress.finish();
-    if last_step < run_cfg.steps {
-        eprintln!("stopped at step {last_step} of {} (--max-steps); continue with --resume", run_cfg.steps);
-        return Ok(UtilitySummary { pairs: n, first_loss, last_loss, held_out: None });
-    }
-    let mut held_out = None;
-    if !job.val.is_empty() {
-        let (vx, vu) = pairs(&job.val)?;
-        if !vu.is_empty() {
-            let logged = mean_log_likelihood(&model, &vx, &vu, [0.0, 0.0], &device)?;
-            let perturbed = mean_log_likelihood(&model, &vx, &vu, [1.5, 0.0], &device)?;
-            let line = serde_json::json!({ "validation": { "pairs": vu.len() / 2, "logged_log_likelihood": logged, "perturbed_log_likelihood": perturbed } });
-            log_line(&metrics, &line)?;
-            eprintln!("held-out log-likelihood: logged {logged:.3}, accel +1.5 m/s^2 {perturbed:.3}");
-            held_out = Some([logged, perturbed]);
-        }
-    }
+    let held_out = held_out_likelihood(&model, &job.val, &run.log(), &device)?;
     save_utility(&job.out, &map, &cfg)?;
-    Ok(UtilitySummary { pairs: n, first_loss, last_loss, held_out })
+    Ok(UtilitySummary { held_out, ..summary })
+}
+
+/// The held-out log-likelihood of logged actions and of actions with 1.5 m/s^2 more
+/// acceleration, logged to `log`; `None` without held-out pairs.
+fn held_out_likelihood(
+    model: &UtilityModel,
+    files: &[PathBuf],
+    log: &Path,
+    device: &Device,
+) -> anyhow::Result<Option<[f32; 2]>> {
+    if files.is_empty() {
+        return Ok(None);
+    }
+    let (vx, vu) = pairs(files)?;
+    if vu.is_empty() {
+        return Ok(None);
+    }
+    let logged = mean_log_likelihood(model, &vx, &vu, [0.0, 0.0], device)?;
+    let perturbed = mean_log_likelihood(model, &vx, &vu, [1.5, 0.0], device)?;
+    let line = serde_json::json!({ "validation": { "pairs": vu.len() / 2, "logged_log_likelihood": logged, "perturbed_log_likelihood": perturbed } });
+    log_line(log, &line)?;
+    eprintln!("held-out log-likelihood: logged {logged:.3}, accel +1.5 m/s^2 {perturbed:.3}");
+    Ok(Some([logged, perturbed]))
+}
+
+/// The utility model as [`fit`] trains it: the IRL loss on batches of logged (state,
+/// action) pairs, a constant learning rate, the gradient norm clipped to 1.
+struct Utility<'a> {
+    model: &'a UtilityModel,
+    cfg: &'a UtilityRunConfig,
+    /// `[n, STATE_DIM]` states, flat.
+    states: &'a [f32],
+    /// `[n, 2]` actions clamped to the model's grid, flat.
+    actions: &'a [f32],
+    device: &'a Device,
+}
+
+impl Learner for Utility<'_> {
+    type Config = UtilityRunConfig;
+    const LOSS: &'static str = "irl_loss";
+    const ROWS: &'static str = "pairs";
+
+    fn config(&self) -> &UtilityRunConfig {
+        self.cfg
+    }
+
+    fn loss(&mut self, _step: usize, rows: &[usize]) -> anyhow::Result<StepLoss> {
+        let x: Vec<f32> =
+            rows.iter().flat_map(|&r| &self.states[r * STATE_DIM..(r + 1) * STATE_DIM]).copied().collect();
+        let u: Vec<f32> = rows.iter().flat_map(|&r| &self.actions[2 * r..2 * r + 2]).copied().collect();
+        let n = rows.len();
+        let total = self
+            .model
+            .irl_loss(&Tensor::from_vec(x, (n, STATE_DIM), self.device)?, &Tensor::from_vec(u, (n, 2), self.device)?)?;
+        Ok(StepLoss { total, terms: serde_json::Map::new() })
+    }
+
+    fn learning_rate(&self, _step: usize) -> f64 {
+        self.cfg.learning_rate
+    }
+
+    fn grad_clip(&self) -> f64 {
+        1.0
+    }
+
+    fn logs(&self, step: usize, last_step: usize) -> bool {
+        step == 1 || step % 20 == 0 || step == last_step
+    }
 }

@@ -1,0 +1,200 @@
+//! The one training loop: [`fit`] runs a [`Learner`] (the predictor, the utility model)
+//! over seeded epochs of its rows, with AdamW, logging to `metrics.jsonl`, progress, a
+//! stop at the first non-finite loss and atomic checkpoints; [`RunDir`] resumes a run
+//! from its newest checkpoint, dropping the log lines written after it.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use candle_core::{Device, Tensor};
+use candle_nn::VarMap;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use crate::checkpoint::{self, RunState};
+use crate::data::epoch_order;
+use crate::optimizer::AdamW;
+use crate::progress::Progress;
+
+/// One step's loss: the scalar to minimise and the terms logged beside it.
+pub struct StepLoss {
+    /// The total loss, a scalar tensor with a gradient graph.
+    pub total: Tensor,
+    /// Logged terms (name, value), e.g. the loss's parts.
+    pub terms: serde_json::Map<String, serde_json::Value>,
+}
+
+/// A model that [`fit`] trains.
+pub trait Learner {
+    /// The run's settings, saved with every checkpoint.
+    type Config: Serialize;
+    /// What the log calls the total loss (`loss`, `irl_loss`).
+    const LOSS: &'static str;
+    /// What a row of the training set is (`scenes`, `pairs`), for the log's rate.
+    const ROWS: &'static str;
+
+    /// The settings saved with checkpoints.
+    fn config(&self) -> &Self::Config;
+    /// The loss of step `step` (1-based) on the training rows `rows`.
+    fn loss(&mut self, step: usize, rows: &[usize]) -> anyhow::Result<StepLoss>;
+    /// The learning rate of step `step`.
+    fn learning_rate(&self, step: usize) -> f64;
+    /// The global gradient-norm clip (0: none).
+    fn grad_clip(&self) -> f64;
+    /// Whether step `step` of a run stopping at `last_step` writes a log line.
+    fn logs(&self, step: usize, last_step: usize) -> bool;
+    /// Work after step `step`'s update, before its checkpoint (validation), logging to `log`.
+    fn after_step(&mut self, _step: usize, _last_step: usize, _log: &Path) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
+/// How far [`fit`] runs and how it draws its batches.
+#[derive(Debug, Clone, Copy)]
+pub struct Schedule {
+    /// Steps already done (from the checkpoint resumed; 0 for a fresh run).
+    pub steps_done: usize,
+    /// The last step to run in this invocation.
+    pub last_step: usize,
+    /// Rows in the training set.
+    pub n_rows: usize,
+    /// Rows per step (at most `n_rows` are used).
+    pub batch_size: usize,
+    /// Seed of the epochs' order.
+    pub seed: u64,
+    /// Checkpoint every this many steps (and at `last_step`).
+    pub checkpoint_every: usize,
+}
+
+/// What [`fit`] measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitSummary {
+    /// The loss of the first step run in this invocation (NaN when none ran).
+    pub first_loss: f32,
+    /// The loss of the last step.
+    pub last_loss: f32,
+}
+
+/// A run directory being trained in, and the checkpoint it resumes from.
+pub struct RunDir {
+    /// The directory.
+    pub path: PathBuf,
+    resume_from: Option<PathBuf>,
+}
+
+impl RunDir {
+    /// Creates `path` if needed; with `resume`, finds its newest complete checkpoint (an
+    /// error when it has none).
+    pub fn open(path: &Path, resume: bool) -> anyhow::Result<Self> {
+        std::fs::create_dir_all(path).with_context(|| format!("creating {}", path.display()))?;
+        let resume_from = if resume {
+            let found =
+                checkpoint::latest(path).with_context(|| format!("--resume: {} has no checkpoint", path.display()))?;
+            Some(found)
+        } else {
+            None
+        };
+        Ok(Self { path: path.to_path_buf(), resume_from })
+    }
+
+    /// The settings saved with the checkpoint being resumed (`None` for a fresh run).
+    pub fn saved_config<T: DeserializeOwned>(&self) -> anyhow::Result<Option<T>> {
+        self.resume_from.as_deref().map(checkpoint::load_any_config).transpose()
+    }
+
+    /// The run's log, `metrics.jsonl`.
+    pub fn log(&self) -> PathBuf {
+        self.path.join("metrics.jsonl")
+    }
+
+    /// Loads the weights and optimizer state of the checkpoint being resumed and drops the
+    /// log lines written after it, or (a fresh run) removes an old log. Returns the steps done.
+    pub fn restore(&self, map: &mut VarMap, optimizer: &mut AdamW, device: &Device) -> anyhow::Result<usize> {
+        let Some(found) = &self.resume_from else {
+            let _ = std::fs::remove_file(self.log());
+            return Ok(0);
+        };
+        let state = checkpoint::load(found, map, Some(optimizer), device)?;
+        checkpoint::truncate_log(&self.log(), state.step)?;
+        eprintln!("resumed from {} at step {}", found.display(), state.step);
+        Ok(state.step)
+    }
+}
+
+/// Appends one JSON line to a run's `metrics.jsonl`.
+pub fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    writeln!(f, "{value}").with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Trains `learner` from `schedule.steps_done + 1` to `schedule.last_step`: each epoch a
+/// seeded permutation of the rows (the same batches after a resume), one AdamW step per
+/// batch, log lines where the learner asks, checkpoints every `checkpoint_every` steps and
+/// at the last. Stops with an error at a non-finite loss, before its update or checkpoint.
+pub fn fit<L: Learner>(
+    learner: &mut L,
+    run: &RunDir,
+    map: &VarMap,
+    optimizer: &mut AdamW,
+    schedule: &Schedule,
+) -> anyhow::Result<FitSummary> {
+    let bs = schedule.batch_size.min(schedule.n_rows).max(1);
+    let per_epoch = (schedule.n_rows / bs).max(1);
+    let log = run.log();
+    let started = Instant::now();
+    let mut progress = Progress::stderr();
+    let mut order = (usize::MAX, Vec::new());
+    let mut summary = FitSummary { first_loss: f32::NAN, last_loss: f32::NAN };
+    for step in schedule.steps_done + 1..=schedule.last_step {
+        let epoch = (step - 1) / per_epoch;
+        if order.0 != epoch {
+            order = (epoch, epoch_order(schedule.n_rows, schedule.seed, epoch as u64));
+        }
+        let pos = (step - 1) % per_epoch;
+        let loss = learner.loss(step, &order.1[pos * bs..(pos + 1) * bs])?;
+        let value = loss.total.to_scalar::<f32>()?;
+        if !value.is_finite() {
+            let kept = checkpoint::latest(&run.path)
+                .map_or("none was written yet".to_string(), |p| format!("the last good one is {}", p.display()));
+            bail!("non-finite loss ({value}) at step {step}; training stopped and no checkpoint was written for it ({kept})");
+        }
+        let lr = learner.learning_rate(step);
+        let grad_norm = optimizer.step(&loss.total, lr, learner.grad_clip())?;
+        if step == schedule.steps_done + 1 {
+            summary.first_loss = value;
+        }
+        summary.last_loss = value;
+        if learner.logs(step, schedule.last_step) {
+            let elapsed = started.elapsed().as_secs_f64().max(1e-9);
+            let done = step - schedule.steps_done;
+            let rate = (done * bs) as f64 / elapsed;
+            let mut line = loss.terms;
+            line.insert("step".into(), step.into());
+            line.insert(L::LOSS.into(), f64::from(value).into());
+            line.insert("lr".into(), lr.into());
+            line.insert("grad_norm".into(), grad_norm.into());
+            line.insert(format!("{}_per_s", L::ROWS), rate.into());
+            log_line(&log, &serde_json::Value::Object(line))?;
+            let eta = (schedule.last_step - step) as f64 * elapsed / done as f64;
+            progress.update(&format!(
+                "  step {step}/{}  {} {value:.3}  {rate:.0} {}/s  ETA {eta:.0} s",
+                schedule.last_step,
+                L::LOSS,
+                L::ROWS
+            ));
+        }
+        learner.after_step(step, schedule.last_step, &log)?;
+        if step % schedule.checkpoint_every.max(1) == 0 || step == schedule.last_step {
+            checkpoint::save(&run.path, map, optimizer, learner.config(), RunState { step })?;
+        }
+    }
+    progress.finish();
+    Ok(summary)
+}
