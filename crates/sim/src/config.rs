@@ -38,20 +38,21 @@ impl Default for SimConfig {
 
 impl SimConfig {
     /// Checks the values, naming the first bad one.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), crate::Error> {
+        let bad = |field: &'static str, reason: String| Err(crate::Error::InvalidConfig { field, reason });
         if self.layouts.is_empty() {
-            return Err("layouts: needs at least one layout".into());
+            return bad("layouts", "needs at least one layout".into());
         }
         let [lo, hi] = self.temperature;
         if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
-            return Err(format!("temperature: [{lo}, {hi}] must be positive with lower <= upper"));
+            return bad("temperature", format!("[{lo}, {hi}] must be positive with lower <= upper"));
         }
         for (name, p) in [
             ("route_choice_probability", self.route_choice_probability),
             ("follower_probability", self.follower_probability),
         ] {
             if !(0.0..=1.0).contains(&p) {
-                return Err(format!("{name}: {p} is not a probability"));
+                return bad(name, format!("{p} is not a probability"));
             }
         }
         Ok(())

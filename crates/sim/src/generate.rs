@@ -9,9 +9,10 @@ use serde::Serialize;
 
 use crate::config::SimConfig;
 use crate::scene::generate_scene;
+use crate::Error;
 
 /// One scene's encoded record, its labels line and its labels, or why it failed.
-type Made = Result<(Vec<u8>, String, crate::scene::SceneLabels), String>;
+type Made = Result<(Vec<u8>, String, crate::scene::SceneLabels), Error>;
 
 /// What to generate and where.
 #[derive(Debug, Clone)]
@@ -64,17 +65,22 @@ pub struct GenerateSummary {
     pub labels_path: PathBuf,
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> String {
-    format!("{}: {e}", path.display())
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
+    move |source| Error::Io { path: path.to_path_buf(), source }
+}
+
+fn json_err(what: impl Into<String>) -> impl FnOnce(serde_json::Error) -> Error {
+    let what = what.into();
+    move |source| Error::Json { what, source }
 }
 
 /// Generates `n_scenes` scenes in parallel; `progress(done, total)` is called after each shard.
-pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> Result<GenerateSummary, String> {
+pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> Result<GenerateSummary, Error> {
     opts.config.check()?;
     if opts.shard_size == 0 {
-        return Err("shard_size must be at least 1".into());
+        return Err(Error::InvalidConfig { field: "shard_size", reason: "must be at least 1".into() });
     }
-    std::fs::create_dir_all(&opts.out).map_err(|e| io_err(&opts.out, e))?;
+    std::fs::create_dir_all(&opts.out).map_err(io_err(&opts.out))?;
     let n_shards = opts.n_scenes.div_ceil(opts.shard_size).max(1);
     let mut manifest = Manifest {
         generator: "nashformer-sim",
@@ -93,18 +99,17 @@ pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> R
     let mut shard_paths = Vec::new();
     // Shards are written on their own thread while the next one is generated.
     let (sender, receiver) = std::sync::mpsc::sync_channel::<(PathBuf, Vec<Vec<u8>>)>(1);
-    let writer = std::thread::spawn(move || -> Result<(), String> {
+    let writer = std::thread::spawn(move || -> Result<(), Error> {
         for (path, payloads) in receiver {
             nashformer_scene::write_atomically(&path, |file| {
                 let sink = std::io::BufWriter::with_capacity(1 << 20, file);
                 let sink = nashformer_scene::write_payloads(sink, &payloads)?;
                 sink.into_inner().map_err(|e| e.into_error())?.sync_all()
-            })
-            .map_err(|e| e.to_string())?;
+            })?;
         }
         Ok(())
     });
-    let mut failure: Option<String> = None;
+    let mut failure: Option<Error> = None;
     for shard in 0..n_shards {
         let first = shard * opts.shard_size;
         let last = (first + opts.shard_size).min(opts.n_scenes);
@@ -113,7 +118,8 @@ pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> R
             .map(|index| {
                 let scene = generate_scene(&opts.config, opts.seed, index)?;
                 let payload = nashformer_scene::encode_scenario(&scene.scenario);
-                let line = serde_json::to_string(&scene.labels).map_err(|e| e.to_string())?;
+                let line =
+                    serde_json::to_string(&scene.labels).map_err(json_err(format!("the labels of scene {index}")))?;
                 Ok((payload, line, scene.labels))
             })
             .collect();
@@ -148,16 +154,14 @@ pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> R
         progress(last, opts.n_scenes);
     }
     drop(sender);
-    let written = writer.join().map_err(|_| "the shard writer thread panicked".to_string())?;
+    let written = writer.join().map_err(|_| Error::WriterPanicked)?;
     if let Some(e) = failure {
         return Err(e);
     }
     written?;
-    nashformer_scene::write_atomically(&labels_path, |mut file| file.write_all(&labels_lines))
-        .map_err(|e| e.to_string())?;
+    nashformer_scene::write_atomically(&labels_path, |mut file| file.write_all(&labels_lines))?;
     let manifest_path = opts.out.join("manifest.json");
-    let text = serde_json::to_string_pretty(&manifest).map_err(|e| e.to_string())?;
-    nashformer_scene::write_atomically(&manifest_path, |mut file| file.write_all(text.as_bytes()))
-        .map_err(|e| e.to_string())?;
+    let text = serde_json::to_string_pretty(&manifest).map_err(json_err("the manifest"))?;
+    nashformer_scene::write_atomically(&manifest_path, |mut file| file.write_all(text.as_bytes()))?;
     Ok(GenerateSummary { manifest, shard_paths, labels_path })
 }

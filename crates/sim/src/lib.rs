@@ -22,6 +22,7 @@
 //! ```
 
 mod config;
+mod error;
 mod game;
 mod generate;
 pub mod layout;
@@ -32,6 +33,7 @@ pub mod rng;
 mod scene;
 
 pub use config::SimConfig;
+pub use error::Error;
 pub use generate::{generate, GenerateOptions, GenerateSummary, Manifest};
 pub use layout::LayoutKind;
 pub use recall::{outcome_classes, realised_classes, OutcomeClass, ROUTE_TOLERANCE_M};

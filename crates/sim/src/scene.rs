@@ -156,7 +156,7 @@ fn place(routes: &[&Route], target_s: f64, entry: Entry, limits: &Limits, rng: &
 const DRAW_STREAM: u64 = 0x6472_6177;
 
 /// Makes scene `index` of a run with `seed`. Deterministic in `(cfg, seed, index)`.
-pub fn generate_scene(cfg: &SimConfig, seed: u64, index: u64) -> Result<GeneratedScene, String> {
+pub fn generate_scene(cfg: &SimConfig, seed: u64, index: u64) -> Result<GeneratedScene, crate::Error> {
     generate_scene_with_draw(cfg, seed, index, seed ^ DRAW_STREAM)
 }
 
@@ -168,16 +168,17 @@ pub fn generate_scene_with_draw(
     seed: u64,
     index: u64,
     draw_seed: u64,
-) -> Result<GeneratedScene, String> {
+) -> Result<GeneratedScene, crate::Error> {
     let kind = cfg.layouts[index as usize % cfg.layouts.len()];
     let mut rng = Rng::new(seed, index);
     let mut draw_rng = Rng::new(draw_seed, index);
-    for _attempt in 0..50 {
+    const ATTEMPTS: usize = 50;
+    for _attempt in 0..ATTEMPTS {
         if let Some(scene) = try_scene(cfg, kind, seed, index, &mut rng, &mut draw_rng) {
             return Ok(scene);
         }
     }
-    Err(format!("scene {index} ({}) found no feasible interaction in 50 attempts", kind.name()))
+    Err(crate::Error::NoInteraction { index, layout: kind.name(), attempts: ATTEMPTS })
 }
 
 fn try_scene(

@@ -1,6 +1,7 @@
 //! The sizes of an ablation study: how much data, how long each model trains.
 
 use anyhow::bail;
+use nashformer_train::config::{DEFAULT_BANDWIDTH, DEFAULT_GAMMA, DEFAULT_RHO};
 use serde::{Deserialize, Serialize};
 
 /// Everything the study's stages are sized by; saved as `DIR/plan.json`.
@@ -59,9 +60,9 @@ impl Plan {
             predictor_steps: 1000,
             batch_size: 8,
             learning_rate: 3e-3,
-            gamma: 10.0,
-            bandwidth: 10.0,
-            rho: 1.0,
+            gamma: DEFAULT_GAMMA,
+            bandwidth: DEFAULT_BANDWIDTH,
+            rho: DEFAULT_RHO,
             scale: nashformer_game::AdvantageScale::Standardized,
             validate_every: 250,
             n_pictures: 3,

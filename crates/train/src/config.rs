@@ -8,6 +8,15 @@ use serde::{Deserialize, Serialize};
 /// The `tiny` preset's peak learning rate.
 pub const TINY_LEARNING_RATE: f64 = 3e-3;
 
+/// The coverage loss's default weight gamma (the paper's 10).
+pub const DEFAULT_GAMMA: f64 = 10.0;
+
+/// The default Mean Shift bandwidth (m), for the coverage loss and the equilibrium labels.
+pub const DEFAULT_BANDWIDTH: f32 = 10.0;
+
+/// The default temperature rho of the target histogram `q* = softmax(rho A_m)`.
+pub const DEFAULT_RHO: f32 = 1.0;
+
 /// Optimiser and schedule.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -105,15 +114,43 @@ pub struct GameConfig {
 }
 
 fn default_gamma() -> f64 {
-    10.0
+    DEFAULT_GAMMA
 }
 
 fn default_bandwidth() -> f32 {
-    10.0
+    DEFAULT_BANDWIDTH
 }
 
 fn default_rho() -> f32 {
-    1.0
+    DEFAULT_RHO
+}
+
+impl GameConfig {
+    /// The coverage loss with the frozen utility model in `utility` and the defaults:
+    /// [`DEFAULT_GAMMA`], [`DEFAULT_BANDWIDTH`], [`DEFAULT_RHO`], standardized advantages.
+    pub fn new(utility: impl Into<std::path::PathBuf>) -> Self {
+        Self {
+            utility: utility.into(),
+            gamma: DEFAULT_GAMMA,
+            bandwidth: DEFAULT_BANDWIDTH,
+            rho: DEFAULT_RHO,
+            scale: Default::default(),
+        }
+    }
+
+    /// Checks every value, naming the first that is wrong (`game.gamma`, ...).
+    pub fn check(&self) -> anyhow::Result<()> {
+        if !(self.gamma.is_finite() && self.gamma >= 0.0) {
+            bail!("invalid train config game.gamma = {}: must be a finite weight >= 0 (0 only measures the coverage loss)", self.gamma);
+        }
+        if !(self.bandwidth.is_finite() && self.bandwidth > 0.0) {
+            bail!("invalid train config game.bandwidth = {}: must be a positive number of metres", self.bandwidth);
+        }
+        if !(self.rho.is_finite() && self.rho > 0.0) {
+            bail!("invalid train config game.rho = {}: must be a positive number", self.rho);
+        }
+        Ok(())
+    }
 }
 
 impl TrainConfig {
@@ -164,6 +201,49 @@ impl TrainConfig {
                 bail!("invalid train config loss.{name} = {v}: must be a finite weight >= 0");
             }
         }
+        if let Some(game) = &self.game {
+            game.check()?;
+        }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with_game(edit: impl FnOnce(&mut GameConfig)) -> TrainConfig {
+        let mut cfg = TrainConfig::preset("tiny").unwrap();
+        let mut game = GameConfig::new("utility");
+        edit(&mut game);
+        cfg.game = Some(game);
+        cfg
+    }
+
+    #[test]
+    fn the_game_settings_are_checked_and_named() {
+        with_game(|_| {}).check().unwrap();
+        with_game(|g| g.gamma = 0.0).check().unwrap();
+        for (field, edit) in [
+            ("game.gamma", Box::new(|g: &mut GameConfig| g.gamma = f64::NAN) as Box<dyn Fn(&mut GameConfig)>),
+            ("game.gamma", Box::new(|g: &mut GameConfig| g.gamma = -1.0)),
+            ("game.gamma", Box::new(|g: &mut GameConfig| g.gamma = f64::INFINITY)),
+            ("game.bandwidth", Box::new(|g: &mut GameConfig| g.bandwidth = f32::NAN)),
+            ("game.bandwidth", Box::new(|g: &mut GameConfig| g.bandwidth = 0.0)),
+            ("game.bandwidth", Box::new(|g: &mut GameConfig| g.bandwidth = -3.0)),
+            ("game.rho", Box::new(|g: &mut GameConfig| g.rho = f32::NAN)),
+            ("game.rho", Box::new(|g: &mut GameConfig| g.rho = -1.0)),
+            ("game.rho", Box::new(|g: &mut GameConfig| g.rho = 0.0)),
+        ] {
+            let err = with_game(|g| edit(g)).check().unwrap_err().to_string();
+            assert!(err.contains(&format!("{field} = ")), "{field}: {err}");
+        }
+    }
+
+    #[test]
+    fn a_game_config_without_optional_keys_gets_the_defaults() {
+        let game: GameConfig = serde_json::from_str(r#"{"utility": "u"}"#).unwrap();
+        assert_eq!(game, GameConfig::new("u"));
+        assert_eq!((game.gamma, game.bandwidth, game.rho), (DEFAULT_GAMMA, DEFAULT_BANDWIDTH, DEFAULT_RHO));
     }
 }

@@ -7,6 +7,7 @@
 pub mod baselines;
 pub mod labels;
 pub mod predictions;
+pub mod run;
 mod summary;
 
 use anyhow::Context;

@@ -11,6 +11,7 @@
 //! - [`game`]: the coverage loss's batch assembly (Mean Shift on a batch's samples, labels,
 //!   `KL(q || q*)`).
 //! - [`evaluation`]: WOMD metrics, coverage, outcome recall, curves; the baselines' scores.
+//! - [`analysis`]: the game analysis of any model's joint predictions (JSON in, JSON out).
 //!
 //! ```no_run
 //! use nashformer_train::{config::TrainConfig, predictor::TrainRun, train_predictor};
@@ -22,6 +23,7 @@
 //! # anyhow::Ok(())
 //! ```
 
+pub mod analysis;
 pub mod checkpoint;
 pub mod config;
 pub mod data;

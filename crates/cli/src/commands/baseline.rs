@@ -5,9 +5,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::bail;
-use nashformer_baselines::{fit_templates, BaselineKind, LaneTemplateParams, Templates};
+use nashformer_baselines::BaselineKind;
 
-use nashformer_train::evaluation::baselines::{load_scenarios, run_baseline, write_metrics_input};
+use nashformer_train::evaluation::baselines::{
+    load_scenarios, resolve_templates, run_baseline, write_metrics_input, TemplateSource,
+};
 
 /// Which baseline (the names of `nashformer_baselines::BaselineKind`).
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -53,29 +55,6 @@ pub struct BaselineArgs {
     save_templates: Option<PathBuf>,
 }
 
-/// Where the lane templates come from.
-#[derive(Debug, Clone)]
-pub(crate) enum TemplateSource {
-    /// [`Templates::default`], unfitted.
-    Default,
-    /// A templates JSON written by `--save-templates`.
-    File(PathBuf),
-    /// Fitted on these scenario files or directories.
-    Fit(Vec<PathBuf>),
-}
-
-impl TemplateSource {
-    /// What a `--fit`-style argument names: nothing (the default), one `.json` file
-    /// (saved templates), or scenario files and directories to fit on.
-    pub(crate) fn from_inputs(inputs: &[PathBuf]) -> Self {
-        match inputs {
-            [] => TemplateSource::Default,
-            [file] if file.extension().is_some_and(|e| e == "json") => TemplateSource::File(file.clone()),
-            inputs => TemplateSource::Fit(inputs.to_vec()),
-        }
-    }
-}
-
 pub fn run(args: BaselineArgs) -> anyhow::Result<ExitCode> {
     let kind = BaselineKind::from(args.kind);
     let lane = kind == BaselineKind::LaneTemplates;
@@ -109,28 +88,4 @@ pub fn run(args: BaselineArgs) -> anyhow::Result<ExitCode> {
         args.out.display()
     );
     Ok(ExitCode::SUCCESS)
-}
-
-/// The lane templates to predict with, said on stderr.
-pub(crate) fn resolve_templates(source: &TemplateSource) -> anyhow::Result<Templates> {
-    let templates = match source {
-        TemplateSource::Default => {
-            eprintln!("lane templates: the unfitted default");
-            Templates::default()
-        }
-        TemplateSource::File(path) => {
-            let templates = Templates::load(path)?;
-            eprintln!("lane templates: {} (fitted on {} scenes)", path.display(), templates.n_fit_scenes);
-            templates
-        }
-        TemplateSource::Fit(inputs) => {
-            let templates = fit_templates(&load_scenarios(inputs)?, &LaneTemplateParams::default())?;
-            eprintln!(
-                "lane templates: fitted on {} scenes ({} skipped)",
-                templates.n_fit_scenes, templates.n_skipped_scenes
-            );
-            templates
-        }
-    };
-    Ok(templates)
 }

@@ -6,16 +6,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{anyhow, bail};
-use candle_core::Device;
-use nashformer_baselines::Templates;
 use nashformer_sampling::Sampler;
-
-use super::baseline::{resolve_templates, TemplateSource};
-use nashformer_train::config::GameConfig;
-use nashformer_train::data::{tfrecord_files, Dataset};
-use nashformer_train::evaluation::baselines::{self, BaselineScore};
-use nashformer_train::evaluation::{self, BenchmarkLabels, EvalSettings};
-use nashformer_train::game::GameModule;
+use nashformer_train::config::DEFAULT_BANDWIDTH;
+use nashformer_train::evaluation::baselines::{self, TemplateSource};
+use nashformer_train::evaluation::run::{evaluate_run, EvalJob};
+use nashformer_train::evaluation::table;
 
 /// Arguments of `eval`.
 #[derive(Debug, clap::Args)]
@@ -44,7 +39,7 @@ pub struct EvalArgs {
     #[arg(long)]
     utility: Option<PathBuf>,
     /// Mean Shift bandwidth (m) for the equilibrium labels (NES, N_modes, H_Util).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = DEFAULT_BANDWIDTH)]
     bandwidth: f32,
     /// The lane-templates baseline's templates: scenario files or directories to fit them
     /// on (their logged futures, no labels), or one templates JSON from `baseline
@@ -68,114 +63,19 @@ pub fn parse_sampler(spec: &str) -> anyhow::Result<Sampler> {
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
-    let samplers = args.sampling.iter().map(|s| parse_sampler(s)).collect::<anyhow::Result<Vec<_>>>()?;
-    if args.batch_size == 0 {
-        bail!("--batch-size must be at least 1");
-    }
-    let device: Device = nashformer_train::parse_device(&args.device)?;
-    let (model, cfg, step) = nashformer_train::load_trained(&args.checkpoint, &device)?;
-    let data = Dataset::load(&tfrecord_files(&args.data)?, &cfg.model)?;
-    let needs_labels = samplers.iter().any(|s| matches!(s, Sampler::Nes { .. }));
-    let utility_dir = args.utility.clone().or_else(|| cfg.game.as_ref().map(|g| g.utility.clone()));
-    let game = match utility_dir {
-        Some(utility) => {
-            // The run's target-histogram temperature, so that the KL is the one it trained on.
-            let (rho, scale) = cfg.game.as_ref().map_or((1.0, Default::default()), |g| (g.rho, g.scale));
-            let game = GameConfig { utility, gamma: 0.0, bandwidth: args.bandwidth, rho, scale };
-            Some(GameModule::load(&game)?)
-        }
-        None if needs_labels => {
-            bail!("--sampling nes needs equilibrium labels: give --utility DIR (a `train-utility` output)")
-        }
-        None => None,
-    };
-    let labels = BenchmarkLabels::find(&args.data)?;
-    // Before the model's evaluation, so that a bad --baseline-fit fails at once.
-    let template_source = TemplateSource::from_inputs(&args.baseline_fit);
-    let templates = resolve_templates(&template_source)?;
-    eprintln!(
-        "evaluating step {} of {} on {} scenes{}",
-        step,
-        args.checkpoint.display(),
-        data.len(),
-        if !labels.is_empty() {
-            format!(" ({} with benchmark labels: outcome recall)", labels.len())
-        } else {
-            String::new()
-        }
-    );
-    let settings = EvalSettings {
-        samplers,
+    let job = EvalJob {
+        samplers: args.sampling.iter().map(|s| parse_sampler(s)).collect::<anyhow::Result<Vec<_>>>()?,
         batch_size: args.batch_size,
-        game: game.as_ref(),
-        labels: (!labels.is_empty()).then_some(&labels),
-        keep: Vec::new(),
-        device,
+        device: nashformer_train::parse_device(&args.device)?,
+        utility: args.utility,
+        bandwidth: args.bandwidth,
+        templates: TemplateSource::from_inputs(&args.baseline_fit),
+        out: args.out,
+        ..EvalJob::new(args.checkpoint, args.data)
     };
-    let mut progress = nashformer_train::progress::Progress::stderr();
-    let (report, _) = evaluation::evaluate(&model, &data, &settings, &mut |done, total| {
-        progress.update(&format!("  {done}/{total} scenes"))
-    })?;
-    progress.finish();
-    print!("{}", evaluation::table(&report));
-    let baseline_scores = score_baselines(&data, &templates)?;
-    print!("{}", baselines::table(&baseline_scores));
-    let out = args.out.unwrap_or_else(|| args.checkpoint.join("eval.json"));
-    let text = serde_json::to_string_pretty(&report_json(
-        step,
-        &report,
-        &baseline_scores,
-        template_origin(&template_source, &templates),
-    )?)?;
-    nashformer_scene::write_atomically(&out, |mut f| std::io::Write::write_all(&mut f, text.as_bytes()))?;
-    eprintln!("report: {}", out.display());
+    let run = evaluate_run(&job)?;
+    print!("{}", table(&run.report));
+    print!("{}", baselines::table(&run.baselines));
+    eprintln!("report: {}", run.out.display());
     Ok(ExitCode::SUCCESS)
-}
-
-/// eval.json: the model's report per sampling method, then the baselines'.
-fn report_json(
-    step: usize,
-    report: &evaluation::EvalReport,
-    baselines: &[BaselineScore],
-    templates: serde_json::Value,
-) -> anyhow::Result<serde_json::Value> {
-    let results: serde_json::Map<String, serde_json::Value> = report
-        .samplers
-        .iter()
-        .map(|s| Ok((s.sampler.clone(), serde_json::to_value(s)?)))
-        .collect::<anyhow::Result<_>>()?;
-    Ok(serde_json::json!({
-        "checkpoint_step": step,
-        "n_scenes": report.n_scenes,
-        "coverage_kl": report.coverage_kl,
-        "equilibria": report.equilibria,
-        "results": results,
-        "baselines": baselines,
-        "baseline_templates": templates,
-    }))
-}
-
-/// The baselines scored on exactly the scenes the model was (the dataset's: scenes
-/// without a target pair are out of both).
-fn score_baselines(data: &Dataset, templates: &Templates) -> anyhow::Result<Vec<BaselineScore>> {
-    let scores = baselines::score_all(&data.scenarios, templates)?;
-    if let Some(s) = scores.iter().find(|s| s.n_scenes != data.len()) {
-        bail!(
-            "baseline {} scored {} scenes, the model {}: they must be the same scenes",
-            s.kind,
-            s.n_scenes,
-            data.len()
-        );
-    }
-    Ok(scores)
-}
-
-/// Where the lane templates came from, for eval.json.
-fn template_origin(source: &TemplateSource, templates: &Templates) -> serde_json::Value {
-    let source = match source {
-        TemplateSource::Default => serde_json::json!("default"),
-        TemplateSource::File(path) => serde_json::json!({ "file": path }),
-        TemplateSource::Fit(inputs) => serde_json::json!({ "fit": inputs }),
-    };
-    serde_json::json!({ "source": source, "n_fit_scenes": templates.n_fit_scenes })
 }

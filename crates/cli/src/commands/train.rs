@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context};
 
-use nashformer_train::config::TrainConfig;
+use nashformer_train::config::{GameConfig, TrainConfig};
 use nashformer_train::data::tfrecord_files;
 use nashformer_train::predictor::{train_predictor as run, TrainRun};
 
@@ -71,13 +71,9 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         cfg.model.n_queries = cfg.model.intention_points.len();
     }
     if let Some(utility) = &args.utility {
-        cfg.game = Some(nashformer_train::config::GameConfig {
-            utility: utility.clone(),
-            gamma: args.gamma.unwrap_or(10.0),
-            bandwidth: 10.0,
-            rho: 1.0,
-            scale: Default::default(),
-        });
+        let mut game = GameConfig::new(utility);
+        game.gamma = args.gamma.unwrap_or(game.gamma);
+        cfg.game = Some(game);
     }
     if args.max_steps == Some(0) {
         bail!("--max-steps must be at least 1");

@@ -8,7 +8,9 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use nashformer_baselines::{predict, BaselineKind, Error as BaselineError, Templates};
+use nashformer_baselines::{
+    fit_templates, predict, BaselineKind, Error as BaselineError, LaneTemplateParams, Templates,
+};
 use nashformer_metrics::womd::{
     JsonScenario, MetricsAccumulator, MetricsReport, MotionMetricsConfig, ScenarioPredictions,
 };
@@ -161,4 +163,51 @@ pub fn write_metrics_input(path: &Path, predictions: &[ScenarioPredictions]) -> 
         writer.into_inner().map_err(|e| e.into_error())?.sync_all()
     })?;
     Ok(())
+}
+
+/// Where the lane templates come from.
+#[derive(Debug, Clone)]
+pub enum TemplateSource {
+    /// [`Templates::default`], unfitted.
+    Default,
+    /// A templates JSON written by `--save-templates`.
+    File(PathBuf),
+    /// Fitted on these scenario files or directories.
+    Fit(Vec<PathBuf>),
+}
+
+impl TemplateSource {
+    /// What a `--fit`-style argument names: nothing (the default), one `.json` file
+    /// (saved templates), or scenario files and directories to fit on.
+    pub fn from_inputs(inputs: &[PathBuf]) -> Self {
+        match inputs {
+            [] => TemplateSource::Default,
+            [file] if file.extension().is_some_and(|e| e == "json") => TemplateSource::File(file.clone()),
+            inputs => TemplateSource::Fit(inputs.to_vec()),
+        }
+    }
+}
+
+/// The lane templates to predict with, said on stderr.
+pub fn resolve_templates(source: &TemplateSource) -> anyhow::Result<Templates> {
+    let templates = match source {
+        TemplateSource::Default => {
+            eprintln!("lane templates: the unfitted default");
+            Templates::default()
+        }
+        TemplateSource::File(path) => {
+            let templates = Templates::load(path)?;
+            eprintln!("lane templates: {} (fitted on {} scenes)", path.display(), templates.n_fit_scenes);
+            templates
+        }
+        TemplateSource::Fit(inputs) => {
+            let templates = fit_templates(&load_scenarios(inputs)?, &LaneTemplateParams::default())?;
+            eprintln!(
+                "lane templates: fitted on {} scenes ({} skipped)",
+                templates.n_fit_scenes, templates.n_skipped_scenes
+            );
+            templates
+        }
+    };
+    Ok(templates)
 }

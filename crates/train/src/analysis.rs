@@ -1,0 +1,314 @@
+//! The game analysis of joint predictions from any model (what `nashformer analyze`
+//! runs): Mean Shift modes, nearest-LNE labels, target and predicted histograms, NES.
+//!
+//! Input: `{"bandwidth"?, "rho"?, "n_select"?, "scenes": [{"id", "trajectories":
+//! [K][I][T][2], "weights"?: [K], "scores"?: [K], "scenario_file"?, "scenario_id"?, "dt"?}]}`;
+//! every bad value is an error naming the scene and the field.
+
+use anyhow::{anyhow, bail, Context};
+use nashformer_game::{predicted_histogram, target_histogram, MeanShift};
+use nashformer_sampling::{nes, JointSamples};
+use serde_json::{json, Value};
+
+use crate::config::{DEFAULT_BANDWIDTH, DEFAULT_RHO};
+
+/// A scene's trajectories as a flat `[K, I, T, 2]` array with its sizes, checked for raggedness.
+fn trajectories(scene: &str, value: &Value) -> anyhow::Result<(Vec<f32>, usize, usize, usize)> {
+    let field = |path: String, why: &str| anyhow!("scene {scene:?}: {path}: {why}");
+    let ks = value.as_array().ok_or_else(|| field("trajectories".into(), "must be an array [K][I][T][2]"))?;
+    if ks.is_empty() {
+        return Err(field("trajectories".into(), "is empty (K = 0)"));
+    }
+    let (mut n_agents, mut n_steps) = (None, None);
+    let mut flat = Vec::new();
+    for (k, agents) in ks.iter().enumerate() {
+        let agents =
+            agents.as_array().ok_or_else(|| field(format!("trajectories[{k}]"), "must be an array of agents"))?;
+        if *n_agents.get_or_insert(agents.len()) != agents.len() || agents.is_empty() {
+            return Err(field(
+                format!("trajectories[{k}]"),
+                &format!("has {} agents, expected {}", agents.len(), n_agents.unwrap_or(0)),
+            ));
+        }
+        for (i, steps) in agents.iter().enumerate() {
+            let steps = steps
+                .as_array()
+                .ok_or_else(|| field(format!("trajectories[{k}][{i}]"), "must be an array of steps"))?;
+            if *n_steps.get_or_insert(steps.len()) != steps.len() || steps.is_empty() {
+                return Err(field(
+                    format!("trajectories[{k}][{i}]"),
+                    &format!("has {} steps, expected {}", steps.len(), n_steps.unwrap_or(0)),
+                ));
+            }
+            for (t, xy) in steps.iter().enumerate() {
+                let path = || format!("trajectories[{k}][{i}][{t}]");
+                let xy = xy.as_array().filter(|a| a.len() == 2).ok_or_else(|| field(path(), "must be [x, y]"))?;
+                for v in xy {
+                    let v = v.as_f64().ok_or_else(|| field(path(), "holds a non-number"))? as f32;
+                    if !v.is_finite() {
+                        return Err(field(path(), "is not a finite 32-bit number"));
+                    }
+                    flat.push(v);
+                }
+            }
+        }
+    }
+    Ok((flat, ks.len(), n_agents.unwrap_or(0), n_steps.unwrap_or(0)))
+}
+
+fn numbers(scene: &str, name: &str, value: &Value, k: usize) -> anyhow::Result<Vec<f32>> {
+    let items = value.as_array().ok_or_else(|| anyhow!("scene {scene:?}: {name}: must be an array of {k} numbers"))?;
+    if items.len() != k {
+        bail!("scene {scene:?}: {name}: has {} values for {k} trajectories", items.len());
+    }
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, v)| match v.as_f64().map(|x| x as f32) {
+            Some(x) if x.is_finite() => Ok(x),
+            _ => Err(anyhow!("scene {scene:?}: {name}[{i}]: must be a finite 32-bit number")),
+        })
+        .collect()
+}
+
+/// Scores from the utility model: the scene names its scenario (`scenario_file`,
+/// `scenario_id`) and its trajectories are both targets' world positions at the `T` steps
+/// after the current one, `dt` (0.1 by default) s apart.
+fn score_with_utility(
+    model: &nashformer_game::UtilityModel,
+    id: &str,
+    scene: &Value,
+    flat: &[f32],
+    k: usize,
+    n_agents: usize,
+    n_steps: usize,
+) -> anyhow::Result<Vec<f32>> {
+    if n_agents != 2 {
+        bail!("scene {id:?}: trajectories: scoring needs the 2 target agents, got {n_agents}");
+    }
+    let file = scene
+        .get("scenario_file")
+        .and_then(Value::as_str)
+        .ok_or_else(|| anyhow!("scene {id:?}: scenario_file: needed to score with --utility"))?;
+    let wanted = scene
+        .get("scenario_id")
+        .and_then(Value::as_str)
+        .ok_or_else(|| anyhow!("scene {id:?}: scenario_id: needed to score with --utility"))?;
+    let dt = scene.get("dt").and_then(Value::as_f64).unwrap_or(0.1) as f32;
+    let scenario = nashformer_scene::ScenarioReader::open(file, nashformer_scene::ReadOptions::default())?
+        .find(|s| s.as_ref().map_or(true, |s| s.id == wanted))
+        .transpose()?
+        .ok_or_else(|| anyhow!("scene {id:?}: {file}: no scenario {wanted:?}"))?;
+    let pair = nashformer_scene::target_pair(&scenario)?;
+    let candidates: Vec<[Vec<[f32; 2]>; 2]> = (0..k)
+        .map(|c| {
+            let agent = |a: usize| -> Vec<[f32; 2]> {
+                let base = (c * 2 + a) * n_steps * 2;
+                flat[base..base + n_steps * 2].chunks(2).map(|p| [p[0], p[1]]).collect()
+            };
+            [agent(0), agent(1)]
+        })
+        .collect();
+    Ok(nashformer_game::cumulative_advantages(model, &scenario, pair, &candidates, dt, &candle_core::Device::Cpu)?)
+}
+
+/// `[I * T * 2]` as `[I][T][2]`.
+fn nested(flat: &[f32], n_steps: usize) -> Vec<Vec<[f32; 2]>> {
+    flat.chunks(n_steps * 2).map(|agent| agent.chunks(2).map(|p| [p[0], p[1]]).collect()).collect()
+}
+
+/// The most joint samples `n_select` may ask for (more than any model emits).
+const MAX_SELECT: f64 = 1e6;
+
+/// The analysis of a parsed input (`source` names it in errors); `bandwidth` overrides the
+/// input's; `utility` scores scenes that come without scores.
+pub fn analyze(
+    input: &Value,
+    source: &str,
+    bandwidth: Option<f32>,
+    utility: Option<&nashformer_game::UtilityModel>,
+) -> anyhow::Result<Value> {
+    let number = |key: &str, default: f64| -> anyhow::Result<f64> {
+        match input.get(key) {
+            None | Some(Value::Null) => Ok(default),
+            Some(v) => v.as_f64().ok_or_else(|| anyhow!("{source}: {key} must be a number")),
+        }
+    };
+    let bandwidth =
+        bandwidth.map_or_else(|| number("bandwidth", f64::from(DEFAULT_BANDWIDTH)), |b| Ok(f64::from(b)))? as f32;
+    let rho = number("rho", f64::from(DEFAULT_RHO))?;
+    if !(rho as f32).is_finite() {
+        bail!("{source}: rho must be a finite number");
+    }
+    let rho = rho as f32;
+    let n_select = number("n_select", 6.0)?;
+    if !(n_select >= 1.0 && n_select.fract() == 0.0 && n_select <= MAX_SELECT) {
+        bail!("{source}: n_select must be a whole number from 1 to {MAX_SELECT}");
+    }
+    let mean_shift = MeanShift::params(bandwidth).check().with_context(|| format!("{source}: bandwidth"))?;
+    let scenes =
+        input.get("scenes").and_then(Value::as_array).ok_or_else(|| anyhow!("{source}: needs a \"scenes\" array"))?;
+    let mut out = Vec::with_capacity(scenes.len());
+    for (s, scene) in scenes.iter().enumerate() {
+        let id = scene.get("id").and_then(Value::as_str).map_or_else(|| format!("#{s}"), str::to_string);
+        let (flat, k, n_agents, n_steps) = trajectories(&id, scene.get("trajectories").unwrap_or(&Value::Null))?;
+        let scores = match (scene.get("scores"), utility) {
+            (Some(v), _) => numbers(&id, "scores", v, k)?,
+            (None, Some(model)) => score_with_utility(model, &id, scene, &flat, k, n_agents, n_steps)?,
+            (None, None) => bail!("scene {id:?}: scores: missing; give them, or --utility DIR with the scene's scenario_file and scenario_id"),
+        };
+        let weights = scene.get("weights").map(|v| numbers(&id, "weights", v, k)).transpose()?;
+        if let Some(w) = &weights {
+            if w.iter().any(|&x| x < 0.0) {
+                bail!("scene {id:?}: weights: must be >= 0");
+            }
+        }
+        let fit = mean_shift.fit(&flat, &scores, n_agents, n_steps).with_context(|| format!("scene {id:?}"))?;
+        let m = fit.modes.len();
+        let mode_scores: Vec<f32> = fit.modes.iter().map(|mode| mode.score).collect();
+        let selection_weights = weights.clone().unwrap_or_else(|| vec![1.0 / k as f32; k]);
+        let samples =
+            JointSamples::new(&flat, &selection_weights, n_agents, n_steps).with_context(|| format!("scene {id:?}"))?;
+        let chosen = nes(&samples, &fit.labels, bandwidth, n_select as usize)?;
+        let mut entry = json!({
+            "id": id,
+            "modes": fit.modes.iter().map(|mode| json!({ "trajectory": nested(&mode.trajectory, n_steps), "members": mode.members, "score": mode.score })).collect::<Vec<_>>(),
+            "labels": fit.labels,
+            "scores": scores,
+            "target_histogram": target_histogram(&mode_scores, rho),
+            "nes": chosen.indices,
+        });
+        if let Some(w) = &weights {
+            entry["predicted_histogram"] = json!(predicted_histogram(&fit.labels, w, m));
+        }
+        out.push(entry);
+    }
+    Ok(json!({ "scenes": out }))
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+    use serde_json::{json, Value};
+
+    use super::analyze;
+
+    /// Any JSON value, with the input format's keys more likely than others.
+    fn any_json() -> impl Strategy<Value = Value> {
+        let leaf = prop_oneof![
+            Just(Value::Null),
+            any::<bool>().prop_map(Value::from),
+            any::<f64>().prop_map(Value::from),
+            (-1.0e3f64..1.0e3).prop_map(Value::from),
+            any::<i64>().prop_map(Value::from),
+            "[a-z_]{0,6}".prop_map(Value::from),
+        ];
+        leaf.prop_recursive(5, 96, 6, |inner| {
+            prop_oneof![
+                prop::collection::vec(inner.clone(), 0..6).prop_map(Value::Array),
+                prop::collection::btree_map(
+                    "(scenes|id|trajectories|weights|scores|bandwidth|rho|n_select|x)",
+                    inner,
+                    0..5
+                )
+                .prop_map(|m| Value::Object(m.into_iter().collect())),
+            ]
+        })
+    }
+
+    /// A number as a predictor might (or should not) write it.
+    fn number() -> impl Strategy<Value = Value> {
+        prop_oneof![
+            60 => (-60.0f64..60.0).prop_map(Value::from),
+            1 => any::<f64>().prop_map(Value::from),
+            1 => Just(json!(1e300)),
+            1 => Just(json!(-0.0)),
+            1 => Just(json!("1.0")),
+        ]
+    }
+
+    /// A well-formed input of K x I x T samples (sizes from 0), then one field replaced.
+    fn near_valid() -> impl Strategy<Value = Value> {
+        (0usize..5, 0usize..3, 0usize..4).prop_flat_map(|(k, i, t)| {
+            let coordinate = prop_oneof![300 => (-60.0f64..60.0).prop_map(Value::from), 1 => number()];
+            let traj = prop::collection::vec(
+                prop::collection::vec(prop::collection::vec(prop::collection::vec(coordinate, 2), t), i),
+                k,
+            );
+            let per_k = || prop::collection::vec(number(), k);
+            let weights =
+                prop::collection::vec(prop_oneof![9 => (0.0f64..1.0).prop_map(Value::from), 1 => number()], k);
+            let bandwidth = prop_oneof![4 => (0.5f64..20.0).prop_map(Value::from), 1 => number()];
+            let rho = prop_oneof![4 => (0.0f64..3.0).prop_map(Value::from), 1 => number()];
+            let n_select = prop_oneof![4 => (1u64..10).prop_map(Value::from), 1 => number()];
+            (traj, per_k(), weights, bandwidth, rho, n_select, any::<u8>(), any_json()).prop_map(
+                |(traj, scores, weights, bandwidth, rho, n_select, which, junk)| {
+                    let mut scene = json!({ "id": "s", "trajectories": traj, "scores": scores, "weights": weights });
+                    let mut input = json!({ "bandwidth": bandwidth, "rho": rho, "n_select": n_select, "scenes": [] });
+                    match which % 16 {
+                        0 => scene["trajectories"] = junk,
+                        1 => scene["scores"] = junk,
+                        2 => scene["weights"] = junk,
+                        3 => input["n_select"] = junk,
+                        4 => input["bandwidth"] = json!(10.0),
+                        _ => {}
+                    }
+                    input["scenes"] = json!([scene]);
+                    input
+                },
+            )
+        })
+    }
+
+    /// What any successful analysis must satisfy.
+    fn check_output(input: &Value, out: &Value) {
+        let scenes = out["scenes"].as_array().unwrap();
+        assert_eq!(scenes.len(), input["scenes"].as_array().unwrap().len());
+        for (scene_in, scene) in input["scenes"].as_array().unwrap().iter().zip(scenes) {
+            let k = scene_in["trajectories"].as_array().unwrap().len();
+            let labels = scene["labels"].as_array().unwrap();
+            let modes = scene["modes"].as_array().unwrap();
+            assert_eq!(labels.len(), k);
+            assert!(labels.iter().all(|l| (l.as_u64().unwrap() as usize) < modes.len()));
+            let q: f64 = scene["target_histogram"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).sum();
+            assert!((q - 1.0).abs() < 1e-3, "target histogram sums to {q}");
+            let nes: Vec<u64> = scene["nes"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+            assert!(nes.iter().all(|&i| (i as usize) < k));
+            let mut distinct = nes.clone();
+            distinct.dedup();
+            assert_eq!(distinct.len(), nes.len());
+        }
+    }
+
+    #[test]
+    fn numbers_beyond_f32_are_named() {
+        // 1e300 is a finite JSON number but infinite as f32: it must not reach Mean Shift.
+        let input = json!({ "scenes": [{ "id": "a", "trajectories": [[[[0.0, 1e300]]]], "scores": [0.0] }] });
+        let err = format!("{:#}", analyze(&input, "in.json", None, None).unwrap_err());
+        assert!(err.contains("trajectories[0][0][0]") && err.contains("finite"), "{err}");
+        let input = json!({ "scenes": [{ "id": "a", "trajectories": [[[[0.0, 1.0]]]], "scores": [-1e300] }] });
+        let err = format!("{:#}", analyze(&input, "in.json", None, None).unwrap_err());
+        assert!(err.contains("scores[0]"), "{err}");
+        let input = json!({ "n_select": 1e300, "scenes": [] });
+        assert!(format!("{:#}", analyze(&input, "in.json", None, None).unwrap_err()).contains("n_select"));
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 2048, ..ProptestConfig::default() })]
+
+        #[test]
+        fn arbitrary_json_is_an_error_or_an_analysis(input in any_json()) {
+            if let Ok(out) = analyze(&input, "input.json", None, None) {
+                check_output(&input, &out);
+            }
+        }
+
+        #[test]
+        fn near_valid_inputs_are_an_error_or_a_consistent_analysis(input in near_valid()) {
+            match analyze(&input, "input.json", None, None) {
+                Ok(out) => check_output(&input, &out),
+                Err(e) => prop_assert!(format!("{e:#}").contains("input.json") || format!("{e:#}").contains("scene \"s\""), "{e:#}"),
+            }
+        }
+    }
+}

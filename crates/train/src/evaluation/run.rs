@@ -1,0 +1,173 @@
+//! A trained run evaluated end to end (what `nashformer eval` runs): the model's report
+//! per sampling method, the baselines on the same scenes, and `eval.json`.
+
+use std::path::PathBuf;
+
+use anyhow::bail;
+use candle_core::Device;
+use nashformer_baselines::Templates;
+use nashformer_sampling::Sampler;
+
+use super::baselines::{self, resolve_templates, BaselineScore, TemplateSource};
+use super::{evaluate, BenchmarkLabels, EvalReport, EvalSettings};
+use crate::config::{GameConfig, DEFAULT_BANDWIDTH};
+use crate::data::{tfrecord_files, Dataset};
+use crate::game::GameModule;
+use crate::progress::Progress;
+
+/// What to evaluate and where to write it.
+#[derive(Debug, Clone)]
+pub struct EvalJob {
+    /// A run directory written by training (its newest checkpoint and config are used).
+    pub checkpoint: PathBuf,
+    /// Scenario files or directories to evaluate on.
+    pub data: Vec<PathBuf>,
+    /// The sampling methods.
+    pub samplers: Vec<Sampler>,
+    /// Scenes per forward pass.
+    pub batch_size: usize,
+    /// Where the tensors live.
+    pub device: Device,
+    /// A utility model for equilibrium labels (NES, N_modes, H_Util) and the coverage KL;
+    /// by default the one the run was trained with, if any.
+    pub utility: Option<PathBuf>,
+    /// Mean Shift bandwidth (m) for the equilibrium labels.
+    pub bandwidth: f32,
+    /// Where the lane-templates baseline's templates come from.
+    pub templates: TemplateSource,
+    /// Where to write the JSON report (by default `checkpoint/eval.json`).
+    pub out: Option<PathBuf>,
+}
+
+impl EvalJob {
+    /// NMS (2.5 m) on `data`, batches of 16 on the CPU, the run's utility model if any, the
+    /// default bandwidth, the unfitted lane templates, `eval.json` in the run directory.
+    pub fn new(checkpoint: PathBuf, data: Vec<PathBuf>) -> Self {
+        Self {
+            checkpoint,
+            data,
+            samplers: vec![Sampler::Nms { threshold: 2.5 }],
+            batch_size: 16,
+            device: Device::Cpu,
+            utility: None,
+            bandwidth: DEFAULT_BANDWIDTH,
+            templates: TemplateSource::Default,
+            out: None,
+        }
+    }
+}
+
+/// What an evaluation found, as written to `eval.json`.
+pub struct EvalRun {
+    /// The checkpoint's step.
+    pub step: usize,
+    /// The model's report.
+    pub report: EvalReport,
+    /// The baselines on the same scenes.
+    pub baselines: Vec<BaselineScore>,
+    /// Where `eval.json` was written.
+    pub out: PathBuf,
+}
+
+/// Evaluates the newest checkpoint of `job.checkpoint` on `job.data`, scores the
+/// baselines on the same scenes, and writes `eval.json` atomically.
+pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
+    if job.batch_size == 0 {
+        bail!("--batch-size must be at least 1");
+    }
+    let (model, cfg, step) = crate::load_trained(&job.checkpoint, &job.device)?;
+    let data = Dataset::load(&tfrecord_files(&job.data)?, &cfg.model)?;
+    let game = game_module(job, cfg.game.as_ref())?;
+    let labels = BenchmarkLabels::find(&job.data)?;
+    // Before the model's evaluation, so that a bad template source fails at once.
+    let templates = resolve_templates(&job.templates)?;
+    let recall = if labels.is_empty() {
+        String::new()
+    } else {
+        format!(" ({} with benchmark labels: outcome recall)", labels.len())
+    };
+    eprintln!("evaluating step {step} of {} on {} scenes{recall}", job.checkpoint.display(), data.len());
+    let settings = EvalSettings {
+        samplers: job.samplers.clone(),
+        batch_size: job.batch_size,
+        game: game.as_ref(),
+        labels: (!labels.is_empty()).then_some(&labels),
+        keep: Vec::new(),
+        device: job.device.clone(),
+    };
+    let mut progress = Progress::stderr();
+    let (report, _) =
+        evaluate(&model, &data, &settings, &mut |done, total| progress.update(&format!("  {done}/{total} scenes")))?;
+    progress.finish();
+    let baseline_scores = score_baselines(&data, &templates)?;
+    let out = job.out.clone().unwrap_or_else(|| job.checkpoint.join("eval.json"));
+    let json = report_json(step, &report, &baseline_scores, template_origin(&job.templates, &templates))?;
+    let text = serde_json::to_string_pretty(&json)?;
+    nashformer_scene::write_atomically(&out, |mut f| std::io::Write::write_all(&mut f, text.as_bytes()))?;
+    Ok(EvalRun { step, report, baselines: baseline_scores, out })
+}
+
+/// The utility model with Mean Shift for the equilibrium labels and the KL, at the run's
+/// target-histogram settings (so that the KL is the one it trained on).
+fn game_module(job: &EvalJob, trained: Option<&GameConfig>) -> anyhow::Result<Option<GameModule>> {
+    let needs_labels = job.samplers.iter().any(|s| matches!(s, Sampler::Nes { .. }));
+    match job.utility.clone().or_else(|| trained.map(|g| g.utility.clone())) {
+        Some(utility) => {
+            let trained = trained.cloned().unwrap_or_else(|| GameConfig::new(&utility));
+            let game = GameConfig { utility, gamma: 0.0, bandwidth: job.bandwidth, ..trained };
+            Ok(Some(GameModule::load(&game)?))
+        }
+        None if needs_labels => {
+            bail!("--sampling nes needs equilibrium labels: give --utility DIR (a `train-utility` output)")
+        }
+        None => Ok(None),
+    }
+}
+
+/// eval.json: the model's report per sampling method, then the baselines'.
+fn report_json(
+    step: usize,
+    report: &EvalReport,
+    baselines: &[BaselineScore],
+    templates: serde_json::Value,
+) -> anyhow::Result<serde_json::Value> {
+    let results: serde_json::Map<String, serde_json::Value> = report
+        .samplers
+        .iter()
+        .map(|s| Ok((s.sampler.clone(), serde_json::to_value(s)?)))
+        .collect::<anyhow::Result<_>>()?;
+    Ok(serde_json::json!({
+        "checkpoint_step": step,
+        "n_scenes": report.n_scenes,
+        "coverage_kl": report.coverage_kl,
+        "equilibria": report.equilibria,
+        "results": results,
+        "baselines": baselines,
+        "baseline_templates": templates,
+    }))
+}
+
+/// The baselines scored on exactly the scenes the model was (the dataset's: scenes
+/// without a target pair are out of both).
+fn score_baselines(data: &Dataset, templates: &Templates) -> anyhow::Result<Vec<BaselineScore>> {
+    let scores = baselines::score_all(&data.scenarios, templates)?;
+    if let Some(s) = scores.iter().find(|s| s.n_scenes != data.len()) {
+        bail!(
+            "baseline {} scored {} scenes, the model {}: they must be the same scenes",
+            s.kind,
+            s.n_scenes,
+            data.len()
+        );
+    }
+    Ok(scores)
+}
+
+/// Where the lane templates came from, for eval.json.
+fn template_origin(source: &TemplateSource, templates: &Templates) -> serde_json::Value {
+    let source = match source {
+        TemplateSource::Default => serde_json::json!("default"),
+        TemplateSource::File(path) => serde_json::json!({ "file": path }),
+        TemplateSource::Fit(inputs) => serde_json::json!({ "fit": inputs }),
+    };
+    serde_json::json!({ "source": source, "n_fit_scenes": templates.n_fit_scenes })
+}
