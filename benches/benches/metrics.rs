@@ -23,7 +23,7 @@ fn track(rng: &mut Rng, id: i64, origin: [f32; 2], heading: f32, speed: f32, tur
             heading: h,
             vx: speed * h.cos(),
             vy: speed * h.sin(),
-            valid: rng.uniform() > 0.01,
+            valid: rng.uniform_f32() > 0.01,
         });
         x += 0.1 * speed * h.cos();
         y += 0.1 * speed * h.sin();
@@ -40,13 +40,13 @@ fn scenario(rng: &mut Rng, index: usize) -> ScenarioPredictions {
     }
     for id in 3..43 {
         let origin = [rng.range(-80.0, 80.0), rng.range(-80.0, 80.0)];
-        let speed = if rng.uniform() < 0.3 { 0.0 } else { rng.range(2.0, 12.0) };
+        let speed = if rng.uniform_f32() < 0.3 { 0.0 } else { rng.range(2.0, 12.0) };
         let heading = rng.range(-std::f32::consts::PI, std::f32::consts::PI);
         objects.push(track(rng, id, origin, heading, speed, 0.0));
     }
     let modes = (0..6)
         .map(|_| JointMode {
-            confidence: rng.uniform(),
+            confidence: rng.uniform_f32(),
             trajectories: objects[..2]
                 .iter()
                 .map(|o| {

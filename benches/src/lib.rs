@@ -22,20 +22,5 @@ pub fn payloads(bytes: &[u8]) -> Vec<&[u8]> {
     out
 }
 
-/// A small deterministic generator (xorshift64*) for bench inputs.
-pub struct Rng(pub u64);
-
-impl Rng {
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f32 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    /// Uniform in [lo, hi).
-    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.uniform()
-    }
-}
+/// The seeded generator of bench inputs (xorshift64*, shared with the weights' initialisation).
+pub use nashformer_model::rng::XorShift64Star as Rng;

@@ -23,13 +23,8 @@ pub fn intention_points(points: &[[f32; 4]], k: usize, seed: u64) -> Vec<[f32; 4
     if points.is_empty() || k == 0 {
         return vec![[0.0; 4]; k];
     }
-    let mut state = seed ^ 0x9e37_79b9_7f4a_7c15;
-    let mut uniform = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = crate::rng::XorShift64(seed ^ 0x9e37_79b9_7f4a_7c15);
+    let mut uniform = move || rng.uniform_f64();
     let d2 = |a: &[f32; 4], b: &[f32; 4]| a.iter().zip(b).map(|(x, y)| f64::from(x - y).powi(2)).sum::<f64>();
     let mut centres = vec![points[(uniform() * points.len() as f64) as usize % points.len()]];
     let mut nearest: Vec<f64> = points.iter().map(|p| d2(p, &centres[0])).collect();

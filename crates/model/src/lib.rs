@@ -16,6 +16,7 @@ mod linear;
 mod model;
 mod norm;
 pub mod reference;
+pub mod rng;
 
 pub use config::{Attention, DecoderRecipe, ModelConfig};
 pub use error::{Error, Result};

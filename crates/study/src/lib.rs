@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use candle_core::Device;
-use nashformer_model::{endpoint_pair, intention_points};
+use nashformer_model::{endpoint_pair, intention_points, ModelConfig};
 use nashformer_sampling::Sampler;
 use nashformer_sim::{generate, GenerateOptions, SimConfig};
 
@@ -178,10 +178,15 @@ fn train_predictor(cfg: TrainConfig, data: [&Path; 2], out: &Path) -> anyhow::Re
     Ok(false)
 }
 
-/// Runs every stage of the study in `dir`; returns the results and writes the report.
-pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
-    plan.check()?;
-    let started = Instant::now();
+/// The study's three benchmark splits.
+struct Splits {
+    train: PathBuf,
+    val: PathBuf,
+    test: PathBuf,
+}
+
+/// Checks `plan.json` against the plan of an earlier run in `dir`, writes it and announces the study.
+fn save_plan(plan: &Plan, dir: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let plan_path = dir.join("plan.json");
     if let Ok(text) = std::fs::read_to_string(&plan_path) {
@@ -207,22 +212,32 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
         plan.n_queries,
         plan.predictor_steps
     );
-    let mut stages = Stages { times: Vec::new(), n: 8, done: 0 };
-    let data = dir.join("data");
-    let (train_dir, val_dir, test_dir) = (data.join("train"), data.join("val"), data.join("test"));
+    Ok(())
+}
 
+/// Stage: generates the train, val and test splits.
+fn generate_splits(plan: &Plan, splits: &Splits, stages: &mut Stages) -> anyhow::Result<()> {
     let t = stages.start("generating the benchmark splits");
-    let mut reused = split(&train_dir, plan.train_scenes, plan.seed)?;
-    reused &= split(&val_dir, plan.val_scenes, plan.seed + 1)?;
-    reused &= split(&test_dir, plan.test_scenes, plan.seed + 2)?;
+    let mut reused = split(&splits.train, plan.train_scenes, plan.seed)?;
+    reused &= split(&splits.val, plan.val_scenes, plan.seed + 1)?;
+    reused &= split(&splits.test, plan.test_scenes, plan.seed + 2)?;
     stages.finish("generate", t, reused);
+    Ok(())
+}
 
+/// Stage: the joint intention points, written to `intention_points.json`; also returns the preset's model config.
+fn joint_intention_points(
+    plan: &Plan,
+    dir: &Path,
+    splits: &Splits,
+    stages: &mut Stages,
+) -> anyhow::Result<(ModelConfig, Vec<[f32; 4]>)> {
     let t = stages.start("joint intention points (k-means over the training endpoints)");
     let model_cfg = TrainConfig::preset(&plan.preset)?.model;
-    let train = Dataset::load(&tfrecord_files(std::slice::from_ref(&train_dir))?, &model_cfg)?;
+    let train = Dataset::load(&tfrecord_files(std::slice::from_ref(&splits.train))?, &model_cfg)?;
     let pairs: Vec<[f32; 4]> = train.tokens.iter().filter_map(endpoint_pair).collect();
     if pairs.is_empty() {
-        bail!("{}: no scene with a target pair to compute intention points from", train_dir.display());
+        bail!("{}: no scene with a target pair to compute intention points from", splits.train.display());
     }
     let points = intention_points(&pairs, plan.n_queries, plan.seed);
     drop(train);
@@ -232,7 +247,11 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
     })?;
     eprintln!("  {} points from {} endpoint pairs", points.len(), pairs.len());
     stages.finish("intention points", t, false);
+    Ok((model_cfg, points))
+}
 
+/// Stage: trains the utility model into `utility/`, or reuses an earlier run's.
+fn utility_stage(plan: &Plan, dir: &Path, splits: &Splits, stages: &mut Stages) -> anyhow::Result<UtilitySummary> {
     let t = stages.start("the utility model (IRL loss on the training split's logged trajectories)");
     let utility_dir = dir.join("utility");
     let summary_path = utility_dir.join("summary.json");
@@ -244,8 +263,8 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
         Some(s) => (s, true),
         None => {
             let job = UtilityJob {
-                data: tfrecord_files(std::slice::from_ref(&train_dir))?,
-                val: tfrecord_files(std::slice::from_ref(&val_dir))?,
+                data: tfrecord_files(std::slice::from_ref(&splits.train))?,
+                val: tfrecord_files(std::slice::from_ref(&splits.val))?,
                 out: utility_dir.clone(),
                 steps: plan.utility_steps,
                 batch_size: 2048,
@@ -264,8 +283,18 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
         }
     };
     stages.finish("utility model", t, reused);
+    Ok(utility)
+}
 
-    let utility_model = utility_dir.join("utility");
+/// Stages: trains the base and the game-aware predictor into `runs/`.
+fn train_predictors(
+    plan: &Plan,
+    dir: &Path,
+    splits: &Splits,
+    points: &[[f32; 4]],
+    utility_model: &Path,
+    stages: &mut Stages,
+) -> anyhow::Result<()> {
     for (name, gamma) in [("base", 0.0), ("game", plan.gamma)] {
         let what = if gamma > 0.0 {
             format!("the game-aware predictor (gamma = {gamma})")
@@ -273,17 +302,31 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
             "the base predictor (gamma = 0)".to_string()
         };
         let t = stages.start(&what);
-        let cfg = predictor_config(plan, &points, &utility_model, gamma)?;
-        let reused = train_predictor(cfg, [&train_dir, &val_dir], &dir.join("runs").join(name))?;
+        let cfg = predictor_config(plan, points, utility_model, gamma)?;
+        let reused = train_predictor(cfg, [&splits.train, &splits.val], &dir.join("runs").join(name))?;
         stages.finish(&format!("train {name}"), t, reused);
     }
+    Ok(())
+}
 
+/// Both models' evaluation on the test split: the split, per model its report and its kept scenes.
+type Evaluated = (Dataset, Vec<EvalReport>, Vec<Vec<SceneDetail>>);
+
+/// Stage: evaluates both predictors on the test split.
+fn evaluate_models(
+    plan: &Plan,
+    dir: &Path,
+    splits: &Splits,
+    model_cfg: &ModelConfig,
+    utility_model: &Path,
+    stages: &mut Stages,
+) -> anyhow::Result<Evaluated> {
     let t = stages.start("evaluating both predictors on the test split");
     let device = Device::Cpu;
-    let test = Dataset::load(&tfrecord_files(std::slice::from_ref(&test_dir))?, &model_cfg)?;
-    let labels = BenchmarkLabels::find(std::slice::from_ref(&test_dir))?;
+    let test = Dataset::load(&tfrecord_files(std::slice::from_ref(&splits.test))?, model_cfg)?;
+    let labels = BenchmarkLabels::find(std::slice::from_ref(&splits.test))?;
     let game_cfg = GameConfig {
-        utility: utility_model.clone(),
+        utility: utility_model.to_path_buf(),
         gamma: 0.0,
         bandwidth: plan.bandwidth,
         rho: plan.rho,
@@ -312,9 +355,27 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
         details.push(kept);
     }
     stages.finish("evaluate", t, false);
+    Ok((test, reports, details))
+}
+
+/// Runs every stage of the study in `dir`; returns the results and writes the report.
+pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
+    plan.check()?;
+    let started = Instant::now();
+    save_plan(plan, dir)?;
+    let mut stages = Stages { times: Vec::new(), n: 8, done: 0 };
+    let data = dir.join("data");
+    let splits = Splits { train: data.join("train"), val: data.join("val"), test: data.join("test") };
+
+    generate_splits(plan, &splits, &mut stages)?;
+    let (model_cfg, points) = joint_intention_points(plan, dir, &splits, &mut stages)?;
+    let utility = utility_stage(plan, dir, &splits, &mut stages)?;
+    let utility_model = dir.join("utility").join("utility");
+    train_predictors(plan, dir, &splits, &points, &utility_model, &mut stages)?;
+    let (test, reports, details) = evaluate_models(plan, dir, &splits, &model_cfg, &utility_model, &mut stages)?;
 
     let t = stages.start("the baselines on the test split (lane templates fitted on the training split)");
-    let baselines = baselines::run(&train_dir, &test, &dir.join(baselines::TEMPLATES_FILE))?;
+    let baselines = baselines::run(&splits.train, &test, &dir.join(baselines::TEMPLATES_FILE))?;
     stages.finish("baselines", t, false);
 
     let t = stages.start("the report and pictures");

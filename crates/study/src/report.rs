@@ -138,8 +138,15 @@ pub(super) fn fmt(v: Option<f64>) -> String {
 
 /// The paper's claims, checked against this run's rows.
 pub fn claims(results: &StudyResults, rows: &[Row]) -> Vec<Claim> {
-    let v = |g: bool, m: &str, c: &str| value(rows, g, m, c).map(round3);
     let mut out = Vec::new();
+    coverage_claims(rows, &mut out);
+    accuracy_claims(results, rows, &mut out);
+    out
+}
+
+/// The claims about coverage: the KL, N_modes, NES covering the most, the entropies.
+fn coverage_claims(rows: &[Row], out: &mut Vec<Claim>) {
+    let v = |g: bool, m: &str, c: &str| value(rows, g, m, c).map(round3);
     let mut push = |claim: &str, paper: &str, measured: String, supported: Option<bool>| {
         out.push(Claim { claim: claim.into(), paper: paper.into(), measured, supported: supported.unwrap_or(false) });
     };
@@ -192,6 +199,14 @@ pub fn claims(results: &StudyResults, rows: &[Row]) -> Vec<Claim> {
             .collect::<Option<Vec<bool>>>()
             .map(|v| v.iter().all(|&x| x)),
     );
+}
+
+/// The claims about accuracy (minADE), the N_modes curve and the recall.
+fn accuracy_claims(results: &StudyResults, rows: &[Row], out: &mut Vec<Claim>) {
+    let v = |g: bool, m: &str, c: &str| value(rows, g, m, c).map(round3);
+    let mut push = |claim: &str, paper: &str, measured: String, supported: Option<bool>| {
+        out.push(Claim { claim: claim.into(), paper: paper.into(), measured, supported: supported.unwrap_or(false) });
+    };
     let (a0, a1) = (v(false, "NMS 2.5", "minADE"), v(true, "NMS 2.5", "minADE"));
     push(
         "The coverage loss costs little accuracy: minADE (NMS 2.5 m) rises by at most 5 %.",
@@ -241,7 +256,6 @@ pub fn claims(results: &StudyResults, rows: &[Row]) -> Vec<Claim> {
         format!("recall {} -> {}", fmt(r0), fmt(r1)),
         r0.zip(r1).map(|(a, b)| b > a),
     );
-    out
 }
 
 fn markdown_table(rows: &[Row], paper: bool) -> String {
@@ -274,6 +288,20 @@ fn markdown_table(rows: &[Row], paper: bool) -> String {
 pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<PathBuf> {
     let rows = rows(results);
     let claims = claims(results, &rows);
+    let mut md = markdown_intro(results);
+    md += &markdown_tables(results, &rows);
+    md += &markdown_claims(&claims);
+    md += &markdown_closing(results, pictures);
+    let dir = &results.dir;
+    let json = report_json(results, &rows, &claims, pictures)?;
+    write_text(&dir.join("report.json"), &serde_json::to_string_pretty(&json)?)?;
+    let path = dir.join("report.md");
+    write_text(&path, &md)?;
+    Ok(path)
+}
+
+/// The markdown's title and the paragraph describing the run.
+fn markdown_intro(results: &StudyResults) -> String {
     let plan = &results.plan;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut md = String::new();
@@ -300,8 +328,13 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
         cores,
         std::env::consts::ARCH
     );
-    md += "## This run\n\n";
-    md += &markdown_table(&rows, false);
+    md
+}
+
+/// The markdown's sections with this run's table, the baselines and the paper's numbers.
+fn markdown_tables(results: &StudyResults, rows: &[Row]) -> String {
+    let mut md = String::from("## This run\n\n");
+    md += &markdown_table(rows, false);
     md += "\nKL: the coverage loss KL(q || q*) of the model's K joint samples on the test scenes (the same for every \
            sampling method of a model). N_modes and H_Util use each scene's equilibria found by Mean Shift on the \
            model's own K samples scored by the utility model; H_Yield, H_Follow and H_TTC use the post-hoc \
@@ -310,13 +343,20 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
            official WOMD joint metrics of the 6 chosen modes (mean over the reported breakdowns).\n\n";
     md += &baselines::section(results);
     md += "## The paper's numbers for the same rows (WOMD interactive validation, quoted as reference)\n\n";
-    md += &markdown_table(&rows, true);
+    md += &markdown_table(rows, true);
     md += "\nKL, minADE, N_modes and the entropies from the paper's Table 2 (ablation); minFDE, miss rate and mAP \
            from its Table 1 where it has the row (its Table 1 gives the game-aware NMS row a minADE of 0.978, \
            Table 2 0.984). The scales differ: the paper's predictor is trained for days on WOMD, this one for \
            minutes on the built-in benchmark, so compare directions, not values.\n\n";
-    md += "## The paper's claims against this run\n\n| claim | paper | this run | supported |\n|---|---|---|---|\n";
-    for c in &claims {
+    md
+}
+
+/// The markdown's section with the paper's claims against this run.
+fn markdown_claims(claims: &[Claim]) -> String {
+    let mut md = String::from(
+        "## The paper's claims against this run\n\n| claim | paper | this run | supported |\n|---|---|---|---|\n",
+    );
+    for c in claims {
         let _ = writeln!(
             md,
             "| {} | {} | {} | {} |",
@@ -333,7 +373,12 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
          hundredths are within what another seed could change.\n",
         claims.len()
     );
-    md += "## Pictures\n\n";
+    md
+}
+
+/// The markdown's pictures, stage times, utility model summary and file list.
+fn markdown_closing(results: &StudyResults, pictures: &[Picture]) -> String {
+    let mut md = String::from("## Pictures\n\n");
     for p in pictures {
         let _ = writeln!(md, "![{}]({})\n\n{}\n", p.path, p.path, p.caption);
     }
@@ -359,14 +404,23 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
          (checkpoints, `metrics.jsonl`), `{}`, `report.json`, `pictures/`.",
         baselines::TEMPLATES_FILE
     );
-    let dir = &results.dir;
+    md
+}
+
+/// The value written to `report.json`.
+fn report_json(
+    results: &StudyResults,
+    rows: &[Row],
+    claims: &[Claim],
+    pictures: &[Picture],
+) -> anyhow::Result<serde_json::Value> {
     let evaluations = MODELS
         .iter()
         .zip(&results.reports)
         .map(|(m, r)| Ok((m.to_string(), serde_json::to_value(r)?)))
         .collect::<serde_json::Result<serde_json::Map<_, _>>>()?;
-    let json = serde_json::json!({
-        "plan": plan,
+    Ok(serde_json::json!({
+        "plan": results.plan,
         "columns": COLUMNS,
         "rows": rows,
         "claims": claims,
@@ -379,11 +433,7 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
         "stages": results.times,
         "total_seconds": results.total_seconds,
         "pictures": pictures,
-    });
-    write_text(&dir.join("report.json"), &serde_json::to_string_pretty(&json)?)?;
-    let path = dir.join("report.md");
-    write_text(&path, &md)?;
-    Ok(path)
+    }))
 }
 
 fn write_text(path: &Path, text: &str) -> anyhow::Result<()> {

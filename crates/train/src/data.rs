@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use candle_core::Device;
 use nashformer_losses::Targets;
+use nashformer_model::rng::XorShift64;
 use nashformer_model::{ModelConfig, ModelInput};
 use nashformer_scene::{collate, tokenize, Padding, ReadOptions, Scenario, ScenarioReader, SceneTokens};
 
@@ -99,13 +100,9 @@ impl Dataset {
 /// The order of the scenes in epoch `epoch`: a permutation determined by the seed alone,
 /// so that a resumed run sees the same batches.
 pub fn epoch_order(n: usize, seed: u64, epoch: u64) -> Vec<usize> {
-    let mut state = seed ^ (epoch.wrapping_add(1)).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ 0x5851_f42d_4c95_7f2d;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut rng =
+        XorShift64(seed ^ (epoch.wrapping_add(1)).wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ 0x5851_f42d_4c95_7f2d);
+    let mut next = move || rng.next_u64();
     let mut order: Vec<usize> = (0..n).collect();
     for i in (1..n).rev() {
         order.swap(i, (next() % (i as u64 + 1)) as usize);

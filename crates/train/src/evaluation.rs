@@ -22,8 +22,8 @@ use nashformer_sim::SceneLabels;
 use rayon::prelude::*;
 
 use crate::data::Dataset;
-use crate::game::{world_paths, GameMeans, GameModule};
-use predictions::{JointPath, N_PREDICTIONS};
+use crate::game::{GameMeans, GameModule};
+use predictions::{world_paths, JointPath, N_PREDICTIONS};
 
 pub use labels::BenchmarkLabels;
 pub use summary::{table, CurvePoint, EvalReport, SamplerReport};
@@ -103,29 +103,8 @@ pub fn evaluate(
             .collect::<anyhow::Result<_>>()?;
         for (j, (((modes, probs), paths), fit)) in coarse.into_iter().zip(full).zip(fits).enumerate() {
             let (scenario, pair) = scenes[j];
-            let flat: Vec<f32> =
-                modes.iter().flat_map(|m| m.iter().flat_map(|a| a.iter().flatten().copied())).collect();
-            let scene = Scene {
-                scenario,
-                pair,
-                modes: &modes,
-                samples: JointSamples::new(&flat, &probs, 2, modes[0][0].len())?,
-                paths: &paths,
-                lne: fit.as_ref().map(|f| f.labels.as_slice()),
-                labels: settings.labels.and_then(|l| l.get(&scenario.id)),
-            };
-            // The ground truth once per scene; each selection only replaces the prediction.
-            let mut truth = ScenarioPredictions {
-                scenario_id: scenario.id.clone(),
-                objects: predictions::ground_truth(scenario),
-                predictions: Vec::new(),
-            };
-            let chosen: Vec<Vec<usize>> = settings
-                .samplers
-                .iter()
-                .zip(&mut totals)
-                .map(|(sampler, total)| score_sampler(sampler, &scene, &mut truth, total))
-                .collect::<anyhow::Result<_>>()?;
+            let lne = fit.as_ref().map(|f| f.labels.as_slice());
+            let chosen = score_scene(settings, scenario, pair, (&modes, &probs), &paths, lne, &mut totals)?;
             let index = indices[j];
             if settings.keep.contains(&index) {
                 details.push(SceneDetail {
@@ -146,6 +125,42 @@ pub fn evaluate(
         samplers: settings.samplers.iter().zip(&totals).map(|(s, t)| t.report(s)).collect(),
     };
     Ok((report, details))
+}
+
+/// Scores every sampler's choices of one scene's samples (`modes` at the 2 Hz steps with
+/// their probabilities, `paths` at every step, `lne` their equilibrium labels) into
+/// `totals`; returns each sampler's full choice.
+fn score_scene(
+    settings: &EvalSettings,
+    scenario: &Scenario,
+    pair: [usize; 2],
+    (modes, probs): (&[JointPath], &[f32]),
+    paths: &[JointPath],
+    lne: Option<&[usize]>,
+    totals: &mut [SamplerTotals],
+) -> anyhow::Result<Vec<Vec<usize>>> {
+    let flat: Vec<f32> = modes.iter().flat_map(|m| m.iter().flat_map(|a| a.iter().flatten().copied())).collect();
+    let scene = Scene {
+        scenario,
+        pair,
+        modes,
+        samples: JointSamples::new(&flat, probs, 2, modes[0][0].len())?,
+        paths,
+        lne,
+        labels: settings.labels.and_then(|l| l.get(&scenario.id)),
+    };
+    // The ground truth once per scene; each selection only replaces the prediction.
+    let mut truth = ScenarioPredictions {
+        scenario_id: scenario.id.clone(),
+        objects: predictions::ground_truth(scenario),
+        predictions: Vec::new(),
+    };
+    settings
+        .samplers
+        .iter()
+        .zip(totals)
+        .map(|(sampler, total)| score_sampler(sampler, &scene, &mut truth, total))
+        .collect()
 }
 
 /// One scene as the samplers and the metrics read it.

@@ -12,7 +12,7 @@ use nashformer_scene::{Batch, Scenario};
 use rayon::prelude::*;
 
 use crate::config::GameConfig;
-use crate::evaluation::predictions::JointPath;
+use crate::evaluation::predictions::{world_paths, JointPath};
 
 /// The frozen utility model and the Mean Shift settings.
 pub struct GameModule {
@@ -56,30 +56,6 @@ impl GameMeans {
     pub fn equilibria(&self) -> Option<f64> {
         (self.n_scenes > 0).then(|| self.equilibria_sum / self.n_scenes as f64)
     }
-}
-
-/// Every mode of one layer in world coordinates at every future step, per scene: `[K][2][F]`.
-pub fn world_paths(batch: &Batch, trajectories: &Tensor) -> anyhow::Result<Vec<Vec<JointPath>>> {
-    let (b, _, k, f, c) = trajectories.dims5()?;
-    let v = trajectories.detach().flatten_all()?.to_vec1::<f32>()?;
-    Ok((0..b)
-        .map(|s| {
-            (0..k)
-                .map(|m| {
-                    [0, 1].map(|a| {
-                        let frame = batch.frames[s * 2 + a];
-                        (0..f)
-                            .map(|t| {
-                                let i = ((((s * 2 + a) * k + m) * f) + t) * c;
-                                let (x, y) = frame.to_world(f64::from(v[i]), f64::from(v[i + 1]));
-                                [x as f32, y as f32]
-                            })
-                            .collect()
-                    })
-                })
-                .collect()
-        })
-        .collect())
 }
 
 /// The `[K, 2, T, 2]` values of K joint paths, flattened.

@@ -3,18 +3,7 @@
 use anyhow::bail;
 use candle_core::Tensor;
 use candle_nn::VarMap;
-
-/// A small generator for the weights' initialisation (xorshift64*), seeded by the config.
-struct InitRng(u64);
-
-impl InitRng {
-    fn uniform(&mut self) -> f32 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
+use nashformer_model::rng::XorShift64Star;
 
 /// Sets every variable from `seed`, as candle's defaults would but reproducibly: linear
 /// weights and biases uniform in +-1/sqrt(fan_in), layer-norm scales 1 and shifts 0.
@@ -22,7 +11,7 @@ pub fn deterministic_init(map: &VarMap, seed: u64) -> anyhow::Result<()> {
     let data = map.data().lock().expect("var map lock");
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();
-    let mut rng = InitRng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
+    let mut rng = XorShift64Star(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
     for name in names {
         let var = &data[name];
         let dims = var.dims().to_vec();
@@ -31,12 +20,12 @@ pub fn deterministic_init(map: &VarMap, seed: u64) -> anyhow::Result<()> {
         let values: Vec<f32> = match (name.ends_with(".weight"), dims.len(), sibling.as_deref()) {
             (true, 2, _) => {
                 let bound = 1.0 / (dims[1] as f32).sqrt();
-                (0..dims[0] * dims[1]).map(|_| (2.0 * rng.uniform() - 1.0) * bound).collect()
+                (0..dims[0] * dims[1]).map(|_| (2.0 * rng.uniform_f32() - 1.0) * bound).collect()
             }
             (true, 1, _) => vec![1.0; dims[0]],
             (false, 1, Some([_, fan_in])) => {
                 let bound = 1.0 / (*fan_in as f32).sqrt();
-                (0..dims[0]).map(|_| (2.0 * rng.uniform() - 1.0) * bound).collect()
+                (0..dims[0]).map(|_| (2.0 * rng.uniform_f32() - 1.0) * bound).collect()
             }
             (false, 1, _) => vec![0.0; dims[0]],
             _ => bail!("cannot initialise variable {name} of shape {dims:?}"),

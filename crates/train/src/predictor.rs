@@ -12,7 +12,7 @@ use nashformer_model::{endpoint_pair, intention_points, NashFormer};
 
 use crate::checkpoint;
 use crate::config::TrainConfig;
-use crate::data::Dataset;
+use crate::data::{tfrecord_files, Dataset};
 use crate::evaluation::predictions as evaluate;
 use crate::game::{GameMeans, GameModule};
 use crate::init::deterministic_init;
@@ -23,9 +23,9 @@ use crate::optimizer::AdamW;
 pub struct TrainRun {
     /// The configuration (from the checkpoint when resuming).
     pub cfg: TrainConfig,
-    /// Training files.
+    /// Training files, or directories of `*.tfrecord` files.
     pub train_files: Vec<PathBuf>,
-    /// Validation files.
+    /// Validation files or directories (none: no validation).
     pub val_files: Vec<PathBuf>,
     /// Run directory.
     pub out: PathBuf,
@@ -118,8 +118,11 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
         job.cfg = saved;
     }
     job.cfg.check()?;
-    let train = Dataset::load(&job.train_files, &job.cfg.model)?;
-    let val = if job.val_files.is_empty() { None } else { Some(Dataset::load(&job.val_files, &job.cfg.model)?) };
+    let train = Dataset::load(&tfrecord_files(&job.train_files)?, &job.cfg.model)?;
+    let val = match tfrecord_files(&job.val_files)? {
+        files if files.is_empty() => None,
+        files => Some(Dataset::load(&files, &job.cfg.model)?),
+    };
     eprintln!(
         "training on {} scenes ({} without a target pair skipped){}",
         train.len(),

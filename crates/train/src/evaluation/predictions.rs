@@ -51,33 +51,41 @@ pub type JointPath = [Vec<[f32; 2]>; 2];
 /// A scene's K joint modes and their probabilities.
 pub type SceneModes = (Vec<JointPath>, Vec<f32>);
 
-/// Joint modes of a batch in world coordinates, at the 2 Hz prediction steps, per scene
-/// (all K modes).
-pub fn world_modes(batch: &Batch, trajectories: &Tensor, logits: &Tensor) -> anyhow::Result<Vec<SceneModes>> {
+/// Every mode of a batch in world coordinates at the future steps `steps`, per scene:
+/// `[B][K]` joint paths of `steps.len()` points per target (`trajectories`: `[B, 2, K, F, C]`
+/// in each target's frame).
+pub fn world_points(batch: &Batch, trajectories: &Tensor, steps: &[usize]) -> anyhow::Result<Vec<Vec<JointPath>>> {
     let (b, _, k, f, c) = trajectories.dims5()?;
-    let traj = trajectories.flatten_all()?.to_vec1::<f32>()?;
-    let probs = candle_nn::ops::softmax(logits, D::Minus1)?.flatten_all()?.to_vec1::<f32>()?;
+    let v = trajectories.detach().flatten_all()?.to_vec1::<f32>()?;
+    let path = |scene: usize, a: usize, m: usize| -> Vec<[f32; 2]> {
+        let frame = batch.frames[scene * 2 + a];
+        steps
+            .iter()
+            .map(|&t| {
+                let i = ((((scene * 2 + a) * k + m) * f) + t) * c;
+                let (x, y) = frame.to_world(f64::from(v[i]), f64::from(v[i + 1]));
+                [x as f32, y as f32]
+            })
+            .collect()
+    };
+    Ok((0..b).map(|scene| (0..k).map(|m| [path(scene, 0, m), path(scene, 1, m)]).collect()).collect())
+}
+
+/// Every mode of a batch in world coordinates at every future step, per scene: `[B][K][2][F]`.
+pub fn world_paths(batch: &Batch, trajectories: &Tensor) -> anyhow::Result<Vec<Vec<JointPath>>> {
+    let f = trajectories.dims5()?.3;
+    world_points(batch, trajectories, &(0..f).collect::<Vec<_>>())
+}
+
+/// Joint modes of a batch in world coordinates at the 2 Hz prediction steps, per scene (all
+/// K modes), with their probabilities (softmax of `logits`, `[B, K]`).
+pub fn world_modes(batch: &Batch, trajectories: &Tensor, logits: &Tensor) -> anyhow::Result<Vec<SceneModes>> {
+    let f = trajectories.dims5()?.3;
+    let k = logits.dims2()?.1;
     let steps: Vec<usize> = (0..f / 5).map(|s| 5 * s + 4).collect();
-    let mut out = Vec::with_capacity(b);
-    for scene in 0..b {
-        let mut modes = Vec::with_capacity(k);
-        for m in 0..k {
-            let agent = |a: usize| -> Vec<[f32; 2]> {
-                let frame = batch.frames[scene * 2 + a];
-                steps
-                    .iter()
-                    .map(|&t| {
-                        let i = ((((scene * 2 + a) * k + m) * f) + t) * c;
-                        let (x, y) = frame.to_world(f64::from(traj[i]), f64::from(traj[i + 1]));
-                        [x as f32, y as f32]
-                    })
-                    .collect()
-            };
-            modes.push([agent(0), agent(1)]);
-        }
-        out.push((modes, probs[scene * k..(scene + 1) * k].to_vec()));
-    }
-    Ok(out)
+    let probs = candle_nn::ops::softmax(logits, D::Minus1)?.flatten_all()?.to_vec1::<f32>()?;
+    let modes = world_points(batch, trajectories, &steps)?;
+    Ok(modes.into_iter().enumerate().map(|(scene, m)| (m, probs[scene * k..(scene + 1) * k].to_vec())).collect())
 }
 
 /// The metrics input of one scene from its chosen modes.
