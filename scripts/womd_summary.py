@@ -4,7 +4,7 @@
 Reads WOMD Scenario TFRecord files with nothing but the Python standard library: its own
 TFRecord framing and CRC32C check, and its own protobuf wire-format walk over the field
 numbers of waymo.open_dataset.Scenario. It shares no code with the Rust reader, so the
-test that compares the two (crates/nashformer/tests/reference_script.rs) checks one
+test that compares the two (crates/cli/tests/reference_script.rs) checks one
 implementation against another.
 
 usage: womd_summary.py FILE...   (one JSON object per scenario and line)

@@ -161,11 +161,12 @@ fn a_resumed_utility_run_ends_with_the_same_weights() {
     let a = std::fs::read(whole.join("utility/weights.safetensors")).unwrap();
     let b = std::fs::read(parts.join("utility/weights.safetensors")).unwrap();
     assert!(a == b, "weights differ after resuming");
-    // The log holds each logged step once.
+    // The log holds each logged step once: the first, every 20th, and the last step of
+    // each invocation (12 and 19 were where the --max-steps runs stopped).
     let steps: Vec<u64> = std::fs::read_to_string(parts.join("metrics.jsonl"))
         .unwrap()
         .lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["step"].as_u64())
         .collect();
-    assert_eq!(steps, vec![1, 20, 30]);
+    assert_eq!(steps, vec![1, 12, 19, 20, 30]);
 }

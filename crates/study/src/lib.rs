@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use candle_core::Device;
-use nashformer_model::{endpoint_pair, intention_points, ModelConfig};
+use nashformer_model::{intention_points, ModelConfig};
 use nashformer_sampling::Sampler;
 use nashformer_sim::{generate, GenerateOptions, SimConfig};
 
@@ -235,7 +235,7 @@ fn joint_intention_points(
     let t = stages.start("joint intention points (k-means over the training endpoints)");
     let model_cfg = TrainConfig::preset(&plan.preset)?.model;
     let train = Dataset::load(&tfrecord_files(std::slice::from_ref(&splits.train))?, &model_cfg)?;
-    let pairs: Vec<[f32; 4]> = train.tokens.iter().filter_map(endpoint_pair).collect();
+    let pairs = train.endpoint_pairs();
     if pairs.is_empty() {
         bail!("{}: no scene with a target pair to compute intention points from", splits.train.display());
     }

@@ -138,39 +138,55 @@ pub(super) fn fmt(v: Option<f64>) -> String {
 
 /// The paper's claims, checked against this run's rows.
 pub fn claims(results: &StudyResults, rows: &[Row]) -> Vec<Claim> {
-    let mut out = Vec::new();
-    coverage_claims(rows, &mut out);
-    accuracy_claims(results, rows, &mut out);
-    out
+    let mut c = Claims { rows, out: Vec::new() };
+    coverage_claims(&mut c);
+    accuracy_claims(results, &mut c);
+    c.out
+}
+
+/// The claims checked so far against a run's rows.
+struct Claims<'a> {
+    rows: &'a [Row],
+    out: Vec<Claim>,
+}
+
+impl Claims<'_> {
+    /// A row's value, rounded as the tables show it.
+    fn v(&self, gt_loss: bool, method: &str, column: &str) -> Option<f64> {
+        value(self.rows, gt_loss, method, column).map(round3)
+    }
+
+    /// Adds a claim; an unmeasured one (`None`) is not supported.
+    fn push(&mut self, claim: &str, paper: &str, measured: String, supported: Option<bool>) {
+        let supported = supported.unwrap_or(false);
+        self.out.push(Claim { claim: claim.into(), paper: paper.into(), measured, supported });
+    }
 }
 
 /// The claims about coverage: the KL, N_modes, NES covering the most, the entropies.
-fn coverage_claims(rows: &[Row], out: &mut Vec<Claim>) {
-    let v = |g: bool, m: &str, c: &str| value(rows, g, m, c).map(round3);
-    let mut push = |claim: &str, paper: &str, measured: String, supported: Option<bool>| {
-        out.push(Claim { claim: claim.into(), paper: paper.into(), measured, supported: supported.unwrap_or(false) });
-    };
-    let (kl0, kl1) = (v(false, "NMS 2.5", "KL"), v(true, "NMS 2.5", "KL"));
-    push(
+fn coverage_claims(c: &mut Claims) {
+    let (kl0, kl1) = (c.v(false, "NMS 2.5", "KL"), c.v(true, "NMS 2.5", "KL"));
+    c.push(
         "The coverage loss lowers the held-out KL(q || q*).",
         "0.302 -> 0.104",
         format!("{} -> {}", fmt(kl0), fmt(kl1)),
         kl0.zip(kl1).map(|(a, b)| b < a),
     );
-    let (n0, n1) = (v(false, "NMS 2.5", "N_modes"), v(true, "NMS 2.5", "N_modes"));
-    push(
+    let (n0, n1) = (c.v(false, "NMS 2.5", "N_modes"), c.v(true, "NMS 2.5", "N_modes"));
+    c.push(
         "With the coverage loss, NMS (2.5 m) covers more equilibria.",
         "N_modes 1.575 -> 2.069",
         format!("N_modes {} -> {}", fmt(n0), fmt(n1)),
         n0.zip(n1).map(|(a, b)| b > a),
     );
-    let best = rows
+    let best = c
+        .rows
         .iter()
         .filter_map(|r| r.values[5].map(|n| (round3(n), r)))
         .max_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(n, r)| (n, format!("{} {}", if r.gt_loss { "game-aware" } else { "base" }, r.method)));
-    let nes = v(true, "NES 10", "N_modes");
-    push(
+    let nes = c.v(true, "NES 10", "N_modes");
+    c.push(
         "The coverage loss with NES covers the most equilibria of all rows.",
         "N_modes 2.150, the highest",
         format!(
@@ -183,8 +199,8 @@ fn coverage_claims(rows: &[Row], out: &mut Vec<Claim>) {
     );
     let entropies = ["H_Util", "H_Yield", "H_Follow", "H_TTC"];
     let pairs: Vec<(Option<f64>, Option<f64>)> =
-        entropies.iter().map(|c| (v(false, "NMS 2.5", c), v(true, "NMS 2.5", c))).collect();
-    push(
+        entropies.iter().map(|col| (c.v(false, "NMS 2.5", col), c.v(true, "NMS 2.5", col))).collect();
+    c.push(
         "The coverage loss raises all four semantic-diversity entropies (NMS 2.5 m).",
         "H_Util 1.193 -> 1.362, H_Yield 0.142 -> 0.162, H_Follow 0.094 -> 0.120, H_TTC 0.086 -> 0.120",
         entropies
@@ -202,13 +218,9 @@ fn coverage_claims(rows: &[Row], out: &mut Vec<Claim>) {
 }
 
 /// The claims about accuracy (minADE), the N_modes curve and the recall.
-fn accuracy_claims(results: &StudyResults, rows: &[Row], out: &mut Vec<Claim>) {
-    let v = |g: bool, m: &str, c: &str| value(rows, g, m, c).map(round3);
-    let mut push = |claim: &str, paper: &str, measured: String, supported: Option<bool>| {
-        out.push(Claim { claim: claim.into(), paper: paper.into(), measured, supported: supported.unwrap_or(false) });
-    };
-    let (a0, a1) = (v(false, "NMS 2.5", "minADE"), v(true, "NMS 2.5", "minADE"));
-    push(
+fn accuracy_claims(results: &StudyResults, c: &mut Claims) {
+    let (a0, a1) = (c.v(false, "NMS 2.5", "minADE"), c.v(true, "NMS 2.5", "minADE"));
+    c.push(
         "The coverage loss costs little accuracy: minADE (NMS 2.5 m) rises by at most 5 %.",
         "0.961 -> 0.984 m (+2.4 %)",
         format!(
@@ -219,15 +231,15 @@ fn accuracy_claims(results: &StudyResults, rows: &[Row], out: &mut Vec<Claim>) {
         ),
         a0.zip(a1).map(|(a, b)| b <= a * 1.05),
     );
-    let (f24, nms) = (v(false, "FPS top 24", "minADE"), v(false, "NMS 2.5", "minADE"));
-    push(
+    let (f24, nms) = (c.v(false, "FPS top 24", "minADE"), c.v(false, "NMS 2.5", "minADE"));
+    c.push(
         "FPS gives up accuracy: on the base model FPS (top 24) has a higher minADE than NMS (2.5 m).",
         "1.370 against 0.961 m",
         format!("{} against {} m", fmt(f24), fmt(nms)),
         f24.zip(nms).map(|(a, b)| a > b),
     );
-    let nes0 = v(false, "NES 10", "minADE");
-    push(
+    let nes0 = c.v(false, "NES 10", "minADE");
+    c.push(
         "NES alone (base model) is at least as accurate as NMS (2.5 m).",
         "minADE 0.944 against 0.961 m",
         format!("minADE {} against {} m", fmt(nes0), fmt(nms)),
@@ -243,14 +255,14 @@ fn accuracy_claims(results: &StudyResults, rows: &[Row], out: &mut Vec<Claim>) {
         .map(|(_, b, g)| b.zip(*g).map(|(b, g)| round3(g) >= round3(b)))
         .collect::<Option<Vec<bool>>>()
         .map(|v| v.iter().all(|&x| x));
-    push(
+    c.push(
         "The game-aware predictor with NES covers at least as many equilibria as the base with NMS at every number of chosen samples, and more at 6 (Fig. 5).",
         "no plateau for NashFormer; the base plateaus around the fourth sample",
         curve.iter().map(|(n, b, g)| format!("{n}: {} vs {}", fmt(*g), fmt(*b))).collect::<Vec<_>>().join("; "),
         last.zip(never_below).map(|(a, b)| a && b),
     );
-    let (r0, r1) = (v(false, "NMS 2.5", "recall"), v(true, "NES 10", "recall"));
-    push(
+    let (r0, r1) = (c.v(false, "NMS 2.5", "recall"), c.v(true, "NES 10", "recall"));
+    c.push(
         "(The benchmark's own question, not a claim of the paper) Game-aware + NES recalls more of the ground-truth outcomes than base + NMS (2.5 m).",
         "not measured in the paper (WOMD has one logged future per scene)",
         format!("recall {} -> {}", fmt(r0), fmt(r1)),

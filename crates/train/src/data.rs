@@ -77,6 +77,12 @@ impl Dataset {
         self.tokens.is_empty()
     }
 
+    /// The joint endpoint pairs `[x0, y0, x1, y1]` of the scenes whose targets both have
+    /// a valid final state (what the intention points are fitted to).
+    pub fn endpoint_pairs(&self) -> Vec<[f32; 4]> {
+        self.tokens.iter().filter_map(nashformer_model::endpoint_pair).collect()
+    }
+
     /// The scenarios at `indices` with their target pairs (track indices).
     pub fn scenes(&self, indices: &[usize]) -> Vec<(&Scenario, [usize; 2])> {
         indices.iter().map(|&i| (&self.scenarios[i], self.tokens[i].target_track_indices)).collect()

@@ -8,7 +8,7 @@ use candle_core::{DType, Device};
 use candle_nn::{VarBuilder, VarMap};
 use nashformer_losses::total_loss;
 use nashformer_metrics::womd::{MetricsAccumulator, MotionMetricsConfig};
-use nashformer_model::{endpoint_pair, intention_points, NashFormer};
+use nashformer_model::{intention_points, NashFormer};
 
 use crate::checkpoint;
 use crate::config::TrainConfig;
@@ -165,7 +165,7 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
 /// config has none.
 fn fill_intention_points(cfg: &mut TrainConfig, train: &Dataset) {
     if cfg.model.intention_points.is_empty() {
-        let pairs: Vec<[f32; 4]> = train.tokens.iter().filter_map(endpoint_pair).collect();
+        let pairs = train.endpoint_pairs();
         cfg.model.intention_points = intention_points(&pairs, cfg.model.n_queries, cfg.seed);
         eprintln!("computed {} joint intention points from {} endpoint pairs", cfg.model.n_queries, pairs.len());
     }

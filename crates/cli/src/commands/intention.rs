@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::bail;
-use nashformer_model::{endpoint_pair, intention_points, ModelConfig};
+use nashformer_model::{intention_points, ModelConfig};
 
 use nashformer_train::data::{tfrecord_files, Dataset};
 
@@ -34,7 +34,7 @@ pub fn run(args: IntentionArgs) -> anyhow::Result<ExitCode> {
     }
     let cfg = ModelConfig::preset(&args.preset)?;
     let data = Dataset::load(&tfrecord_files(&args.data)?, &cfg)?;
-    let pairs: Vec<[f32; 4]> = data.tokens.iter().filter_map(endpoint_pair).collect();
+    let pairs = data.endpoint_pairs();
     if pairs.len() < args.k {
         eprintln!("note: {} endpoint pairs for {} points; some points repeat", pairs.len(), args.k);
     }
