@@ -353,6 +353,7 @@ fn markdown_tables(results: &StudyResults, rows: &[Row]) -> String {
            labelers; recall is the share of the scene's ground-truth outcomes (probability >= 0.05) that some \
            chosen sample realises, plain and probability-weighted. minADE, minFDE, miss rate and mAP are the \
            official WOMD joint metrics of the 6 chosen modes (mean over the reported breakdowns).\n\n";
+    md += &equilibria_section(results);
     md += &baselines::section(results);
     md += "## The paper's numbers for the same rows (WOMD interactive validation, quoted as reference)\n\n";
     md += &markdown_table(rows, true);
@@ -360,6 +361,34 @@ fn markdown_tables(results: &StudyResults, rows: &[Row]) -> String {
            from its Table 1 where it has the row (its Table 1 gives the game-aware NMS row a minADE of 0.978, \
            Table 2 0.984). The scales differ: the paper's predictor is trained for days on WOMD, this one for \
            minutes on the built-in benchmark, so compare directions, not values.\n\n";
+    md
+}
+
+/// The markdown's section on the equilibria themselves: how Mean Shift's modes of each
+/// model's K samples map to the benchmark's true outcomes.
+fn equilibria_section(results: &StudyResults) -> String {
+    let mut md = String::from(
+        "### The equilibria against the true outcomes\n\n| model | equilibria per scene | true outcomes per scene \
+         | precision | recall | weighted recall | equilibria per realised outcome | scenes |\n|---|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for (model, report) in MODELS.iter().zip(&results.reports) {
+        let Some(e) = &report.equilibrium_outcomes else { continue };
+        let _ = writeln!(
+            md,
+            "| {model} | {:.2} | {:.2} | {} | {} | {} | {} | {} |",
+            e.n_equilibria,
+            e.n_outcomes,
+            fmt(Some(e.precision)),
+            fmt(Some(e.recall)),
+            fmt(Some(e.weighted_recall)),
+            fmt(e.duplicates),
+            e.n_scenes
+        );
+    }
+    md += "\nEach equilibrium is labelled with the outcome classes its trajectory realises (both routes, who \
+           passes the conflict point first). Precision: the share of equilibria that realise some true outcome \
+           (probability >= 0.05); recall: the share of true outcomes some equilibrium realises. N_modes above counts \
+           equilibria among the 6 chosen samples; compare it with the true outcomes per scene, not with 6.\n\n";
     md
 }
 

@@ -26,9 +26,9 @@ use crate::game::{GameMeans, GameModule};
 use predictions::{world_paths, JointPath, N_PREDICTIONS};
 
 pub use labels::BenchmarkLabels;
-pub use summary::{table, CurvePoint, EvalReport, SamplerReport};
+pub use summary::{table, CurvePoint, EquilibriumMeans, EvalReport, SamplerReport};
 
-use summary::SamplerTotals;
+use summary::{EquilibriumTotals, SamplerTotals};
 
 /// Seconds between the full-resolution future steps.
 const DT: f32 = 0.1;
@@ -83,6 +83,7 @@ pub fn evaluate(
         .map(|_| SamplerTotals::new(MotionMetricsConfig::default(), N_PREDICTIONS, has_lne))
         .collect::<Result<_, _>>()?;
     let mut means = GameMeans::default();
+    let mut equilibria = EquilibriumTotals::default();
     let mut details = Vec::new();
     for start in (0..data.len()).step_by(settings.batch_size) {
         let indices: Vec<usize> = (start..(start + settings.batch_size).min(data.len())).collect();
@@ -104,6 +105,12 @@ pub fn evaluate(
         for (j, (((modes, probs), paths), fit)) in coarse.into_iter().zip(full).zip(fits).enumerate() {
             let (scenario, pair) = scenes[j];
             let lne = fit.as_ref().map(|f| f.labels.as_slice());
+            let scene_labels = settings.labels.and_then(|l| l.get(&scenario.id));
+            if let (Some(fit), Some(l)) = (&fit, scene_labels) {
+                if let Some(m) = labels::scene_equilibria(l, scenario, &fit.modes, paths[0][0].len(), DT) {
+                    equilibria.add(&m);
+                }
+            }
             let chosen = score_scene(settings, scenario, pair, (&modes, &probs), &paths, lne, &mut totals)?;
             let index = indices[j];
             if settings.keep.contains(&index) {
@@ -122,6 +129,7 @@ pub fn evaluate(
         n_scenes: data.len(),
         coverage_kl: means.kl(),
         equilibria: means.equilibria(),
+        equilibrium_outcomes: equilibria.means(),
         samplers: settings.samplers.iter().zip(&totals).map(|(s, t)| t.report(s)).collect(),
     };
     Ok((report, details))

@@ -1,10 +1,12 @@
 //! Coverage (semantic diversity) metrics of the chosen samples (paper eq. 18).
 
 mod entropy;
+mod equilibria;
 mod interaction;
 mod recall;
 
 pub use entropy::{distinct_labels, label_entropy};
+pub use equilibria::{equilibrium_outcomes, EquilibriumOutcomes};
 pub use interaction::{follow_label, min_ttc, ttc_bin, yield_label, FollowLabel, InteractionConfig, YieldLabel};
 pub use recall::{outcome_recall, OutcomeRecall, DEFAULT_MIN_OUTCOME_PROBABILITY};
 

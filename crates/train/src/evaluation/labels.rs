@@ -5,7 +5,10 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use nashformer_metrics::coverage::{outcome_recall, OutcomeRecall, DEFAULT_MIN_OUTCOME_PROBABILITY};
+use nashformer_game::Mode;
+use nashformer_metrics::coverage::{
+    equilibrium_outcomes, outcome_recall, EquilibriumOutcomes, OutcomeRecall, DEFAULT_MIN_OUTCOME_PROBABILITY,
+};
 use nashformer_scene::Scenario;
 use nashformer_sim::{outcome_classes, realised_classes, SceneLabels};
 
@@ -85,10 +88,37 @@ pub fn scene_recall(
     outcome_recall(&feasible, &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
 }
 
+/// How a scene's equilibria (Mean Shift modes of joint samples with `n_steps` points per
+/// target, world frame, `dt` s apart) map to its ground-truth outcomes: each equilibrium's
+/// trajectory labelled with the outcome classes it realises (routes, who passes first).
+/// `None` without equilibria or without an outcome likely enough to count.
+pub fn scene_equilibria(
+    labels: &SceneLabels,
+    scenario: &Scenario,
+    modes: &[Mode],
+    n_steps: usize,
+    dt: f32,
+) -> Option<EquilibriumOutcomes> {
+    let classes = outcome_classes(labels);
+    let feasible: Vec<(u32, f32)> = classes.iter().enumerate().map(|(i, (_, p))| (i as u32, *p as f32)).collect();
+    let realised: Vec<Vec<u32>> = modes
+        .iter()
+        .map(|m| {
+            let (a, b) = m.trajectory.split_at(n_steps * 2);
+            realised_classes(labels, scenario, [a, b], dt)
+                .into_iter()
+                .filter_map(|class| classes.iter().position(|(c, _)| *c == class).map(|i| i as u32))
+                .collect()
+        })
+        .collect();
+    equilibrium_outcomes(&feasible, &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nashformer_sim::{generate_scene, SimConfig};
+    use nashformer_game::MeanShift;
+    use nashformer_sim::{generate_scene, generate_scene_with_draw, SimConfig};
 
     /// Each target's logged future (the steps after the current one) as one joint sample.
     fn logged_future(scenario: &Scenario, target_ids: [i32; 2], shift: f32) -> JointPath {
@@ -115,6 +145,87 @@ mod tests {
         // The realised-class classifier recovers the drawn class from the true future in
         // about 94 % of scenes (crates/sim tests); rare drawn outcomes (< 0.05) are not counted.
         assert!(covered >= 15, "the logged future covered an outcome in {covered} of 20 scenes");
+    }
+
+    /// The flat `[2, T, 2]` values of joint samples.
+    fn flat(samples: &[JointPath]) -> Vec<f32> {
+        samples.iter().flat_map(|p| p.iter().flat_map(|a| a.iter().flatten().copied())).collect()
+    }
+
+    /// A benchmark scene with exactly two counted outcome classes, a logged future realising
+    /// each (from two draws of the same scene: same map and history), and how far apart
+    /// the two futures' joint endpoints are.
+    fn two_outcome_scene() -> (Scenario, SceneLabels, [JointPath; 2], f32) {
+        let cfg = SimConfig::default();
+        for index in 0..60 {
+            let base = generate_scene_with_draw(&cfg, 5, index, 0).unwrap();
+            let classes = outcome_classes(&base.labels);
+            let counted: Vec<usize> = (0..classes.len()).filter(|&i| classes[i].1 >= 0.05).collect();
+            if counted.len() != 2 {
+                continue;
+            }
+            let mut futures: Vec<Option<JointPath>> = vec![None; classes.len()];
+            for draw in 0..40 {
+                let s = generate_scene_with_draw(&cfg, 5, index, draw).unwrap();
+                let truth = logged_future(&s.scenario, s.labels.target_ids, 0.0);
+                let f = flat(std::slice::from_ref(&truth));
+                let realised = realised_classes(&base.labels, &base.scenario, [&f[..160], &f[160..]], 0.1);
+                if let [class] = realised.as_slice() {
+                    if let Some(i) = classes.iter().position(|(c, _)| c == class) {
+                        futures[i].get_or_insert(truth);
+                    }
+                }
+            }
+            if let (Some(a), Some(b)) = (futures[counted[0]].clone(), futures[counted[1]].clone()) {
+                let end = |p: &JointPath| [p[0][79][0], p[0][79][1], p[1][79][0], p[1][79][1]];
+                let apart = nashformer_game::distance(&end(&a), &end(&b), 2);
+                if apart > 3.0 {
+                    return (base.scenario, base.labels, [a, b], apart);
+                }
+            }
+        }
+        panic!("no two-outcome scene among the first 60 of seed 5");
+    }
+
+    /// `n` copies of `path` shifted sideways by up to `spread` m.
+    fn around(path: &JointPath, n: usize, spread: f32) -> Vec<JointPath> {
+        (0..n)
+            .map(|i| {
+                let dx = spread * (2.0 * i as f32 / (n - 1) as f32 - 1.0);
+                [0, 1].map(|a| path[a].iter().map(|p| [p[0] + dx, p[1]]).collect())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn equilibria_are_matched_to_the_outcomes_they_realise() {
+        let (scenario, labels, [a, b], apart) = two_outcome_scene();
+        // A window narrower than the outcomes' separation and wider than each cluster.
+        let mean_shift = MeanShift::params(apart / 3.0).check().unwrap();
+        let fit = |samples: &[JointPath]| {
+            let scores = vec![0.0; samples.len()];
+            let result = mean_shift.fit(&flat(samples), &scores, 2, 80).unwrap();
+            scene_equilibria(&labels, &scenario, &result.modes, 80, 0.1).unwrap()
+        };
+        let spread = (apart / 12.0).min(0.5);
+        // Two clean outcomes, samples spread around each: one equilibrium each, both realised.
+        let both: Vec<JointPath> = around(&a, 5, spread).into_iter().chain(around(&b, 5, spread)).collect();
+        let m = fit(&both);
+        assert_eq!((m.n_equilibria, m.n_outcomes), (2, 2), "{m:?}");
+        assert_eq!((m.precision, m.recall, m.weighted_recall, m.duplicates), (1.0, 1.0, 1.0, Some(1.0)));
+        // One outcome with spread samples: one equilibrium, half the outcomes.
+        let one = fit(&around(&a, 7, spread));
+        assert_eq!((one.n_equilibria, one.precision, one.recall, one.duplicates), (1, 1.0, 0.5, Some(1.0)));
+        // A spurious sample 60 m off the road is an equilibrium of its own that realises nothing.
+        let mut spurious = around(&a, 7, spread);
+        spurious.push(logged_shift(&a, 60.0));
+        let s = fit(&spurious);
+        assert_eq!((s.n_equilibria, s.precision, s.recall), (2, 0.5, 0.5), "{s:?}");
+    }
+
+    /// `path` shifted `dx` m along x.
+    fn logged_shift(path: &JointPath, dx: f32) -> JointPath {
+        [0, 1].map(|a| path[a].iter().map(|p| [p[0] + dx, p[1]]).collect())
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! Running totals per sampling method and the report they give.
 
-use nashformer_metrics::coverage::{Coverage, OutcomeRecall};
+use nashformer_metrics::coverage::{Coverage, EquilibriumOutcomes, OutcomeRecall};
 use nashformer_metrics::womd::{MetricValues, MetricsAccumulator, MetricsReport, MotionMetricsConfig};
 use nashformer_sampling::Sampler;
 use serde::{Deserialize, Serialize};
@@ -29,6 +29,64 @@ pub struct RecallMeans {
     pub weighted_recall: f64,
     /// Scenes counted.
     pub n_scenes: usize,
+}
+
+/// How the equilibria of each scene's K samples map to its ground-truth outcomes, averaged
+/// over the scenes that have labels (with a utility model).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EquilibriumMeans {
+    /// Mean equilibria per scene.
+    pub n_equilibria: f64,
+    /// Mean counted outcomes (probability >= 0.05) per scene.
+    pub n_outcomes: f64,
+    /// Mean share of the equilibria that realise some counted outcome.
+    pub precision: f64,
+    /// Mean share of the counted outcomes that some equilibrium realises.
+    pub recall: f64,
+    /// Mean probability share of the realised outcomes.
+    pub weighted_recall: f64,
+    /// Mean equilibria per realised outcome, over the scenes where some outcome is realised.
+    pub duplicates: Option<f64>,
+    /// Scenes counted.
+    pub n_scenes: usize,
+}
+
+/// Running sums of [`EquilibriumMeans`].
+#[derive(Debug, Default, Clone, Copy)]
+pub struct EquilibriumTotals {
+    sums: [f64; 5],
+    duplicates: (f64, usize),
+    n_scenes: usize,
+}
+
+impl EquilibriumTotals {
+    /// Adds one scene.
+    pub fn add(&mut self, m: &EquilibriumOutcomes) {
+        let values =
+            [m.n_equilibria as f64, m.n_outcomes as f64, m.precision.into(), m.recall.into(), m.weighted_recall.into()];
+        for (sum, v) in self.sums.iter_mut().zip(values) {
+            *sum += v;
+        }
+        if let Some(d) = m.duplicates {
+            self.duplicates.0 += f64::from(d);
+            self.duplicates.1 += 1;
+        }
+        self.n_scenes += 1;
+    }
+
+    /// The means, if any scene was added.
+    pub fn means(&self) -> Option<EquilibriumMeans> {
+        let n = self.n_scenes as f64;
+        (self.n_scenes > 0).then(|| EquilibriumMeans {
+            n_equilibria: self.sums[0] / n,
+            n_outcomes: self.sums[1] / n,
+            precision: self.sums[2] / n,
+            recall: self.sums[3] / n,
+            weighted_recall: self.sums[4] / n,
+            duplicates: (self.duplicates.1 > 0).then(|| self.duplicates.0 / self.duplicates.1 as f64),
+            n_scenes: self.n_scenes,
+        })
+    }
 }
 
 /// Coverage and accuracy when only the first `n_samples` are chosen.
@@ -70,6 +128,9 @@ pub struct EvalReport {
     pub coverage_kl: Option<f64>,
     /// Mean equilibria per scene Mean Shift finds among the earlier decoder layers' samples.
     pub equilibria: Option<f64>,
+    /// How the equilibria of the final layer's K samples (the ones NES and N_modes use) map
+    /// to the ground-truth outcomes, with a utility model and the benchmark's labels.
+    pub equilibrium_outcomes: Option<EquilibriumMeans>,
     /// Per sampling method.
     pub samplers: Vec<SamplerReport>,
 }
@@ -192,6 +253,19 @@ pub fn table(report: &EvalReport) -> String {
     }
     if let Some(kl) = report.coverage_kl {
         out += &format!("coverage KL(q || q*) of the K samples: {kl:.3}\n");
+    }
+    if let Some(e) = &report.equilibrium_outcomes {
+        out += &format!(
+            "equilibria of the K samples against the true outcomes ({} scenes): {:.2} equilibria for {:.2} outcomes \
+             per scene; precision {:.3}, recall {:.3} (weighted {:.3}), {} equilibria per realised outcome\n",
+            e.n_scenes,
+            e.n_equilibria,
+            e.n_outcomes,
+            e.precision,
+            e.recall,
+            e.weighted_recall,
+            f(e.duplicates)
+        );
     }
     out
 }
