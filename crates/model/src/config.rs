@@ -35,7 +35,7 @@ pub struct DecoderRecipe {
     /// curve from the agent along its heading, at its current speed, to its anchor
     /// ([`crate::reference`]), for later layers (with `refine_anchors`) the previous
     /// layer's path (detached). Otherwise the heads emit absolute metres. By default, this
-    /// is true.
+    /// is false.
     pub anchor_relative: bool,
     /// Map segments each query cross-attends to, chosen by their distance to the query's
     /// current path (the previous layer's prediction; for the first layer the reference
@@ -43,18 +43,28 @@ pub struct DecoderRecipe {
     /// each query's path); 0 attends to every token. By default, this is 16 (measured on
     /// the `tiny` preset's 48 segments, docs/model.md).
     pub map_along_path: usize,
+    /// The heads' positions and velocities are their raw outputs times this many metres
+    /// (metres per second), so that a unit of the residual stream spans a useful distance
+    /// from the first step on. A config without it reads 1 (the raw outputs, as before).
+    /// By default, this is 1.
+    #[serde(default = "unit_scale")]
+    pub output_scale: f32,
+}
+
+fn unit_scale() -> f32 {
+    1.0
 }
 
 impl Default for DecoderRecipe {
     fn default() -> Self {
-        Self { refine_anchors: true, anchor_relative: false, map_along_path: 16 }
+        Self { refine_anchors: true, anchor_relative: false, map_along_path: 16, output_scale: 1.0 }
     }
 }
 
 impl DecoderRecipe {
     /// The decoder before the recipe was tuned: fixed anchors, absolute outputs, every token.
     pub fn original() -> Self {
-        Self { refine_anchors: false, anchor_relative: false, map_along_path: 0 }
+        Self { refine_anchors: false, anchor_relative: false, map_along_path: 0, output_scale: 1.0 }
     }
 }
 
@@ -202,6 +212,10 @@ impl ModelConfig {
         }
         if self.intention_points.iter().flatten().any(|v| !v.is_finite()) {
             return bad("intention_points", "non-finite".into(), "must be finite");
+        }
+        let scale = self.decoder.output_scale;
+        if !(scale.is_finite() && scale > 0.0) {
+            return bad("decoder.output_scale", scale.to_string(), "must be a positive number of metres");
         }
         Ok(())
     }

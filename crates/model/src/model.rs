@@ -319,6 +319,12 @@ impl NashFormer {
         // The path each query is on: where its map segments are gathered (see
         // `DecoderRecipe::map_along_path`), and, with `anchor_relative`, what it predicts
         // offsets from.
+        // Positions and velocities scaled, the spread channels left as they are.
+        let output_scale = (recipe.output_scale != 1.0).then(|| {
+            let s = recipe.output_scale;
+            Tensor::new(&[s, s, 1.0, 1.0, 1.0, s, s], tokens.device())
+        });
+        let output_scale = output_scale.transpose()?;
         let mut path = match recipe.anchor_relative || recipe.map_along_path > 0 {
             true => Some(first_reference(input, &anchors, f)?),
             false => None,
@@ -340,6 +346,10 @@ impl NashFormer {
             let layer_anchors = anchors.reshape((b, 2, k, 2))?;
             let (q, head, view_logits) = layer.forward(&queries, pos.as_ref(), &tokens, &bias, f)?;
             queries = q;
+            let head = match &output_scale {
+                Some(scale) => head.broadcast_mul(scale)?,
+                None => head,
+            };
             let trajectories = match (&path, recipe.anchor_relative) {
                 (Some(p), true) => {
                     Tensor::cat(&[(head.narrow(D::Minus1, 0, 2)? + p)?, head.narrow(D::Minus1, 2, 5)?], D::Minus1)?
