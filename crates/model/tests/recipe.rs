@@ -55,7 +55,8 @@ fn paths(t: &Tensor) -> Vec<Vec<Vec<Vec<Vec<f32>>>>> {
 
 #[test]
 fn each_layer_is_anchored_at_the_previous_layer_s_endpoints() {
-    let cfg = config(DecoderRecipe { refine_anchors: true, anchor_relative: true, map_along_path: 0 });
+    let cfg =
+        config(DecoderRecipe { refine_anchors: true, anchor_relative: true, map_along_path: 0, output_scale: 1.0 });
     let map = VarMap::new();
     let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
     let offsets = [[1.0, 0.0], [0.0, 2.0], [-0.5, 0.25]];
@@ -199,5 +200,38 @@ fn gradients_reach_every_layer() {
             let size = grad.abs().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap();
             assert!(size > 0.0 && size.is_finite(), "{name}: gradient magnitude {size}");
         }
+    }
+}
+
+#[test]
+fn the_output_scale_multiplies_positions_and_velocities_only() {
+    let recipe = DecoderRecipe { output_scale: 10.0, ..DecoderRecipe::original() };
+    let cfg = config(recipe);
+    let map = VarMap::new();
+    let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+    // Every channel of the last layer's head emits 0.5: positions and velocities read 5 m
+    // (m/s), the spread channels stay 0.5.
+    let data = map.data().lock().unwrap();
+    let weight = &data["decoder.1.trajectory_head.1.weight"];
+    weight.set(&weight.zeros_like().unwrap()).unwrap();
+    let bias = &data["decoder.1.trajectory_head.1.bias"];
+    bias.set(&(bias.ones_like().unwrap() * 0.5).unwrap()).unwrap();
+    drop(data);
+    let out = model.forward(&input(&cfg, 1)).unwrap();
+    let traj = paths(&out.layers[1].trajectories);
+    assert_eq!(traj[0][0][1][17], vec![5.0, 5.0, 0.5, 0.5, 0.5, 5.0, 5.0]);
+}
+
+#[test]
+fn a_config_without_an_output_scale_reads_the_raw_outputs_and_bad_scales_are_named() {
+    let mut value = serde_json::to_value(DecoderRecipe::default()).unwrap();
+    value.as_object_mut().unwrap().remove("output_scale");
+    let old: DecoderRecipe = serde_json::from_value(value).unwrap();
+    assert_eq!(old.output_scale, 1.0);
+    for bad in [0.0, -2.0, f32::NAN, f32::INFINITY] {
+        let mut cfg = config(DecoderRecipe::default());
+        cfg.decoder.output_scale = bad;
+        let err = cfg.check().unwrap_err().to_string();
+        assert!(err.contains("decoder.output_scale"), "{bad}: {err}");
     }
 }
