@@ -99,6 +99,11 @@ pub struct ModelConfig {
     /// How the decoder's layers build on each other and what the heads emit.
     #[serde(default = "original_recipe")]
     pub decoder: DecoderRecipe,
+    /// The encoders read positions, sizes, velocities and accelerations in units of this
+    /// many metres (m/s, m/s^2), so that their inputs are near unit scale like the one-hot
+    /// channels. A config without it reads 1 (raw metres, as before). By default, this is 1.
+    #[serde(default = "unit_scale")]
+    pub input_scale: f32,
     /// Joint intention points, `[n_queries][4]`: both targets' endpoints, each in its
     /// own frame (see `intention_points`). Empty until computed.
     #[serde(default)]
@@ -127,6 +132,7 @@ impl ModelConfig {
                 n_queries: 16,
                 dense_future: false,
                 decoder: DecoderRecipe::default(),
+                input_scale: 1.0,
                 intention_points: Vec::new(),
             },
             "small" => ModelConfig {
@@ -141,6 +147,7 @@ impl ModelConfig {
                 n_queries: 32,
                 dense_future: true,
                 decoder: DecoderRecipe::default(),
+                input_scale: 1.0,
                 intention_points: Vec::new(),
             },
             "paper" => ModelConfig {
@@ -155,6 +162,7 @@ impl ModelConfig {
                 n_queries: 100,
                 dense_future: true,
                 decoder: DecoderRecipe::default(),
+                input_scale: 1.0,
                 intention_points: Vec::new(),
             },
             other => {
@@ -212,6 +220,9 @@ impl ModelConfig {
         }
         if self.intention_points.iter().flatten().any(|v| !v.is_finite()) {
             return bad("intention_points", "non-finite".into(), "must be finite");
+        }
+        if !(self.input_scale.is_finite() && self.input_scale > 0.0) {
+            return bad("input_scale", self.input_scale.to_string(), "must be a positive number of metres");
         }
         let scale = self.decoder.output_scale;
         if !(scale.is_finite() && scale > 0.0) {

@@ -61,6 +61,26 @@ struct SceneEncoder {
     position: Linear,
     layers: Vec<TransformerLayer>,
     norm: LayerNorm,
+    /// Per-channel factors of the agent and map inputs (`ModelConfig::input_scale`), `None` at 1.
+    input_factors: Option<(Vec<f32>, Vec<f32>)>,
+}
+
+/// The factors that put the metric channels of agent (`ca` channels, history `h`) and map
+/// inputs in units of `scale` metres; the other channels keep a factor 1.
+fn input_factors(scale: f32, ca: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
+    use nashformer_scene::token::map_channel as mc;
+    let after = ac::TIME_ONE_HOT + h;
+    let mut agents = vec![1.0; ca];
+    let metric = [ac::X, ac::Y, ac::Z, ac::LENGTH, ac::WIDTH, ac::HEIGHT];
+    let kinematic = [ac::after_time::VX, ac::after_time::VY, ac::after_time::AX, ac::after_time::AY];
+    for c in metric.into_iter().chain(kinematic.map(|c| after + c)) {
+        agents[c] = 1.0 / scale;
+    }
+    let mut map = vec![1.0; MAP_CHANNELS];
+    for c in [mc::X, mc::Y, mc::Z, mc::PREV_X, mc::PREV_Y] {
+        map[c] = 1.0 / scale;
+    }
+    (agents, map)
 }
 
 impl SceneEncoder {
@@ -75,6 +95,8 @@ impl SceneEncoder {
                 .map(|i| TransformerLayer::new(d, cfg.n_heads, vb.pp(format!("layers.{i}"))))
                 .collect::<Result<_>>()?,
             norm: LayerNorm::new(d, vb.pp("norm"))?,
+            input_factors: (cfg.input_scale != 1.0)
+                .then(|| input_factors(cfg.input_scale, cfg.tokenizer.agent_channels(), cfg.tokenizer.n_history)),
         })
     }
 
@@ -83,11 +105,17 @@ impl SceneEncoder {
     fn forward(&self, input: &ModelInput, d: usize) -> Result<Tensor> {
         let (v, a, h, ca) = input.agents.dims4()?;
         let (_, s, p, cm) = input.map.dims4()?;
+        let (agents_in, map_in) = match &self.input_factors {
+            Some((fa, fm)) => (
+                input.agents.broadcast_mul(&Tensor::new(fa.as_slice(), input.agents.device())?)?,
+                input.map.broadcast_mul(&Tensor::new(fm.as_slice(), input.map.device())?)?,
+            ),
+            None => (input.agents.clone(), input.map.clone()),
+        };
         let agents = self
             .agent_encoder
-            .forward(&input.agents.reshape((v * a, h, ca))?, &input.agents_valid.reshape((v * a, h))?)?;
-        let map =
-            self.map_encoder.forward(&input.map.reshape((v * s, p, cm))?, &input.map_valid.reshape((v * s, p))?)?;
+            .forward(&agents_in.reshape((v * a, h, ca))?, &input.agents_valid.reshape((v * a, h))?)?;
+        let map = self.map_encoder.forward(&map_in.reshape((v * s, p, cm))?, &input.map_valid.reshape((v * s, p))?)?;
         let map = self.map_projection.forward(&map)?;
         let tokens = Tensor::cat(&[agents.reshape((v, a, d))?, map.reshape((v, s, d))?], 1)?;
         let mut x = (tokens + self.position.forward(&position_embedding(&input.token_xy, d)?)?)?;
@@ -388,6 +416,24 @@ mod tests {
     use candle_core::{DType, Device};
 
     use super::*;
+
+    #[test]
+    fn input_factors_scale_the_metric_channels_only() {
+        use nashformer_scene::token::map_channel as mc;
+        let h = 11;
+        let ca = ac::TIME_ONE_HOT + h + 8;
+        let (agents, map) = input_factors(20.0, ca, h);
+        let after = ac::TIME_ONE_HOT + h;
+        let scaled: Vec<usize> = (0..ca).filter(|&c| agents[c] != 1.0).collect();
+        let mut want = vec![ac::X, ac::Y, ac::Z, ac::LENGTH, ac::WIDTH, ac::HEIGHT];
+        want.extend(
+            [ac::after_time::VX, ac::after_time::VY, ac::after_time::AX, ac::after_time::AY].map(|c| after + c),
+        );
+        assert_eq!(scaled, want);
+        assert!(scaled.iter().all(|&c| agents[c] == 0.05));
+        let scaled: Vec<usize> = (0..MAP_CHANNELS).filter(|&c| map[c] != 1.0).collect();
+        assert_eq!(scaled, vec![mc::X, mc::Y, mc::Z, mc::PREV_X, mc::PREV_Y]);
+    }
 
     /// Two agents and four segments (the last padding); query 0 drives along +x to 80 m,
     /// query 1 along +y. Distances worked out by hand from the path points one second

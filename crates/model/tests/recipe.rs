@@ -223,7 +223,7 @@ fn the_output_scale_multiplies_positions_and_velocities_only() {
 }
 
 #[test]
-fn a_config_without_an_output_scale_reads_the_raw_outputs_and_bad_scales_are_named() {
+fn configs_without_the_scales_read_raw_metres_and_bad_scales_are_named() {
     let mut value = serde_json::to_value(DecoderRecipe::default()).unwrap();
     value.as_object_mut().unwrap().remove("output_scale");
     let old: DecoderRecipe = serde_json::from_value(value).unwrap();
@@ -233,5 +233,12 @@ fn a_config_without_an_output_scale_reads_the_raw_outputs_and_bad_scales_are_nam
         cfg.decoder.output_scale = bad;
         let err = cfg.check().unwrap_err().to_string();
         assert!(err.contains("decoder.output_scale"), "{bad}: {err}");
+        let mut cfg = config(DecoderRecipe::default());
+        cfg.input_scale = bad;
+        let err = cfg.check().unwrap_err().to_string();
+        assert!(err.contains("input_scale"), "{bad}: {err}");
     }
+    let mut value = serde_json::to_value(ModelConfig::preset("tiny").unwrap()).unwrap();
+    value.as_object_mut().unwrap().remove("input_scale");
+    assert_eq!(serde_json::from_value::<ModelConfig>(value).unwrap().input_scale, 1.0);
 }
