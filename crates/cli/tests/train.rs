@@ -87,11 +87,26 @@ fn a_resumed_run_ends_with_the_same_weights() {
     let state: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(parts.join("checkpoint/state.json")).unwrap()).unwrap();
     assert_eq!(state["step"], 10);
+    // A fresh start into the used folder is refused and leaves the run as it was.
+    let again = train(&[], &cfg, &data, &parts);
+    let msg = String::from_utf8_lossy(&again.stderr);
+    assert!(!again.status.success() && msg.contains("checkpoint at step 10") && msg.contains("--resume"), "{msg}");
+    assert!(std::fs::read_to_string(parts.join("checkpoint/state.json")).unwrap().contains("10"));
     let second = bin().arg("train").arg("--data").arg(&data).arg("--out").arg(&parts).arg("--resume").output().unwrap();
     assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
     let a = std::fs::read(whole.join("checkpoint/weights.safetensors")).unwrap();
     let b = std::fs::read(parts.join("checkpoint/weights.safetensors")).unwrap();
     assert!(a == b, "weights differ after resuming");
+    // A run stopped before its first checkpoint (only its config.json written) resumes
+    // from step 0 with that config, and says so.
+    let early = dir.path().join("early");
+    std::fs::create_dir_all(&early).unwrap();
+    std::fs::copy(whole.join("config.json"), early.join("config.json")).unwrap();
+    let out = bin().arg("train").arg("--data").arg(&data).arg("--out").arg(&early).arg("--resume").output().unwrap();
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && msg.contains("no checkpoint yet"), "{msg}");
+    let c = std::fs::read(early.join("checkpoint/weights.safetensors")).unwrap();
+    assert!(a == c, "a run started again from its config.json ends where the uninterrupted one did");
 }
 
 #[test]

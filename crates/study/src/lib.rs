@@ -270,7 +270,7 @@ fn utility_stage(plan: &Plan, dir: &Path, splits: &Splits, stages: &mut Stages) 
                 batch_size: 2048,
                 learning_rate: 3e-3,
                 seed: plan.seed,
-                resume: false,
+                resume: nashformer_train::checkpoint::latest(&utility_dir).is_some(),
                 checkpoint_every: 100,
                 max_steps: None,
             };

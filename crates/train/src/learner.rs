@@ -5,7 +5,7 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use candle_core::{Device, Tensor};
@@ -17,6 +17,10 @@ use crate::checkpoint::{self, RunState};
 use crate::data::epoch_order;
 use crate::optimizer::AdamW;
 use crate::progress::Progress;
+
+/// The longest training time between two checkpoints, whatever `checkpoint_every` says,
+/// so that a killed run loses at most this much.
+pub const CHECKPOINT_INTERVAL: Duration = Duration::from_secs(300);
 
 /// One step's loss: the scalar to minimise and the terms logged beside it.
 pub struct StepLoss {
@@ -82,26 +86,50 @@ pub struct RunDir {
     /// The directory.
     pub path: PathBuf,
     resume_from: Option<PathBuf>,
+    /// The saved settings to continue with: the checkpoint's, or (a run stopped before
+    /// its first checkpoint) the run directory's `config.json`.
+    saved_config: Option<PathBuf>,
 }
 
 impl RunDir {
-    /// Creates `path` if needed; with `resume`, finds its newest complete checkpoint (an
-    /// error when it has none).
+    /// Creates `path` if needed. A fresh run (`resume` false) refuses a directory that
+    /// holds a checkpoint, so that a finished or interrupted run is never overwritten.
+    /// With `resume`, finds the newest complete checkpoint; a run stopped before its first
+    /// checkpoint starts again from step 0 with its saved `config.json`, and says so; a
+    /// directory with neither is an error.
     pub fn open(path: &Path, resume: bool) -> anyhow::Result<Self> {
+        let found = checkpoint::latest(path);
+        if !resume {
+            if let Some(found) = &found {
+                let step = checkpoint::load_state(found).map_or("?".to_string(), |s| s.step.to_string());
+                bail!(
+                    "{} holds a run (checkpoint at step {step}); continue it with --resume, or choose another --out",
+                    path.display()
+                );
+            }
+        }
         std::fs::create_dir_all(path).with_context(|| format!("creating {}", path.display()))?;
-        let resume_from = if resume {
-            let found =
-                checkpoint::latest(path).with_context(|| format!("--resume: {} has no checkpoint", path.display()))?;
-            Some(found)
-        } else {
-            None
+        let (resume_from, saved_config) = match (resume, found) {
+            (false, _) => (None, None),
+            (true, Some(found)) => (Some(found.clone()), Some(found.join("config.json"))),
+            (true, None) if path.join("config.json").is_file() => {
+                eprintln!(
+                    "--resume: {} has no checkpoint yet (stopped before the first); starting from step 0 with its config.json",
+                    path.display()
+                );
+                (None, Some(path.join("config.json")))
+            }
+            (true, None) => bail!("--resume: {} has no checkpoint", path.display()),
         };
-        Ok(Self { path: path.to_path_buf(), resume_from })
+        Ok(Self { path: path.to_path_buf(), resume_from, saved_config })
     }
 
-    /// The settings saved with the checkpoint being resumed (`None` for a fresh run).
+    /// The settings saved by the run being resumed (`None` for a fresh run).
     pub fn saved_config<T: DeserializeOwned>(&self) -> anyhow::Result<Option<T>> {
-        self.resume_from.as_deref().map(checkpoint::load_any_config).transpose()
+        let Some(path) = &self.saved_config else { return Ok(None) };
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let cfg = serde_json::from_str(&text).with_context(|| format!("{}: not this run's config", path.display()))?;
+        Ok(Some(cfg))
     }
 
     /// The run's log, `metrics.jsonl`.
@@ -110,7 +138,7 @@ impl RunDir {
     }
 
     /// Loads the weights and optimizer state of the checkpoint being resumed and drops the
-    /// log lines written after it, or (a fresh run) removes an old log. Returns the steps done.
+    /// log lines written after it, or (from step 0) removes an old log. Returns the steps done.
     pub fn restore(&self, map: &mut VarMap, optimizer: &mut AdamW, device: &Device) -> anyhow::Result<usize> {
         let Some(found) = &self.resume_from else {
             let _ = std::fs::remove_file(self.log());
@@ -136,8 +164,8 @@ pub fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
 
 /// Trains `learner` from `schedule.steps_done + 1` to `schedule.last_step`: each epoch a
 /// seeded permutation of the rows (the same batches after a resume), one AdamW step per
-/// batch, log lines where the learner asks, checkpoints every `checkpoint_every` steps and
-/// at the last. Stops with an error at a non-finite loss, before its update or checkpoint.
+/// batch, log lines where the learner asks, checkpoints every `checkpoint_every` steps, at
+/// the last and at least every [`CHECKPOINT_INTERVAL`]. Stops with an error at a non-finite loss, before its update or checkpoint.
 pub fn fit<L: Learner>(
     learner: &mut L,
     run: &RunDir,
@@ -149,6 +177,7 @@ pub fn fit<L: Learner>(
     let per_epoch = (schedule.n_rows / bs).max(1);
     let log = run.log();
     let started = Instant::now();
+    let mut last_checkpoint = started;
     let mut progress = Progress::stderr();
     let mut order = (usize::MAX, Vec::new());
     let mut summary = FitSummary { first_loss: f32::NAN, last_loss: f32::NAN };
@@ -191,8 +220,10 @@ pub fn fit<L: Learner>(
             ));
         }
         learner.after_step(step, schedule.last_step, &log)?;
-        if step % schedule.checkpoint_every.max(1) == 0 || step == schedule.last_step {
+        let due = step % schedule.checkpoint_every.max(1) == 0 || step == schedule.last_step;
+        if due || last_checkpoint.elapsed() >= CHECKPOINT_INTERVAL {
             checkpoint::save(&run.path, map, optimizer, learner.config(), RunState { step })?;
+            last_checkpoint = Instant::now();
         }
     }
     progress.finish();
