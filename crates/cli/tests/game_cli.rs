@@ -63,6 +63,11 @@ fn utility_scores_realistic_futures_above_jumps() {
     let scores = v["scenes"][0]["scores"].as_array().unwrap();
     let (truth_score, jump_score) = (scores[0].as_f64().unwrap(), scores[1].as_f64().unwrap());
     assert!(truth_score > jump_score + 5.0, "true future {truth_score}, jumped {jump_score}");
+    // The scene names a generated scenario with labels beside it: its one equilibrium (the
+    // logged future) is matched against the scene's true outcomes.
+    let matched = &v["scenes"][0]["equilibrium_outcomes"];
+    assert_eq!(matched["n_equilibria"], 1, "{matched}");
+    assert!(matched["n_outcomes"].as_u64().unwrap() >= 1, "{matched}");
     let input_scores =
         json!({ "scenes": [{ "id": "s0", "trajectories": input["scenes"][0]["trajectories"], "scores": [0.0, 0.0] }] });
     std::fs::write(&path, input_scores.to_string()).unwrap();

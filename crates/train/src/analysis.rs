@@ -86,19 +86,8 @@ fn score_with_utility(
     if n_agents != 2 {
         bail!("scene {id:?}: trajectories: scoring needs the 2 target agents, got {n_agents}");
     }
-    let file = scene
-        .get("scenario_file")
-        .and_then(Value::as_str)
-        .ok_or_else(|| anyhow!("scene {id:?}: scenario_file: needed to score with --utility"))?;
-    let wanted = scene
-        .get("scenario_id")
-        .and_then(Value::as_str)
-        .ok_or_else(|| anyhow!("scene {id:?}: scenario_id: needed to score with --utility"))?;
-    let dt = scene.get("dt").and_then(Value::as_f64).unwrap_or(0.1) as f32;
-    let scenario = nashformer_scene::ScenarioReader::open(file, nashformer_scene::ReadOptions::default())?
-        .find(|s| s.as_ref().map_or(true, |s| s.id == wanted))
-        .transpose()?
-        .ok_or_else(|| anyhow!("scene {id:?}: {file}: no scenario {wanted:?}"))?;
+    let (scenario, dt) = scene_scenario(id, scene)?
+        .ok_or_else(|| anyhow!("scene {id:?}: scenario_file and scenario_id: needed to score with --utility"))?;
     let pair = nashformer_scene::target_pair(&scenario)?;
     let candidates: Vec<[Vec<[f32; 2]>; 2]> = (0..k)
         .map(|c| {
@@ -110,6 +99,41 @@ fn score_with_utility(
         })
         .collect();
     Ok(nashformer_game::cumulative_advantages(model, &scenario, pair, &candidates, dt, &candle_core::Device::Cpu)?)
+}
+
+/// The scenario a scene names (`scenario_file`, `scenario_id`) and its step `dt` (0.1 s by
+/// default); `None` when it names none.
+fn scene_scenario(id: &str, scene: &Value) -> anyhow::Result<Option<(nashformer_scene::Scenario, f32)>> {
+    let (Some(file), Some(wanted)) =
+        (scene.get("scenario_file").and_then(Value::as_str), scene.get("scenario_id").and_then(Value::as_str))
+    else {
+        return Ok(None);
+    };
+    let dt = scene.get("dt").and_then(Value::as_f64).unwrap_or(0.1) as f32;
+    let scenario = nashformer_scene::ScenarioReader::open(file, nashformer_scene::ReadOptions::default())?
+        .find(|s| s.as_ref().map_or(true, |s| s.id == wanted))
+        .transpose()?
+        .ok_or_else(|| anyhow!("scene {id:?}: {file}: no scenario {wanted:?}"))?;
+    Ok(Some((scenario, dt)))
+}
+
+/// How the scene's equilibria map to the benchmark's outcomes, when it names a scenario
+/// whose `labels.jsonl` lies beside its file (see [`crate::evaluation::labels`]).
+fn equilibrium_outcomes(
+    id: &str,
+    scene: &Value,
+    modes: &[nashformer_game::Mode],
+    n_steps: usize,
+) -> anyhow::Result<Option<Value>> {
+    let Some(file) = scene.get("scenario_file").and_then(Value::as_str) else { return Ok(None) };
+    let labels = crate::evaluation::BenchmarkLabels::find(&[std::path::PathBuf::from(file)])?;
+    if labels.is_empty() {
+        return Ok(None);
+    }
+    let Some((scenario, dt)) = scene_scenario(id, scene)? else { return Ok(None) };
+    let Some(l) = labels.get(&scenario.id) else { return Ok(None) };
+    let matched = crate::evaluation::labels::scene_equilibria(l, &scenario, modes, n_steps, dt);
+    Ok(matched.map(|m| json!(m)))
 }
 
 /// `[I * T * 2]` as `[I][T][2]`.
@@ -180,6 +204,11 @@ pub fn analyze(
         });
         if let Some(w) = &weights {
             entry["predicted_histogram"] = json!(predicted_histogram(&fit.labels, w, m));
+        }
+        if n_agents == 2 {
+            if let Some(matched) = equilibrium_outcomes(&id, scene, &fit.modes, n_steps)? {
+                entry["equilibrium_outcomes"] = matched;
+            }
         }
         out.push(entry);
     }
