@@ -163,3 +163,55 @@ fn generate_then_inspect() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown layout \"roundabout\""));
 }
+
+/// Values a newcomer gets wrong are refused up front, each naming the flag.
+#[test]
+fn bad_flags_are_refused_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let stderr = |args: &[&str]| {
+        let out = bin().args(args).output().unwrap();
+        assert!(!out.status.success(), "{args:?} succeeded");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let eval = |sampling: &[&str]| {
+        let mut args = vec!["eval", "--checkpoint", "no-such-run", "--data", "no-such-data", "--sampling"];
+        args.extend_from_slice(sampling);
+        stderr(&args)
+    };
+    // Sampling specs are checked before the run is looked at.
+    assert!(eval(&["foo"]).contains("nes[:THRESHOLD_M]"));
+    assert!(eval(&["fps:0"]).contains("TOP_K"));
+    assert!(eval(&["nms:-1"]).contains("positive"));
+    assert!(eval(&["nms", "nms:2.5"]).contains("given twice"));
+    let png = dir.path().join("scene.jpg");
+    let msg = stderr(&[
+        "plot",
+        fixture().to_str().unwrap(),
+        "--scenario",
+        "synthetic_crossing_1",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(msg.contains(".png") && !png.exists(), "{msg}");
+    let empty = dir.path().join("empty.json");
+    std::fs::write(&empty, r#"{"scenarios": []}"#).unwrap();
+    assert!(stderr(&["metrics", "--input", empty.to_str().unwrap()]).contains("nothing to score"));
+    let data = dir.path().join("data");
+    let out = bin().args(["generate", "--scenes", "3", "--out"]).arg(&data).output().unwrap();
+    assert!(out.status.success());
+    let points = dir.path().join("points.json");
+    let msg =
+        stderr(&["intention-points", "--data", data.to_str().unwrap(), "--k", "50", "--out", points.to_str().unwrap()]);
+    assert!(msg.contains("--k 50") && !points.exists(), "{msg}");
+    let util = dir.path().join("util");
+    let msg = stderr(&[
+        "train-utility",
+        "--learning-rate",
+        "nan",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        util.to_str().unwrap(),
+    ]);
+    assert!(msg.contains("--learning-rate"), "{msg}");
+}

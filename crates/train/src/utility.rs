@@ -133,6 +133,9 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
     if job.steps == 0 || job.batch_size == 0 || job.max_steps == Some(0) {
         bail!("--steps, --batch-size and --max-steps must be at least 1");
     }
+    if !(job.learning_rate.is_finite() && job.learning_rate > 0.0) {
+        bail!("--learning-rate {}: must be a positive number", job.learning_rate);
+    }
     let device = Device::Cpu;
     let (x, u) = pairs(&job.data)?;
     let n = u.len() / 2;

@@ -54,17 +54,43 @@ pub fn parse_sampler(spec: &str) -> anyhow::Result<Sampler> {
     let number = |default: f32| -> anyhow::Result<f32> {
         value.map_or(Ok(default), |v| v.parse::<f32>().map_err(|_| anyhow!("--sampling {spec}: {v:?} is not a number")))
     };
+    let positive = |default: f32| -> anyhow::Result<f32> {
+        let v = number(default)?;
+        if !(v.is_finite() && v > 0.0) {
+            bail!("--sampling {spec}: the threshold must be a positive number of metres");
+        }
+        Ok(v)
+    };
     Ok(match name {
-        "nms" => Sampler::Nms { threshold: number(2.5)? },
-        "fps" => Sampler::Fps { top_k: number(24.0)? as usize },
-        "nes" => Sampler::Nes { threshold: number(10.0)? },
-        other => bail!("--sampling {other:?}: use nms[:THRESHOLD_M] or fps[:TOP_K]"),
+        "nms" => Sampler::Nms { threshold: positive(2.5)? },
+        "nes" => Sampler::Nes { threshold: positive(10.0)? },
+        "fps" => {
+            let k = number(24.0)?;
+            if !(k >= 1.0 && k.fract() == 0.0 && k <= 1e6) {
+                bail!("--sampling {spec}: TOP_K must be a whole number of samples, at least 1");
+            }
+            Sampler::Fps { top_k: k as usize }
+        }
+        other => bail!("--sampling {other:?}: use nms[:THRESHOLD_M], fps[:TOP_K] or nes[:THRESHOLD_M]"),
     })
+}
+
+/// The sampling methods of `specs`, each at most once.
+fn parse_samplers(specs: &[String]) -> anyhow::Result<Vec<Sampler>> {
+    let mut samplers: Vec<Sampler> = Vec::with_capacity(specs.len());
+    for spec in specs {
+        let sampler = parse_sampler(spec)?;
+        if samplers.iter().any(|s| s.label() == sampler.label()) {
+            bail!("--sampling {spec}: {} is given twice", sampler.label());
+        }
+        samplers.push(sampler);
+    }
+    Ok(samplers)
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let job = EvalJob {
-        samplers: args.sampling.iter().map(|s| parse_sampler(s)).collect::<anyhow::Result<Vec<_>>>()?,
+        samplers: parse_samplers(&args.sampling)?,
         batch_size: args.batch_size,
         device: nashformer_train::parse_device(&args.device)?,
         utility: args.utility,

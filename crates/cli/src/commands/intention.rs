@@ -36,7 +36,12 @@ pub fn run(args: IntentionArgs) -> anyhow::Result<ExitCode> {
     let data = Dataset::load(&tfrecord_files(&args.data)?, &cfg)?;
     let pairs = data.endpoint_pairs();
     if pairs.len() < args.k {
-        eprintln!("note: {} endpoint pairs for {} points; some points repeat", pairs.len(), args.k);
+        bail!(
+            "--k {}: only {} endpoint pairs in the data, so points would repeat; use --k {} or less, or more data",
+            args.k,
+            pairs.len(),
+            pairs.len()
+        );
     }
     let points = intention_points(&pairs, args.k, args.seed);
     let text = serde_json::to_string_pretty(

@@ -73,6 +73,9 @@ pub fn run(args: PlotArgs) -> anyhow::Result<ExitCode> {
     if !(args.margin.is_finite() && (0.0..=500.0).contains(&args.margin)) {
         bail!("--margin {} is out of range: use 0 to 500 metres", args.margin);
     }
+    if !args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+        bail!("--out {}: the picture is a PNG; name it .png", args.out.display());
+    }
     let reader = ScenarioReader::open(&args.file, ReadOptions::default())?;
     let mut seen = 0usize;
     for scenario in reader {
