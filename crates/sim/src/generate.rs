@@ -63,6 +63,16 @@ pub struct GenerateSummary {
     pub shard_paths: Vec<PathBuf>,
     /// The labels file.
     pub labels_path: PathBuf,
+    /// Shards of an earlier run in the same directory that this run's do not replace
+    /// (another shard count), removed so that the directory holds this split only.
+    pub removed: Vec<PathBuf>,
+}
+
+/// Whether `name` is a shard name this generator writes: `sim-NNNNN-of-NNNNN.tfrecord`.
+fn is_shard_name(name: &str) -> bool {
+    let Some(rest) = name.strip_prefix("sim-").and_then(|r| r.strip_suffix(".tfrecord")) else { return false };
+    let digits = |s: &str| s.len() == 5 && s.bytes().all(|b| b.is_ascii_digit());
+    rest.split_once("-of-").is_some_and(|(a, b)| digits(a) && digits(b))
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
@@ -163,5 +173,15 @@ pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> R
     let manifest_path = opts.out.join("manifest.json");
     let text = serde_json::to_string_pretty(&manifest).map_err(json_err("the manifest"))?;
     nashformer_scene::write_atomically(&manifest_path, |mut file| file.write_all(text.as_bytes()))?;
-    Ok(GenerateSummary { manifest, shard_paths, labels_path })
+    let mut removed = Vec::new();
+    for entry in std::fs::read_dir(&opts.out).map_err(io_err(&opts.out))? {
+        let path = entry.map_err(io_err(&opts.out))?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+        if is_shard_name(&name) && !manifest.shards.contains(&name) {
+            std::fs::remove_file(&path).map_err(io_err(&path))?;
+            removed.push(path);
+        }
+    }
+    removed.sort();
+    Ok(GenerateSummary { manifest, shard_paths, labels_path, removed })
 }

@@ -282,3 +282,34 @@ fn same_seed_same_bytes_different_seed_different_scenes() {
     let shard = |files: &[(String, Vec<u8>)]| files.iter().find(|(n, _)| n.starts_with("sim-00000")).unwrap().1.clone();
     assert!(shard(&a) != shard(&c), "different seeds, different scenes");
 }
+
+#[test]
+fn a_rerun_into_the_same_directory_leaves_only_its_own_shards() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |n_scenes: u64| {
+        let opts = GenerateOptions {
+            out: dir.path().to_path_buf(),
+            n_scenes,
+            seed: 4,
+            shard_size: 10,
+            config: SimConfig::default(),
+        };
+        generate(&opts, &mut |_, _| {}).unwrap()
+    };
+    let first = run(24);
+    assert_eq!((first.shard_paths.len(), first.removed.len()), (3, 0));
+    let mine = dir.path().join("notes.txt");
+    std::fs::write(&mine, "not a shard").unwrap();
+    let second = run(12);
+    // 2 shards of 2 replace 3 shards of 3: the old three are removed, the user's file stays.
+    assert_eq!((second.shard_paths.len(), second.removed.len()), (2, 3));
+    let mut names: Vec<String> =
+        std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    names.sort();
+    assert_eq!(
+        names,
+        ["labels.jsonl", "manifest.json", "notes.txt", "sim-00000-of-00002.tfrecord", "sim-00001-of-00002.tfrecord"]
+    );
+    let scenes: usize = second.shard_paths.iter().map(|p| nashformer_scene::read_scenarios(p).unwrap().len()).sum();
+    assert_eq!(scenes, 12);
+}

@@ -55,8 +55,7 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<ExitCode> {
     let summary = generate(&opts, &mut |done, total| {
         let rate = done as f64 / started.elapsed().as_secs_f64().max(1e-9);
         progress.update(&format!("  {done}/{total} scenes, {rate:.0} scenes/s"));
-    })
-    .map_err(|e| anyhow!(e))?;
+    })?;
     progress.finish();
     let secs = started.elapsed().as_secs_f64();
     eprintln!(
@@ -65,6 +64,9 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<ExitCode> {
         summary.labels_path.display(),
         args.scenes as f64 / secs
     );
+    if !summary.removed.is_empty() {
+        eprintln!("removed {} shard(s) of an earlier run in {}", summary.removed.len(), args.out.display());
+    }
     println!("{}", args.out.display());
     Ok(ExitCode::SUCCESS)
 }

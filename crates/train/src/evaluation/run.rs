@@ -86,7 +86,11 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
     } else {
         format!(" ({} with benchmark labels: outcome recall)", labels.len())
     };
-    eprintln!("evaluating step {step} of {} on {} scenes{recall}", job.checkpoint.display(), data.len());
+    let skipped = match data.skipped {
+        0 => String::new(),
+        n => format!(", {n} without an interactive target pair skipped"),
+    };
+    eprintln!("evaluating step {step} of {} on {} scenes{recall}{skipped}", job.checkpoint.display(), data.len());
     let settings = EvalSettings {
         samplers: job.samplers.clone(),
         batch_size: job.batch_size,
