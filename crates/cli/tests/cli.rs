@@ -199,6 +199,10 @@ fn bad_flags_are_refused_before_any_work() {
     let data = dir.path().join("data");
     let out = bin().args(["generate", "--scenes", "3", "--out"]).arg(&data).output().unwrap();
     assert!(out.status.success());
+    // A second split into the same folder is refused unless asked to overwrite it.
+    assert!(stderr(&["generate", "--scenes", "3", "--out", data.to_str().unwrap()]).contains("--overwrite"));
+    let out = bin().args(["generate", "--scenes", "3", "--overwrite", "--out"]).arg(&data).output().unwrap();
+    assert!(out.status.success());
     let points = dir.path().join("points.json");
     let msg =
         stderr(&["intention-points", "--data", data.to_str().unwrap(), "--k", "50", "--out", points.to_str().unwrap()]);

@@ -107,6 +107,10 @@ fn a_resumed_run_ends_with_the_same_weights() {
     assert!(out.status.success() && msg.contains("no checkpoint yet"), "{msg}");
     let c = std::fs::read(early.join("checkpoint/weights.safetensors")).unwrap();
     assert!(a == c, "a run started again from its config.json ends where the uninterrupted one did");
+    // --overwrite starts the finished run again from step 0.
+    let again = train(&["--overwrite", "--max-steps", "3"], &cfg, &data, &early);
+    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    assert!(std::fs::read_to_string(early.join("checkpoint/state.json")).unwrap().contains('3'));
 }
 
 #[test]

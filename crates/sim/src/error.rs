@@ -44,6 +44,12 @@ pub enum Error {
         #[source]
         source: serde_json::Error,
     },
+    /// The output directory holds files and overwriting was not asked for.
+    #[error("{} is not empty; choose another directory, or overwrite it (--overwrite)", path.display())]
+    NotEmpty {
+        /// The directory.
+        path: PathBuf,
+    },
     /// The thread writing the shards stopped unexpectedly.
     #[error("the shard writer thread panicked")]
     WriterPanicked,

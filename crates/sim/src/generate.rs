@@ -27,6 +27,9 @@ pub struct GenerateOptions {
     pub shard_size: u64,
     /// The generator settings.
     pub config: SimConfig,
+    /// Write into a directory that already holds files (an earlier split's shards that
+    /// this run does not replace are removed); otherwise such a directory is an error.
+    pub overwrite: bool,
 }
 
 /// `manifest.json`.
@@ -91,6 +94,9 @@ pub fn generate(opts: &GenerateOptions, progress: &mut dyn FnMut(u64, u64)) -> R
         return Err(Error::InvalidConfig { field: "shard_size", reason: "must be at least 1".into() });
     }
     std::fs::create_dir_all(&opts.out).map_err(io_err(&opts.out))?;
+    if !opts.overwrite && std::fs::read_dir(&opts.out).map_err(io_err(&opts.out))?.next().is_some() {
+        return Err(Error::NotEmpty { path: opts.out.clone() });
+    }
     let n_shards = opts.n_scenes.div_ceil(opts.shard_size).max(1);
     let mut manifest = Manifest {
         generator: "nashformer-sim",

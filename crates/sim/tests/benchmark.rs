@@ -20,6 +20,7 @@ fn files_read_back_with_the_expected_structure() {
         seed: 3,
         shard_size: 12,
         config: SimConfig::default(),
+        overwrite: false,
     };
     let summary = generate(&opts, &mut |_, _| {}).unwrap();
     assert_eq!(summary.shard_paths.len(), 3);
@@ -266,6 +267,7 @@ fn same_seed_same_bytes_different_seed_different_scenes() {
             seed,
             shard_size: 10,
             config: SimConfig::default(),
+            overwrite: false,
         };
         generate(&opts, &mut |_, _| {}).unwrap();
         let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir.path())
@@ -293,6 +295,7 @@ fn a_rerun_into_the_same_directory_leaves_only_its_own_shards() {
             seed: 4,
             shard_size: 10,
             config: SimConfig::default(),
+            overwrite: true,
         };
         generate(&opts, &mut |_, _| {}).unwrap()
     };
@@ -312,4 +315,16 @@ fn a_rerun_into_the_same_directory_leaves_only_its_own_shards() {
     );
     let scenes: usize = second.shard_paths.iter().map(|p| nashformer_scene::read_scenarios(p).unwrap().len()).sum();
     assert_eq!(scenes, 12);
+    // Without overwrite, a directory that holds files is refused and left as it was.
+    let opts = GenerateOptions {
+        out: dir.path().to_path_buf(),
+        n_scenes: 5,
+        seed: 4,
+        shard_size: 10,
+        config: SimConfig::default(),
+        overwrite: false,
+    };
+    let err = generate(&opts, &mut |_, _| {}).unwrap_err().to_string();
+    assert!(err.contains("not empty") && err.contains("--overwrite"), "{err}");
+    assert!(dir.path().join("sim-00001-of-00002.tfrecord").is_file());
 }

@@ -117,8 +117,14 @@ fn split(dir: &Path, n_scenes: u64, seed: u64) -> anyhow::Result<bool> {
             return Ok(true);
         }
     }
-    let opts =
-        GenerateOptions { out: dir.to_path_buf(), n_scenes, seed, shard_size: 500, config: SimConfig::default() };
+    let opts = GenerateOptions {
+        out: dir.to_path_buf(),
+        n_scenes,
+        seed,
+        shard_size: 500,
+        config: SimConfig::default(),
+        overwrite: true,
+    };
     let mut progress = Progress::stderr();
     generate(&opts, &mut |done, total| progress.update(&format!("  {}: {done}/{total} scenes", dir.display())))
         .map_err(|e| anyhow::anyhow!("generating {}: {e}", dir.display()))?;
@@ -172,6 +178,7 @@ fn train_predictor(cfg: TrainConfig, data: [&Path; 2], out: &Path) -> anyhow::Re
         val_files: tfrecord_files(&[data[1].to_path_buf()])?,
         out: out.to_path_buf(),
         resume,
+        overwrite: false,
         max_steps: None,
         device: Device::Cpu,
     })?;
@@ -271,6 +278,7 @@ fn utility_stage(plan: &Plan, dir: &Path, splits: &Splits, stages: &mut Stages) 
                 learning_rate: 3e-3,
                 seed: plan.seed,
                 resume: nashformer_train::checkpoint::latest(&utility_dir).is_some(),
+                overwrite: false,
                 checkpoint_every: 100,
                 max_steps: None,
             };

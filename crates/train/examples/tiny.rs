@@ -17,8 +17,14 @@ use nashformer_train::train_predictor;
 
 /// Generates `n_scenes` benchmark scenes into `dir` with `seed`.
 fn split(dir: &Path, n_scenes: u64, seed: u64) -> anyhow::Result<PathBuf> {
-    let opts =
-        GenerateOptions { out: dir.to_path_buf(), n_scenes, seed, shard_size: 500, config: SimConfig::default() };
+    let opts = GenerateOptions {
+        out: dir.to_path_buf(),
+        n_scenes,
+        seed,
+        shard_size: 500,
+        config: SimConfig::default(),
+        overwrite: true,
+    };
     generate(&opts, &mut |_, _| {})?;
     Ok(dir.to_path_buf())
 }

@@ -93,17 +93,30 @@ pub struct RunDir {
 
 impl RunDir {
     /// Creates `path` if needed. A fresh run (`resume` false) refuses a directory that
-    /// holds a checkpoint, so that a finished or interrupted run is never overwritten.
+    /// holds a checkpoint, so that a finished or interrupted run is never overwritten,
+    /// unless `overwrite` asks to remove it.
     /// With `resume`, finds the newest complete checkpoint; a run stopped before its first
     /// checkpoint starts again from step 0 with its saved `config.json`, and says so; a
     /// directory with neither is an error.
-    pub fn open(path: &Path, resume: bool) -> anyhow::Result<Self> {
+    pub fn open(path: &Path, resume: bool, overwrite: bool) -> anyhow::Result<Self> {
+        if resume && overwrite {
+            bail!("--resume and --overwrite: choose one");
+        }
+        if overwrite {
+            for old in ["checkpoint", "checkpoint.old", ".checkpoint.tmp"] {
+                let dir = path.join(old);
+                if dir.exists() {
+                    std::fs::remove_dir_all(&dir)
+                        .with_context(|| format!("--overwrite: removing {}", dir.display()))?;
+                }
+            }
+        }
         let found = checkpoint::latest(path);
         if !resume {
             if let Some(found) = &found {
                 let step = checkpoint::load_state(found).map_or("?".to_string(), |s| s.step.to_string());
                 bail!(
-                    "{} holds a run (checkpoint at step {step}); continue it with --resume, or choose another --out",
+                    "{} holds a run (checkpoint at step {step}); continue it with --resume, start it again with --overwrite, or choose another --out",
                     path.display()
                 );
             }

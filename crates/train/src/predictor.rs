@@ -31,6 +31,8 @@ pub struct TrainRun {
     pub out: PathBuf,
     /// Continue from the run directory's checkpoint.
     pub resume: bool,
+    /// Start again in the run directory, removing the run there.
+    pub overwrite: bool,
     /// Stop once this many optimiser steps are done (the schedule still spans `optim.steps`).
     pub max_steps: Option<usize>,
     /// Where the tensors live.
@@ -106,14 +108,23 @@ pub fn load_trained(run: &Path, device: &Device) -> anyhow::Result<(NashFormer, 
 impl TrainRun {
     /// A fresh run of `cfg` on `train_files` into `out`: no validation, on the CPU.
     pub fn new(cfg: TrainConfig, train_files: Vec<PathBuf>, out: PathBuf) -> Self {
-        Self { cfg, train_files, val_files: Vec::new(), out, resume: false, max_steps: None, device: Device::Cpu }
+        Self {
+            cfg,
+            train_files,
+            val_files: Vec::new(),
+            out,
+            resume: false,
+            overwrite: false,
+            max_steps: None,
+            device: Device::Cpu,
+        }
     }
 }
 
 /// Trains (or resumes) the predictor of `job`; returns the run directory, which holds
 /// `config.json`, `metrics.jsonl` and `checkpoint/`.
 pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
-    let run = RunDir::open(&job.out, job.resume)?;
+    let run = RunDir::open(&job.out, job.resume, job.overwrite)?;
     if let Some(saved) = run.saved_config()? {
         job.cfg = saved;
     }

@@ -108,6 +108,8 @@ pub struct UtilityJob {
     pub seed: u64,
     /// Continue from the checkpoint in `out` (its saved settings replace these).
     pub resume: bool,
+    /// Start again in `out`, removing the run there.
+    pub overwrite: bool,
     /// Checkpoint every this many steps (and at the end).
     pub checkpoint_every: usize,
     /// Stop after this many steps in all (checkpoint only, no installed model).
@@ -142,7 +144,7 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
     if n == 0 {
         bail!("no vehicle with three consecutive observed steps in the data");
     }
-    let run = RunDir::open(&job.out, job.resume)?;
+    let run = RunDir::open(&job.out, job.resume, job.overwrite)?;
     let run_cfg = match run.saved_config::<UtilityRunConfig>()? {
         Some(saved) => saved,
         None => UtilityRunConfig {

@@ -25,6 +25,10 @@ pub struct GenerateArgs {
     /// Scenes per TFRecord shard.
     #[arg(long, default_value_t = 500)]
     shard_size: u64,
+    /// Write into a directory that already holds files (an earlier split's shards are
+    /// replaced); without it such a directory is refused.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 pub fn run(args: GenerateArgs) -> anyhow::Result<ExitCode> {
@@ -48,6 +52,7 @@ pub fn run(args: GenerateArgs) -> anyhow::Result<ExitCode> {
         seed: args.seed,
         shard_size: args.shard_size,
         config,
+        overwrite: args.overwrite,
     };
     eprintln!("generating {} scenes (seed {}) into {}", args.scenes, args.seed, args.out.display());
     let started = Instant::now();

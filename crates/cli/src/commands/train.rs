@@ -33,6 +33,9 @@ pub struct TrainArgs {
     /// Continue the run in --out from its checkpoint, with its saved config.
     #[arg(long)]
     resume: bool,
+    /// Start again in --out, removing the run there (its checkpoints and log).
+    #[arg(long, conflicts_with = "resume")]
+    overwrite: bool,
     /// Stop after this many optimiser steps in all (a checkpoint is written there).
     #[arg(long)]
     max_steps: Option<usize>,
@@ -84,6 +87,7 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         val_files: tfrecord_files(&args.val)?,
         out: args.out,
         resume: args.resume,
+        overwrite: args.overwrite,
         max_steps: args.max_steps,
         device: nashformer_train::parse_device(&args.device)?,
     };

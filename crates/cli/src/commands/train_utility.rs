@@ -34,6 +34,9 @@ pub struct TrainUtilityArgs {
     /// Continue the run in --out from its checkpoint, with its saved settings.
     #[arg(long)]
     resume: bool,
+    /// Start again in --out, removing the run there (its checkpoints and log).
+    #[arg(long, conflicts_with = "resume")]
+    overwrite: bool,
     /// Write a checkpoint (weights, optimizer state, step) every this many steps.
     #[arg(long, default_value_t = 100)]
     checkpoint_every: usize,
@@ -53,6 +56,7 @@ pub fn run(args: TrainUtilityArgs) -> anyhow::Result<ExitCode> {
         learning_rate: args.learning_rate,
         seed: args.seed,
         resume: args.resume,
+        overwrite: args.overwrite,
         checkpoint_every: args.checkpoint_every,
         max_steps: args.max_steps,
     };
