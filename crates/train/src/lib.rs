@@ -18,7 +18,7 @@
 //!
 //! let mut cfg = TrainConfig::preset("tiny")?;
 //! cfg.optim.steps = 200;
-//! let run = TrainRun::new(cfg, vec!["data/gen/train".into()], "runs/tiny".into())?;
+//! let run = TrainRun::new(cfg, vec!["data/gen/train".into()], "runs/tiny".into());
 //! train_predictor(run)?;
 //! # anyhow::Ok(())
 //! ```
