@@ -141,6 +141,37 @@ fn nested(flat: &[f32], n_steps: usize) -> Vec<Vec<[f32; 2]>> {
     flat.chunks(n_steps * 2).map(|agent| agent.chunks(2).map(|p| [p[0], p[1]]).collect()).collect()
 }
 
+/// The keys an input may have, at the top and per scene.
+const INPUT_KEYS: [&str; 4] = ["bandwidth", "rho", "n_select", "scenes"];
+const SCENE_KEYS: [&str; 7] = ["id", "trajectories", "weights", "scores", "scenario_file", "scenario_id", "dt"];
+
+/// Levenshtein distance of two short keys.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let next = (row[j + 1] + 1).min(row[j] + 1).min(diagonal + usize::from(ca != cb));
+            diagonal = row[j + 1];
+            row[j + 1] = next;
+        }
+    }
+    row[b.len()]
+}
+
+/// An error for the first key of `object` that is not in `known`, naming the nearest known
+/// key (`where_` says where the object is).
+fn reject_unknown_keys(object: &Value, known: &[&str], where_: &str) -> anyhow::Result<()> {
+    let Some(map) = object.as_object() else { return Ok(()) };
+    if let Some(key) = map.keys().find(|k| !known.contains(&k.as_str())) {
+        let nearest = known.iter().min_by_key(|k| edit_distance(key, k)).expect("known keys");
+        bail!("{where_}: unknown key {key:?} (did you mean {nearest:?}? the keys are {})", known.join(", "));
+    }
+    Ok(())
+}
+
 /// The most joint samples `n_select` may ask for (more than any model emits).
 const MAX_SELECT: f64 = 1e6;
 
@@ -152,6 +183,7 @@ pub fn analyze(
     bandwidth: Option<f32>,
     utility: Option<&nashformer_game::UtilityModel>,
 ) -> anyhow::Result<Value> {
+    reject_unknown_keys(input, &INPUT_KEYS, source)?;
     let number = |key: &str, default: f64| -> anyhow::Result<f64> {
         match input.get(key) {
             None | Some(Value::Null) => Ok(default),
@@ -175,6 +207,7 @@ pub fn analyze(
     let mut out = Vec::with_capacity(scenes.len());
     for (s, scene) in scenes.iter().enumerate() {
         let id = scene.get("id").and_then(Value::as_str).map_or_else(|| format!("#{s}"), str::to_string);
+        reject_unknown_keys(scene, &SCENE_KEYS, &format!("{source}: scene {id:?}"))?;
         let (flat, k, n_agents, n_steps) = trajectories(&id, scene.get("trajectories").unwrap_or(&Value::Null))?;
         let scores = match (scene.get("scores"), utility) {
             (Some(v), _) => numbers(&id, "scores", v, k)?,
@@ -307,6 +340,19 @@ mod tests {
             distinct.dedup();
             assert_eq!(distinct.len(), nes.len());
         }
+    }
+
+    #[test]
+    fn unknown_keys_are_named_with_the_nearest_valid_one() {
+        let scene = json!({ "id": "a", "trajectories": [[[[0.0, 0.0]]]], "scores": [0.0] });
+        analyze(&json!({ "scenes": [scene.clone()] }), "in.json", None, None).unwrap();
+        let err = analyze(&json!({ "bandwith": 3, "scenes": [scene.clone()] }), "in.json", None, None).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("\"bandwith\"") && msg.contains("did you mean \"bandwidth\""), "{msg}");
+        let mut typo = scene;
+        typo["weigths"] = json!([1.0]);
+        let msg = analyze(&json!({ "scenes": [typo] }), "in.json", None, None).unwrap_err().to_string();
+        assert!(msg.contains("scene \"a\"") && msg.contains("did you mean \"weights\""), "{msg}");
     }
 
     #[test]
