@@ -129,6 +129,10 @@ fn training_with_the_coverage_loss_runs_and_reports_it() {
     for method in ["NMS 2.5", "NES 10", "FPS top 12"] {
         assert!(report["results"][method]["womd"]["min_ade"].as_f64().is_some(), "{method}: {report}");
     }
+    // The data's labels.jsonl lies beside it: the equilibria are matched to the true outcomes.
+    let matched = &report["equilibrium_outcomes"];
+    assert_eq!(matched["n_scenes"], report["n_scenes"], "{matched}");
+    assert!(matched["n_equilibria"].as_f64().is_some_and(|n| n >= 1.0), "{matched}");
     let baselines = report["baselines"].as_array().unwrap();
     assert_eq!(baselines.len(), 3);
     for b in baselines {

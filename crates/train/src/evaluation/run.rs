@@ -128,7 +128,8 @@ fn game_module(job: &EvalJob, trained: Option<&GameConfig>) -> anyhow::Result<Op
     }
 }
 
-/// eval.json: the model's report per sampling method, then the baselines'.
+/// eval.json: the model's report (each sampling method under `results`, by name), then
+/// the baselines'.
 fn report_json(
     step: usize,
     report: &EvalReport,
@@ -140,15 +141,14 @@ fn report_json(
         .iter()
         .map(|s| Ok((s.sampler.clone(), serde_json::to_value(s)?)))
         .collect::<anyhow::Result<_>>()?;
-    Ok(serde_json::json!({
-        "checkpoint_step": step,
-        "n_scenes": report.n_scenes,
-        "coverage_kl": report.coverage_kl,
-        "equilibria": report.equilibria,
-        "results": results,
-        "baselines": baselines,
-        "baseline_templates": templates,
-    }))
+    let mut json = serde_json::to_value(report)?;
+    let fields = json.as_object_mut().expect("a report serializes as an object");
+    fields.remove("samplers");
+    fields.insert("results".into(), results.into());
+    fields.insert("checkpoint_step".into(), step.into());
+    fields.insert("baselines".into(), serde_json::to_value(baselines)?);
+    fields.insert("baseline_templates".into(), templates);
+    Ok(json)
 }
 
 /// The baselines scored on exactly the scenes the model was (the dataset's: scenes
