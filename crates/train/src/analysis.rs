@@ -5,12 +5,18 @@
 //! [K][I][T][2], "weights"?: [K], "scores"?: [K], "scenario_file"?, "scenario_id"?, "dt"?}]}`;
 //! every bad value is an error naming the scene and the field.
 
+use std::collections::HashMap;
+use std::path::PathBuf;
+
 use anyhow::{anyhow, bail, Context};
 use nashformer_game::{predicted_histogram, target_histogram, MeanShift};
 use nashformer_sampling::{nes, JointSamples};
+use nashformer_scene::Scenario;
 use serde_json::{json, Value};
 
 use crate::config::{DEFAULT_BANDWIDTH, DEFAULT_RHO};
+use crate::evaluation::labels::scene_equilibria;
+use crate::evaluation::BenchmarkLabels;
 
 /// A scene's trajectories as a flat `[K, I, T, 2]` array with its sizes, checked for raggedness.
 fn trajectories(scene: &str, value: &Value) -> anyhow::Result<(Vec<f32>, usize, usize, usize)> {
@@ -77,7 +83,7 @@ fn numbers(scene: &str, name: &str, value: &Value, k: usize) -> anyhow::Result<V
 fn score_with_utility(
     model: &nashformer_game::UtilityModel,
     id: &str,
-    scene: &Value,
+    named: Option<&(Scenario, f32)>,
     flat: &[f32],
     k: usize,
     n_agents: usize,
@@ -86,9 +92,9 @@ fn score_with_utility(
     if n_agents != 2 {
         bail!("scene {id:?}: trajectories: scoring needs the 2 target agents, got {n_agents}");
     }
-    let (scenario, dt) = scene_scenario(id, scene)?
-        .ok_or_else(|| anyhow!("scene {id:?}: scenario_file and scenario_id: needed to score with --utility"))?;
-    let pair = nashformer_scene::target_pair(&scenario)?;
+    let (scenario, dt) =
+        named.ok_or_else(|| anyhow!("scene {id:?}: scenario_file and scenario_id: needed to score with --utility"))?;
+    let pair = nashformer_scene::target_pair(scenario)?;
     let candidates: Vec<[Vec<[f32; 2]>; 2]> = (0..k)
         .map(|c| {
             let agent = |a: usize| -> Vec<[f32; 2]> {
@@ -98,12 +104,12 @@ fn score_with_utility(
             [agent(0), agent(1)]
         })
         .collect();
-    Ok(nashformer_game::cumulative_advantages(model, &scenario, pair, &candidates, dt, &candle_core::Device::Cpu)?)
+    Ok(nashformer_game::cumulative_advantages(model, scenario, pair, &candidates, *dt, &candle_core::Device::Cpu)?)
 }
 
 /// The scenario a scene names (`scenario_file`, `scenario_id`) and its step `dt` (0.1 s by
 /// default); `None` when it names none.
-fn scene_scenario(id: &str, scene: &Value) -> anyhow::Result<Option<(nashformer_scene::Scenario, f32)>> {
+fn scene_scenario(id: &str, scene: &Value) -> anyhow::Result<Option<(Scenario, f32)>> {
     let (Some(file), Some(wanted)) =
         (scene.get("scenario_file").and_then(Value::as_str), scene.get("scenario_id").and_then(Value::as_str))
     else {
@@ -117,23 +123,16 @@ fn scene_scenario(id: &str, scene: &Value) -> anyhow::Result<Option<(nashformer_
     Ok(Some((scenario, dt)))
 }
 
-/// How the scene's equilibria map to the benchmark's outcomes, when it names a scenario
-/// whose `labels.jsonl` lies beside its file (see [`crate::evaluation::labels`]).
-fn equilibrium_outcomes(
-    id: &str,
+/// The benchmark labels beside a scene's `scenario_file` (read once per file), if any.
+fn labels_beside<'a>(
+    cache: &'a mut HashMap<String, BenchmarkLabels>,
     scene: &Value,
-    modes: &[nashformer_game::Mode],
-    n_steps: usize,
-) -> anyhow::Result<Option<Value>> {
+) -> anyhow::Result<Option<&'a BenchmarkLabels>> {
     let Some(file) = scene.get("scenario_file").and_then(Value::as_str) else { return Ok(None) };
-    let labels = crate::evaluation::BenchmarkLabels::find(&[std::path::PathBuf::from(file)])?;
-    if labels.is_empty() {
-        return Ok(None);
+    if !cache.contains_key(file) {
+        cache.insert(file.to_string(), BenchmarkLabels::find(&[PathBuf::from(file)])?);
     }
-    let Some((scenario, dt)) = scene_scenario(id, scene)? else { return Ok(None) };
-    let Some(l) = labels.get(&scenario.id) else { return Ok(None) };
-    let matched = crate::evaluation::labels::scene_equilibria(l, &scenario, modes, n_steps, dt);
-    Ok(matched.map(|m| json!(m)))
+    Ok(cache.get(file).filter(|l| !l.is_empty()))
 }
 
 /// `[I * T * 2]` as `[I][T][2]`.
@@ -175,14 +174,9 @@ fn reject_unknown_keys(object: &Value, known: &[&str], where_: &str) -> anyhow::
 /// The most joint samples `n_select` may ask for (more than any model emits).
 const MAX_SELECT: f64 = 1e6;
 
-/// The analysis of a parsed input (`source` names it in errors); `bandwidth` overrides the
-/// input's; `utility` scores scenes that come without scores.
-pub fn analyze(
-    input: &Value,
-    source: &str,
-    bandwidth: Option<f32>,
-    utility: Option<&nashformer_game::UtilityModel>,
-) -> anyhow::Result<Value> {
+/// The input's bandwidth (`bandwidth` overrides it), rho and n_select, checked; its keys
+/// checked too.
+fn settings(input: &Value, source: &str, bandwidth: Option<f32>) -> anyhow::Result<(f32, f32, usize)> {
     reject_unknown_keys(input, &INPUT_KEYS, source)?;
     let number = |key: &str, default: f64| -> anyhow::Result<f64> {
         match input.get(key) {
@@ -196,22 +190,39 @@ pub fn analyze(
     if !(rho as f32).is_finite() {
         bail!("{source}: rho must be a finite number");
     }
-    let rho = rho as f32;
     let n_select = number("n_select", 6.0)?;
     if !(n_select >= 1.0 && n_select.fract() == 0.0 && n_select <= MAX_SELECT) {
         bail!("{source}: n_select must be a whole number from 1 to {MAX_SELECT}");
     }
+    Ok((bandwidth, rho as f32, n_select as usize))
+}
+
+/// The analysis of a parsed input (`source` names it in errors); `bandwidth` overrides the
+/// input's; `utility` scores scenes that come without scores.
+pub fn analyze(
+    input: &Value,
+    source: &str,
+    bandwidth: Option<f32>,
+    utility: Option<&nashformer_game::UtilityModel>,
+) -> anyhow::Result<Value> {
+    let (bandwidth, rho, n_select) = settings(input, source, bandwidth)?;
     let mean_shift = MeanShift::params(bandwidth).check().with_context(|| format!("{source}: bandwidth"))?;
     let scenes =
         input.get("scenes").and_then(Value::as_array).ok_or_else(|| anyhow!("{source}: needs a \"scenes\" array"))?;
     let mut out = Vec::with_capacity(scenes.len());
+    let mut labels_by_file = HashMap::new();
     for (s, scene) in scenes.iter().enumerate() {
         let id = scene.get("id").and_then(Value::as_str).map_or_else(|| format!("#{s}"), str::to_string);
         reject_unknown_keys(scene, &SCENE_KEYS, &format!("{source}: scene {id:?}"))?;
         let (flat, k, n_agents, n_steps) = trajectories(&id, scene.get("trajectories").unwrap_or(&Value::Null))?;
+        // The named scenario, read once: for scoring, and for matching the equilibria to
+        // the benchmark's outcomes where its labels lie beside it.
+        let labels = labels_beside(&mut labels_by_file, scene)?.filter(|_| n_agents == 2);
+        let needs_scenario = labels.is_some() || (scene.get("scores").is_none() && utility.is_some());
+        let named = if needs_scenario { scene_scenario(&id, scene)? } else { None };
         let scores = match (scene.get("scores"), utility) {
             (Some(v), _) => numbers(&id, "scores", v, k)?,
-            (None, Some(model)) => score_with_utility(model, &id, scene, &flat, k, n_agents, n_steps)?,
+            (None, Some(model)) => score_with_utility(model, &id, named.as_ref(), &flat, k, n_agents, n_steps)?,
             (None, None) => bail!("scene {id:?}: scores: missing; give them, or --utility DIR with the scene's scenario_file and scenario_id"),
         };
         let weights = scene.get("weights").map(|v| numbers(&id, "weights", v, k)).transpose()?;
@@ -226,7 +237,7 @@ pub fn analyze(
         let selection_weights = weights.clone().unwrap_or_else(|| vec![1.0 / k as f32; k]);
         let samples =
             JointSamples::new(&flat, &selection_weights, n_agents, n_steps).with_context(|| format!("scene {id:?}"))?;
-        let chosen = nes(&samples, &fit.labels, bandwidth, n_select as usize)?;
+        let chosen = nes(&samples, &fit.labels, bandwidth, n_select)?;
         let mut entry = json!({
             "id": id,
             "modes": fit.modes.iter().map(|mode| json!({ "trajectory": nested(&mode.trajectory, n_steps), "members": mode.members, "score": mode.score })).collect::<Vec<_>>(),
@@ -238,9 +249,11 @@ pub fn analyze(
         if let Some(w) = &weights {
             entry["predicted_histogram"] = json!(predicted_histogram(&fit.labels, w, m));
         }
-        if n_agents == 2 {
-            if let Some(matched) = equilibrium_outcomes(&id, scene, &fit.modes, n_steps)? {
-                entry["equilibrium_outcomes"] = matched;
+        if let (Some((scenario, dt)), Some(labels)) = (&named, labels) {
+            let matched =
+                labels.get(&scenario.id).and_then(|l| scene_equilibria(l, scenario, &fit.modes, n_steps, *dt));
+            if let Some(m) = matched {
+                entry["equilibrium_outcomes"] = json!(m);
             }
         }
         out.push(entry);

@@ -25,39 +25,52 @@ fn dir(run: &Path) -> PathBuf {
 
 /// Writes a checkpoint of the run (`cfg`: the run's resolved config, saved beside the weights).
 pub fn save(run: &Path, map: &VarMap, optimizer: &AdamW, cfg: &impl Serialize, state: RunState) -> anyhow::Result<()> {
-    let tmp = run.join(".checkpoint.tmp");
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    let write = || -> anyhow::Result<()> {
+    write_dir(&dir(run), |tmp| {
         map.save(tmp.join("weights.safetensors"))?;
         candle_core::safetensors::save(&optimizer.state(), tmp.join("optimizer.safetensors"))?;
         std::fs::write(tmp.join("state.json"), serde_json::to_string_pretty(&state)?)?;
         std::fs::write(tmp.join("config.json"), serde_json::to_string_pretty(cfg)?)?;
-        for f in ["weights.safetensors", "optimizer.safetensors", "state.json", "config.json"] {
-            std::fs::File::open(tmp.join(f))?.sync_all()?;
-        }
         Ok(())
-    };
-    if let Err(e) = write() {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e.context(format!("writing a checkpoint in {}", run.display())));
-    }
-    install_dir(&tmp, &dir(run))
+    })
+    .with_context(|| format!("writing a checkpoint in {}", run.display()))
 }
 
-/// Swaps the complete directory `tmp` in as `dest` by renames (the old `dest` moved to
-/// `dest.old` first and removed last), so that a crash leaves a complete `dest` or
-/// `dest.old`.
-pub fn install_dir(tmp: &Path, dest: &Path) -> anyhow::Result<()> {
-    let mut old = dest.as_os_str().to_owned();
-    old.push(".old");
-    let old = PathBuf::from(old);
+/// Writes the directory `dest` atomically: `write` fills a temporary `.NAME.tmp` beside
+/// it, every file there is synced, and the whole is swapped in by renames (the old `dest`
+/// moved to `dest.old` first and removed last), so that a crash leaves a complete `dest`
+/// or `dest.old`. A failed write removes the temporary directory and leaves `dest` as it was.
+pub fn write_dir(dest: &Path, write: impl FnOnce(&Path) -> anyhow::Result<()>) -> anyhow::Result<()> {
+    let name = dest.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let (tmp, old) = (dest.with_file_name(format!(".{name}.tmp")), dest.with_file_name(format!("{name}.old")));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    let filled = write(&tmp).and_then(|()| {
+        for entry in std::fs::read_dir(&tmp)? {
+            std::fs::File::open(entry?.path())?.sync_all()?;
+        }
+        Ok(())
+    });
+    if let Err(e) = filled {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
     let _ = std::fs::remove_dir_all(&old);
     if dest.exists() {
         std::fs::rename(dest, &old).with_context(|| format!("moving {} aside", dest.display()))?;
     }
-    std::fs::rename(tmp, dest).with_context(|| format!("installing {}", dest.display()))?;
+    std::fs::rename(&tmp, dest).with_context(|| format!("installing {}", dest.display()))?;
     let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// Removes a run's checkpoints (the current one, the previous one and an unfinished
+/// write), for a run started again in the same directory.
+pub fn remove(run: &Path) -> anyhow::Result<()> {
+    for d in [dir(run), run.join("checkpoint.old"), run.join(".checkpoint.tmp")] {
+        if d.exists() {
+            std::fs::remove_dir_all(&d).with_context(|| format!("removing {}", d.display()))?;
+        }
+    }
     Ok(())
 }
 

@@ -86,8 +86,8 @@ pub struct RunDir {
     /// The directory.
     pub path: PathBuf,
     resume_from: Option<PathBuf>,
-    /// The saved settings to continue with: the checkpoint's, or (a run stopped before
-    /// its first checkpoint) the run directory's `config.json`.
+    /// The directory whose `config.json` holds the settings to continue with: the
+    /// checkpoint, or (a run stopped before its first checkpoint) the run directory.
     saved_config: Option<PathBuf>,
 }
 
@@ -103,13 +103,7 @@ impl RunDir {
             bail!("--resume and --overwrite: choose one");
         }
         if overwrite {
-            for old in ["checkpoint", "checkpoint.old", ".checkpoint.tmp"] {
-                let dir = path.join(old);
-                if dir.exists() {
-                    std::fs::remove_dir_all(&dir)
-                        .with_context(|| format!("--overwrite: removing {}", dir.display()))?;
-                }
-            }
+            checkpoint::remove(path).context("--overwrite")?;
         }
         let found = checkpoint::latest(path);
         if !resume {
@@ -124,13 +118,13 @@ impl RunDir {
         std::fs::create_dir_all(path).with_context(|| format!("creating {}", path.display()))?;
         let (resume_from, saved_config) = match (resume, found) {
             (false, _) => (None, None),
-            (true, Some(found)) => (Some(found.clone()), Some(found.join("config.json"))),
+            (true, Some(found)) => (Some(found.clone()), Some(found)),
             (true, None) if path.join("config.json").is_file() => {
                 eprintln!(
                     "--resume: {} has no checkpoint yet (stopped before the first); starting from step 0 with its config.json",
                     path.display()
                 );
-                (None, Some(path.join("config.json")))
+                (None, Some(path.to_path_buf()))
             }
             (true, None) => bail!("--resume: {} has no checkpoint", path.display()),
         };
@@ -139,10 +133,7 @@ impl RunDir {
 
     /// The settings saved by the run being resumed (`None` for a fresh run).
     pub fn saved_config<T: DeserializeOwned>(&self) -> anyhow::Result<Option<T>> {
-        let Some(path) = &self.saved_config else { return Ok(None) };
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let cfg = serde_json::from_str(&text).with_context(|| format!("{}: not this run's config", path.display()))?;
-        Ok(Some(cfg))
+        self.saved_config.as_deref().map(checkpoint::load_any_config).transpose()
     }
 
     /// The run's log, `metrics.jsonl`.
@@ -178,7 +169,8 @@ pub fn log_line(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
 /// Trains `learner` from `schedule.steps_done + 1` to `schedule.last_step`: each epoch a
 /// seeded permutation of the rows (the same batches after a resume), one AdamW step per
 /// batch, log lines where the learner asks, checkpoints every `checkpoint_every` steps, at
-/// the last and at least every [`CHECKPOINT_INTERVAL`]. Stops with an error at a non-finite loss, before its update or checkpoint.
+/// the last and at least every [`CHECKPOINT_INTERVAL`]. Stops with an error at a
+/// non-finite loss, before its update or checkpoint.
 pub fn fit<L: Learner>(
     learner: &mut L,
     run: &RunDir,

@@ -13,7 +13,7 @@ use nashformer_model::{intention_points, NashFormer};
 use crate::checkpoint;
 use crate::config::TrainConfig;
 use crate::data::{tfrecord_files, Dataset};
-use crate::evaluation::predictions as evaluate;
+use crate::evaluation::predictions;
 use crate::game::{GameMeans, GameModule};
 use crate::init::deterministic_init;
 use crate::learner::{fit, log_line, Learner, RunDir, Schedule, StepLoss};
@@ -63,19 +63,25 @@ pub fn validate(
             means.add(cov, &out, &batch, &data.scenes(&indices))?;
         }
         let pred = out.prediction();
-        let modes = evaluate::world_modes(&batch, &pred.trajectories, &pred.logits)?;
+        let modes = predictions::world_modes(&batch, &pred.trajectories, &pred.logits)?;
         for (j, (all, probs)) in modes.into_iter().enumerate() {
-            let top = evaluate::top_modes(&probs, evaluate::N_PREDICTIONS);
+            let top = predictions::top_modes(&probs, predictions::N_PREDICTIONS);
             top_counts[top[0]] += 1;
             entropy_sum += entropy(probs.iter().map(|&p| f64::from(p)));
             let total: f32 = top.iter().map(|&m| probs[m]).sum();
             let chosen: Vec<_> = top.iter().map(|&m| all[m].clone()).collect();
             let weights: Vec<f32> = top.iter().map(|&m| probs[m] / total.max(1e-12)).collect();
             let i = indices[j];
-            evaluate::add_scene(&mut acc, &data.scenarios[i], data.tokens[i].target_track_indices, &chosen, &weights)?;
+            predictions::add_scene(
+                &mut acc,
+                &data.scenarios[i],
+                data.tokens[i].target_track_indices,
+                &chosen,
+                &weights,
+            )?;
         }
     }
-    let mut metrics = evaluate::headline(&acc.report());
+    let mut metrics = predictions::headline(&acc.report());
     let n_scenes: usize = top_counts.iter().sum();
     if n_scenes > 0 {
         let shares = top_counts.iter().map(|&c| c as f64 / n_scenes as f64);

@@ -10,7 +10,7 @@ use nashformer_game::features::{logged_pairs, STATE_DIM};
 use nashformer_game::{UtilityConfig, UtilityModel};
 use nashformer_scene::{ReadOptions, ScenarioReader};
 
-use crate::checkpoint::install_dir;
+use crate::checkpoint::write_dir;
 use crate::init::deterministic_init;
 use crate::learner::{fit, log_line, Learner, RunDir, Schedule, StepLoss};
 use crate::optimizer::AdamW;
@@ -61,19 +61,12 @@ fn mean_log_likelihood(
 
 /// Writes the model atomically as `out/utility/` (`weights.safetensors`, `config.json`).
 pub fn save_utility(out: &Path, map: &VarMap, cfg: &UtilityConfig) -> anyhow::Result<()> {
-    let tmp = out.join(".utility.tmp");
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    let write = || -> anyhow::Result<()> {
+    write_dir(&out.join("utility"), |tmp| {
         map.save(tmp.join("weights.safetensors"))?;
         std::fs::write(tmp.join("config.json"), serde_json::to_string_pretty(cfg)?)?;
         Ok(())
-    };
-    if let Err(e) = write() {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e.context(format!("writing the utility model in {}", out.display())));
-    }
-    install_dir(&tmp, &out.join("utility"))
+    })
+    .with_context(|| format!("writing the utility model in {}", out.display()))
 }
 
 /// Loads a model saved by `train-utility` (the run directory or its `utility/`).

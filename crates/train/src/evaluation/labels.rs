@@ -10,7 +10,7 @@ use nashformer_metrics::coverage::{
     equilibrium_outcomes, outcome_recall, EquilibriumOutcomes, OutcomeRecall, DEFAULT_MIN_OUTCOME_PROBABILITY,
 };
 use nashformer_scene::Scenario;
-use nashformer_sim::{outcome_classes, realised_classes, SceneLabels};
+use nashformer_sim::{outcome_classes, realised_classes, OutcomeClass, SceneLabels};
 
 use crate::evaluation::predictions::JointPath;
 
@@ -66,6 +66,32 @@ impl BenchmarkLabels {
     }
 }
 
+/// A scene's outcome classes numbered (the ids the recall metrics read) with their
+/// probabilities, and which of them a joint path realises.
+struct Outcomes<'a> {
+    labels: &'a SceneLabels,
+    classes: Vec<(OutcomeClass, f64)>,
+}
+
+impl<'a> Outcomes<'a> {
+    fn new(labels: &'a SceneLabels) -> Self {
+        Self { labels, classes: outcome_classes(labels) }
+    }
+
+    /// Each class's id and probability.
+    fn feasible(&self) -> Vec<(u32, f32)> {
+        self.classes.iter().enumerate().map(|(i, (_, p))| (i as u32, *p as f32)).collect()
+    }
+
+    /// The ids of the classes the joint path (each target's flat `[T, 2]` points) realises.
+    fn realised(&self, scenario: &Scenario, paths: [&[f32]; 2], dt: f32) -> Vec<u32> {
+        realised_classes(self.labels, scenario, paths, dt)
+            .into_iter()
+            .filter_map(|class| self.classes.iter().position(|(c, _)| *c == class).map(|i| i as u32))
+            .collect()
+    }
+}
+
 /// Outcome recall of chosen joint samples (world frame, every future step, `dt` s apart):
 /// a ground-truth outcome is covered when some chosen sample realises it. `None` when no
 /// outcome is likely enough to count.
@@ -75,17 +101,14 @@ pub fn scene_recall(
     chosen: &[&JointPath],
     dt: f32,
 ) -> Option<OutcomeRecall> {
-    let classes = outcome_classes(labels);
-    let feasible: Vec<(u32, f32)> = classes.iter().enumerate().map(|(i, (_, p))| (i as u32, *p as f32)).collect();
+    let outcomes = Outcomes::new(labels);
     let flat = |path: &[[f32; 2]]| -> Vec<f32> { path.iter().flatten().copied().collect() };
-    let mut realised: Vec<Option<u32>> = Vec::new();
-    for sample in chosen {
-        let (a, b) = (flat(&sample[0]), flat(&sample[1]));
-        for class in realised_classes(labels, scenario, [&a, &b], dt) {
-            realised.push(classes.iter().position(|(c, _)| *c == class).map(|i| i as u32));
-        }
-    }
-    outcome_recall(&feasible, &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
+    let realised: Vec<Option<u32>> = chosen
+        .iter()
+        .flat_map(|sample| outcomes.realised(scenario, [&flat(&sample[0]), &flat(&sample[1])], dt))
+        .map(Some)
+        .collect();
+    outcome_recall(&outcomes.feasible(), &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
 }
 
 /// How a scene's equilibria (Mean Shift modes of joint samples with `n_steps` points per
@@ -99,19 +122,15 @@ pub fn scene_equilibria(
     n_steps: usize,
     dt: f32,
 ) -> Option<EquilibriumOutcomes> {
-    let classes = outcome_classes(labels);
-    let feasible: Vec<(u32, f32)> = classes.iter().enumerate().map(|(i, (_, p))| (i as u32, *p as f32)).collect();
+    let outcomes = Outcomes::new(labels);
     let realised: Vec<Vec<u32>> = modes
         .iter()
         .map(|m| {
             let (a, b) = m.trajectory.split_at(n_steps * 2);
-            realised_classes(labels, scenario, [a, b], dt)
-                .into_iter()
-                .filter_map(|class| classes.iter().position(|(c, _)| *c == class).map(|i| i as u32))
-                .collect()
+            outcomes.realised(scenario, [a, b], dt)
         })
         .collect();
-    equilibrium_outcomes(&feasible, &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
+    equilibrium_outcomes(&outcomes.feasible(), &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
 }
 
 #[cfg(test)]
