@@ -35,6 +35,11 @@ pub struct OptimConfig {
     pub grad_clip: f64,
     /// Scenes per batch. By default, 8.
     pub batch_size: usize,
+    /// Scenes per micro-batch: each batch is cut into micro-batches of this many scenes
+    /// whose gradients are computed in parallel, one per core, and summed in order (the
+    /// same result on any number of cores; the step's gradient is the scene-weighted mean
+    /// of theirs). On a GPU, set it to `batch_size`. By default, 2.
+    pub micro_batch: usize,
     /// Optimiser steps in the run. By default, 500.
     pub steps: usize,
     /// Log every this many steps. By default, 10.
@@ -55,6 +60,7 @@ impl Default for OptimConfig {
             decay_factor: 0.5,
             grad_clip: 1.0,
             batch_size: 8,
+            micro_batch: 2,
             steps: 500,
             log_every: 10,
             validate_every: 100,
@@ -188,6 +194,7 @@ impl TrainConfig {
         }
         for (name, v) in [
             ("batch_size", o.batch_size),
+            ("micro_batch", o.micro_batch),
             ("steps", o.steps),
             ("log_every", o.log_every),
             ("checkpoint_every", o.checkpoint_every),

@@ -8,8 +8,10 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
+use candle_core::backprop::GradStore;
 use candle_core::{Device, Tensor};
 use candle_nn::VarMap;
+use rayon::prelude::*;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
@@ -30,8 +32,9 @@ pub struct StepLoss {
     pub terms: serde_json::Map<String, serde_json::Value>,
 }
 
-/// A model that [`fit`] trains.
-pub trait Learner {
+/// A model that [`fit`] trains. Its loss must be a mean over the rows it is given, so
+/// that a batch's gradient is the row-weighted mean of its micro-batches'.
+pub trait Learner: Sync {
     /// The run's settings, saved with every checkpoint.
     type Config: Serialize;
     /// What the log calls the total loss (`loss`, `irl_loss`).
@@ -41,8 +44,15 @@ pub trait Learner {
 
     /// The settings saved with checkpoints.
     fn config(&self) -> &Self::Config;
-    /// The loss of step `step` (1-based) on the training rows `rows`.
-    fn loss(&mut self, step: usize, rows: &[usize]) -> anyhow::Result<StepLoss>;
+    /// The loss of step `step` (1-based) on the training rows `rows` (a micro-batch).
+    fn loss(&self, step: usize, rows: &[usize]) -> anyhow::Result<StepLoss>;
+    /// Rows per micro-batch: a step's batch is cut into micro-batches of this many rows,
+    /// whose losses and gradients are computed in parallel (rayon) and summed in order,
+    /// so that the result does not depend on the number of threads. By default, the
+    /// whole batch at once.
+    fn micro_batch(&self) -> usize {
+        usize::MAX
+    }
     /// The learning rate of step `step`.
     fn learning_rate(&self, step: usize) -> f64;
     /// The global gradient-norm clip (0: none).
@@ -192,15 +202,15 @@ pub fn fit<L: Learner>(
             order = (epoch, epoch_order(schedule.n_rows, schedule.seed, epoch as u64));
         }
         let pos = (step - 1) % per_epoch;
-        let loss = learner.loss(step, &order.1[pos * bs..(pos + 1) * bs])?;
-        let value = loss.total.to_scalar::<f32>()?;
+        let loss = batch_gradients(learner, step, &order.1[pos * bs..(pos + 1) * bs])?;
+        let value = loss.value;
         if !value.is_finite() {
             let kept = checkpoint::latest(&run.path)
                 .map_or("none was written yet".to_string(), |p| format!("the last good one is {}", p.display()));
             bail!("non-finite loss ({value}) at step {step}; training stopped and no checkpoint was written for it ({kept})");
         }
         let lr = learner.learning_rate(step);
-        let grad_norm = optimizer.step(&loss.total, lr, learner.grad_clip())?;
+        let grad_norm = optimizer.step(&loss.grads, lr, learner.grad_clip())?;
         if step == schedule.steps_done + 1 {
             summary.first_loss = value;
         }
@@ -233,4 +243,154 @@ pub fn fit<L: Learner>(
     }
     progress.finish();
     Ok(summary)
+}
+
+/// One step's loss value, logged terms and gradients, summed over its micro-batches.
+pub(crate) struct BatchGradients {
+    /// The batch's loss.
+    pub value: f32,
+    /// Its logged terms.
+    pub terms: serde_json::Map<String, serde_json::Value>,
+    /// The gradients of `value`.
+    pub grads: GradStore,
+}
+
+/// The loss and gradients of the batch `rows`: each micro-batch of
+/// [`Learner::micro_batch`] rows weighted by its share of the rows, computed in
+/// parallel, then summed in micro-batch order (the same sums on any number of threads).
+/// Logged terms are the same weighted means (null where a micro-batch has none).
+pub(crate) fn batch_gradients<L: Learner>(learner: &L, step: usize, rows: &[usize]) -> anyhow::Result<BatchGradients> {
+    let per = learner.micro_batch().clamp(1, rows.len().max(1));
+    let n = rows.len().max(1) as f64;
+    let parts: Vec<(f64, StepLoss, f32, GradStore)> = rows
+        .par_chunks(per)
+        .map(|chunk| -> anyhow::Result<_> {
+            let weight = chunk.len() as f64 / n;
+            let loss = learner.loss(step, chunk)?;
+            let value = loss.total.to_scalar::<f32>()?;
+            let grads = if weight == 1.0 { loss.total.backward()? } else { (&loss.total * weight)?.backward()? };
+            Ok((weight, loss, value, grads))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let mut parts = parts.into_iter();
+    let (weight, first, value, mut grads) = parts.next().context("a batch without rows")?;
+    let mut total = weight * f64::from(value);
+    let mut terms: serde_json::Map<String, serde_json::Value> =
+        first.terms.into_iter().map(|(k, v)| (k, scaled(&v, weight))).collect();
+    for (weight, loss, value, more) in parts {
+        total += weight * f64::from(value);
+        for (key, v) in loss.terms {
+            let sum = match (terms.get(&key).and_then(|t| t.as_f64()), v.as_f64()) {
+                (Some(a), Some(b)) => serde_json::json!(a + weight * b),
+                _ => serde_json::Value::Null,
+            };
+            terms.insert(key, sum);
+        }
+        for id in more.get_ids().copied().collect::<Vec<_>>() {
+            let g = more.get_id(id).expect("an id the store listed").clone();
+            let summed = match grads.get_id(id) {
+                Some(acc) => (acc + g)?,
+                None => g,
+            };
+            grads.insert_id(id, summed);
+        }
+    }
+    Ok(BatchGradients { value: total as f32, terms, grads })
+}
+
+/// `v * weight` for a number; anything else as it is.
+fn scaled(v: &serde_json::Value, weight: f64) -> serde_json::Value {
+    match v.as_f64() {
+        Some(x) if weight != 1.0 => serde_json::json!(x * weight),
+        _ => v.clone(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::Var;
+
+    use super::*;
+
+    /// Least squares of a linear map `y = x w`: a mean over rows, as [`Learner`] asks.
+    struct Squares {
+        w: Var,
+        x: Vec<[f32; 3]>,
+        y: Vec<f32>,
+        per: usize,
+    }
+
+    impl Learner for Squares {
+        type Config = ();
+        const LOSS: &'static str = "loss";
+        const ROWS: &'static str = "rows";
+
+        fn config(&self) -> &() {
+            &()
+        }
+
+        fn loss(&self, _step: usize, rows: &[usize]) -> anyhow::Result<StepLoss> {
+            let x: Vec<f32> = rows.iter().flat_map(|&r| self.x[r]).collect();
+            let y: Vec<f32> = rows.iter().map(|&r| self.y[r]).collect();
+            let x = Tensor::from_vec(x, (rows.len(), 3), &Device::Cpu)?;
+            let y = Tensor::from_vec(y, (rows.len(), 1), &Device::Cpu)?;
+            let total = (x.matmul(self.w.as_tensor())? - y)?.sqr()?.mean_all()?;
+            let first = self.x[rows[0]][0];
+            let terms = serde_json::json!({ "first_x": first, "none": null });
+            let serde_json::Value::Object(terms) = terms else { unreachable!("a JSON object") };
+            Ok(StepLoss { total, terms })
+        }
+
+        fn micro_batch(&self) -> usize {
+            self.per
+        }
+
+        fn learning_rate(&self, _step: usize) -> f64 {
+            0.1
+        }
+
+        fn grad_clip(&self) -> f64 {
+            0.0
+        }
+
+        fn logs(&self, _step: usize, _last_step: usize) -> bool {
+            true
+        }
+    }
+
+    #[test]
+    fn micro_batches_sum_to_the_whole_batch_gradient() {
+        let w = Var::from_tensor(&Tensor::new(&[[0.5f32], [-1.0], [2.0]], &Device::Cpu).unwrap()).unwrap();
+        let x: Vec<[f32; 3]> = (0..7).map(|i| [i as f32, 1.0 - 0.3 * i as f32, (i * i) as f32 * 0.1]).collect();
+        let y: Vec<f32> = (0..7).map(|i| (i as f32).sin()).collect();
+        let rows: Vec<usize> = vec![6, 0, 3, 5, 1, 2, 4];
+        // The mean squared error's gradient written out: 2/n sum_r (x_r w - y_r) x_r.
+        let wv = [0.5f64, -1.0, 2.0];
+        let mut expected = [0.0f64; 3];
+        let mut loss = 0.0f64;
+        for &r in &rows {
+            let e = (0..3).map(|j| f64::from(x[r][j]) * wv[j]).sum::<f64>() - f64::from(y[r]);
+            loss += e * e / 7.0;
+            for j in 0..3 {
+                expected[j] += 2.0 * e * f64::from(x[r][j]) / 7.0;
+            }
+        }
+        for per in [1, 2, 3, 7, usize::MAX] {
+            let learner = Squares { w: w.clone(), x: x.clone(), y: y.clone(), per };
+            let got = batch_gradients(&learner, 1, &rows).unwrap();
+            let g = got.grads.get(w.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            for j in 0..3 {
+                let tol = 1e-5 * expected[j].abs().max(1.0);
+                assert!((f64::from(g[j]) - expected[j]).abs() < tol, "per {per}: {g:?} against {expected:?}");
+            }
+            assert!((f64::from(got.value) - loss).abs() < 1e-5 * loss, "per {per}: {} against {loss}", got.value);
+            // Terms are the rows-weighted means of the micro-batches' (first rows 6, 0, 3, ...).
+            let first_x: Vec<f64> = rows.chunks(per.min(7)).map(|c| f64::from(x[c[0]][0])).collect();
+            let weights: Vec<f64> = rows.chunks(per.min(7)).map(|c| c.len() as f64 / 7.0).collect();
+            let mean: f64 = first_x.iter().zip(&weights).map(|(a, b)| a * b).sum();
+            let logged = got.terms["first_x"].as_f64().unwrap();
+            assert!((logged - mean).abs() < 1e-9, "per {per}: {logged} against {mean}");
+            assert!(got.terms["none"].is_null());
+        }
+    }
 }

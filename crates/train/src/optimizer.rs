@@ -3,6 +3,7 @@
 
 use std::collections::HashMap;
 
+use candle_core::backprop::GradStore;
 use candle_core::{Tensor, Var};
 use candle_nn::VarMap;
 
@@ -32,10 +33,10 @@ impl AdamW {
         Ok(Self { vars, first, second, step: 0, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay })
     }
 
-    /// One update at learning rate `lr` with the gradients of `loss`, their global L2
-    /// norm clipped to `clip`. Returns the norm before clipping.
-    pub fn step(&mut self, loss: &Tensor, lr: f64, clip: f64) -> candle_core::Result<f64> {
-        let grads = loss.backward()?;
+    /// One update at learning rate `lr` with the gradients `grads` (of a loss's
+    /// `backward`), their global L2 norm clipped to `clip`. Returns the norm before
+    /// clipping. Variables without a gradient are left as they are.
+    pub fn step(&mut self, grads: &GradStore, lr: f64, clip: f64) -> candle_core::Result<f64> {
         let gs: Vec<Option<Tensor>> = self.vars.iter().map(|(_, v)| grads.get(v.as_tensor()).cloned()).collect();
         // Each gradient's squared sum on its device, read back in one transfer (one wait on
         // a GPU instead of one per variable), then summed in f64 in variable order.

@@ -209,7 +209,7 @@ impl Learner for Predictor<'_> {
         self.cfg
     }
 
-    fn loss(&mut self, _step: usize, rows: &[usize]) -> anyhow::Result<StepLoss> {
+    fn loss(&self, _step: usize, rows: &[usize]) -> anyhow::Result<StepLoss> {
         let (input, targets, batch) = self.train.batch(rows, &self.cfg.model, &self.device)?;
         let out = self.model.forward(&input)?;
         let mut loss = total_loss(&out, &targets, &self.cfg.model.intention_points, &self.cfg.loss)?;
@@ -225,6 +225,10 @@ impl Learner for Predictor<'_> {
         });
         let serde_json::Value::Object(terms) = terms else { unreachable!("a JSON object") };
         Ok(StepLoss { total: loss.total, terms })
+    }
+
+    fn micro_batch(&self) -> usize {
+        self.cfg.optim.micro_batch
     }
 
     fn learning_rate(&self, step: usize) -> f64 {
@@ -246,5 +250,71 @@ impl Learner for Predictor<'_> {
             log_line(log, &serde_json::json!({ "step": step, "validation": metrics }))?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::backprop::GradStore;
+    use candle_core::Var;
+    use nashformer_sim::{generate, GenerateOptions, SimConfig};
+
+    use super::*;
+    use crate::learner::batch_gradients;
+
+    /// The predictor's loss is a mean over scenes: its gradient over micro-batches of one
+    /// or three scenes equals the whole batch's (within 1e-4 of each variable's largest
+    /// entry, or of a thousandth of the largest entry of all for variables whose gradient
+    /// is at rounding level; only the order of the sums differs).
+    #[test]
+    fn the_predictors_micro_batches_give_the_batch_gradient() {
+        let dir = tempfile::tempdir().unwrap();
+        let opts = GenerateOptions {
+            out: dir.path().to_path_buf(),
+            n_scenes: 6,
+            seed: 5,
+            shard_size: 500,
+            config: SimConfig::default(),
+            overwrite: false,
+        };
+        generate(&opts, &mut |_, _| {}).unwrap();
+        let mut cfg = TrainConfig::preset("tiny").unwrap();
+        cfg.model.n_queries = 8;
+        let train = Dataset::load(&tfrecord_files(&[dir.path().to_path_buf()]).unwrap(), &cfg.model).unwrap();
+        fill_intention_points(&mut cfg, &train);
+        let map = VarMap::new();
+        let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+        deterministic_init(&map, 3).unwrap();
+        let rows: Vec<usize> = (0..train.len()).rev().collect();
+        let gradients = |per: usize| {
+            let mut cfg = cfg.clone();
+            cfg.optim.micro_batch = per;
+            let learner = Predictor {
+                model: &model,
+                cfg: &cfg,
+                train: &train,
+                val: None,
+                game: None,
+                device: Device::Cpu,
+                batch_size: rows.len(),
+            };
+            batch_gradients(&learner, 1, &rows).unwrap()
+        };
+        let whole = gradients(rows.len());
+        let vars = map.all_vars();
+        let grad = |g: &GradStore, var: &Var| -> Vec<f32> {
+            g.get(var).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap()
+        };
+        let overall = vars.iter().flat_map(|v| grad(&whole.grads, v)).fold(0.0f32, |m, x| m.max(x.abs()));
+        for per in [1, 3] {
+            let parts = gradients(per);
+            assert!((parts.value - whole.value).abs() <= 1e-4 * whole.value.abs(), "{} {}", parts.value, whole.value);
+            for var in &vars {
+                let (a, b) = (grad(&whole.grads, var), grad(&parts.grads, var));
+                let scale = a.iter().fold(0.0f32, |m, x| m.max(x.abs())).max(1e-3 * overall);
+                let worst = a.iter().zip(&b).fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+                assert!(worst <= 1e-4 * scale, "micro-batch {per}: gradient off by {worst} of {scale}");
+            }
+        }
     }
 }

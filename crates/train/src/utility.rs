@@ -221,7 +221,7 @@ impl Learner for Utility<'_> {
         self.cfg
     }
 
-    fn loss(&mut self, _step: usize, rows: &[usize]) -> anyhow::Result<StepLoss> {
+    fn loss(&self, _step: usize, rows: &[usize]) -> anyhow::Result<StepLoss> {
         let x: Vec<f32> =
             rows.iter().flat_map(|&r| &self.states[r * STATE_DIM..(r + 1) * STATE_DIM]).copied().collect();
         let u: Vec<f32> = rows.iter().flat_map(|&r| &self.actions[2 * r..2 * r + 2]).copied().collect();
