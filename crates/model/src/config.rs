@@ -49,6 +49,12 @@ pub struct DecoderRecipe {
     /// By default, this is 1.
     #[serde(default = "unit_scale")]
     pub output_scale: f32,
+    /// The cross-agent fusion also reads both targets' current velocity and acceleration
+    /// in the view's frame ([`crate::ModelInput::target_state`]), so that the kinematic
+    /// state reaches every query without passing through the encoders' pooling. A config
+    /// without it reads false. By default, this is false.
+    #[serde(default)]
+    pub state_context: bool,
 }
 
 fn unit_scale() -> f32 {
@@ -57,14 +63,26 @@ fn unit_scale() -> f32 {
 
 impl Default for DecoderRecipe {
     fn default() -> Self {
-        Self { refine_anchors: true, anchor_relative: false, map_along_path: 16, output_scale: 1.0 }
+        Self {
+            refine_anchors: true,
+            anchor_relative: false,
+            map_along_path: 16,
+            output_scale: 1.0,
+            state_context: false,
+        }
     }
 }
 
 impl DecoderRecipe {
     /// The decoder before the recipe was tuned: fixed anchors, absolute outputs, every token.
     pub fn original() -> Self {
-        Self { refine_anchors: false, anchor_relative: false, map_along_path: 0, output_scale: 1.0 }
+        Self {
+            refine_anchors: false,
+            anchor_relative: false,
+            map_along_path: 0,
+            output_scale: 1.0,
+            state_context: false,
+        }
     }
 }
 
@@ -104,6 +122,12 @@ pub struct ModelConfig {
     /// channels. A config without it reads 1 (raw metres, as before). By default, this is 1.
     #[serde(default = "unit_scale")]
     pub input_scale: f32,
+    /// The map encoder reads each point's map type as a one-hot of the
+    /// [`nashformer_scene::token::N_MAP_TYPES`] ids instead of the id as one number (which
+    /// orders lanes, lines and edges on one axis). A config without it reads false (the
+    /// number, as before). By default, this is false.
+    #[serde(default)]
+    pub map_type_one_hot: bool,
     /// Joint intention points, `[n_queries][4]`: both targets' endpoints, each in its
     /// own frame (see `intention_points`). Empty until computed.
     #[serde(default)]
@@ -133,6 +157,7 @@ impl ModelConfig {
                 dense_future: false,
                 decoder: DecoderRecipe::default(),
                 input_scale: 1.0,
+                map_type_one_hot: false,
                 intention_points: Vec::new(),
             },
             "small" => ModelConfig {
@@ -148,6 +173,7 @@ impl ModelConfig {
                 dense_future: true,
                 decoder: DecoderRecipe::default(),
                 input_scale: 1.0,
+                map_type_one_hot: false,
                 intention_points: Vec::new(),
             },
             "paper" => ModelConfig {
@@ -163,6 +189,7 @@ impl ModelConfig {
                 dense_future: true,
                 decoder: DecoderRecipe::default(),
                 input_scale: 1.0,
+                map_type_one_hot: false,
                 intention_points: Vec::new(),
             },
             other => {

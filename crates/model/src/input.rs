@@ -30,7 +30,13 @@ pub struct ModelInput {
     pub local_bias: Option<Tensor>,
     /// The other target's current x, y, sin and cos of heading in each view's frame, `[V, 4]`.
     pub other_pose: Tensor,
+    /// Both targets' velocity (in units of 10 m/s) and acceleration (m/s^2) at their last
+    /// observed step in each view's frame: own vx, vy, ax, ay, then the other's, `[V, 8]`.
+    pub target_state: Tensor,
 }
+
+/// Velocities enter [`ModelInput::target_state`] in units of this many m/s.
+pub const STATE_SPEED_UNIT: f32 = 10.0;
 
 impl ModelInput {
     /// Converts a batch made with the config's tokenizer.
@@ -54,6 +60,7 @@ impl ModelInput {
         let mut token_xy = vec![0f32; v * n * 2];
         let mut token_mask = vec![0u8; v * n];
         let mut other_pose = vec![0f32; v * 4];
+        let mut target_state = vec![0f32; v * 8];
         let after = ac::TIME_ONE_HOT + h;
         for view in 0..v {
             for slot in 0..a {
@@ -63,6 +70,14 @@ impl ModelInput {
                     token_xy[(view * n + slot) * 2] = row[ac::X];
                     token_xy[(view * n + slot) * 2 + 1] = row[ac::Y];
                     token_mask[view * n + slot] = 1;
+                    if slot < 2 {
+                        let kinematics =
+                            [ac::after_time::VX, ac::after_time::VY, ac::after_time::AX, ac::after_time::AY];
+                        for (c, k) in kinematics.into_iter().enumerate() {
+                            let unit = if c < 2 { STATE_SPEED_UNIT } else { 1.0 };
+                            target_state[view * 8 + slot * 4 + c] = row[after + k] / unit;
+                        }
+                    }
                     if slot == 1 {
                         other_pose[view * 4..view * 4 + 4].copy_from_slice(&[
                             row[ac::X],
@@ -106,6 +121,7 @@ impl ModelInput {
             token_xy: Tensor::from_vec(token_xy, (v, n, 2), device)?,
             local_bias,
             other_pose: Tensor::from_vec(other_pose, (v, 4), device)?,
+            target_state: Tensor::from_vec(target_state, (v, 8), device)?,
         })
     }
 }

@@ -20,7 +20,7 @@ pub mod rng;
 
 pub use config::{Attention, DecoderRecipe, ModelConfig};
 pub use error::{Error, Result};
-pub use input::ModelInput;
+pub use input::{ModelInput, STATE_SPEED_UNIT};
 pub use intention::{endpoint_pair, intention_points};
 pub use layers::{position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
 pub use linear::Linear;

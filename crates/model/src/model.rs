@@ -5,6 +5,7 @@
 use candle_core::{Module, Tensor, D};
 use candle_nn::VarBuilder;
 use nashformer_scene::token::map_channel::MAP_CHANNELS;
+use nashformer_scene::token::N_MAP_TYPES;
 
 use crate::config::ModelConfig;
 use crate::error::{Error, Result};
@@ -63,6 +64,24 @@ struct SceneEncoder {
     norm: LayerNorm,
     /// Per-channel factors of the agent and map inputs (`ModelConfig::input_scale`), `None` at 1.
     input_factors: Option<(Vec<f32>, Vec<f32>)>,
+    /// `ModelConfig::map_type_one_hot`.
+    map_type_one_hot: bool,
+}
+
+/// The map points with their type id channel replaced by a one-hot of the
+/// [`N_MAP_TYPES`] ids, appended after the other channels.
+///
+/// # Shapes
+/// `map [V, S, P, C_m]` -> `[V, S, P, C_m - 1 + N_MAP_TYPES]`
+fn map_type_one_hot(map: &Tensor) -> Result<Tensor> {
+    use nashformer_scene::token::map_channel as mc;
+    let cm = map.dim(D::Minus1)?;
+    let ids = Tensor::arange(0u32, N_MAP_TYPES as u32, map.device())?.to_dtype(map.dtype())?;
+    let type_id = map.narrow(D::Minus1, mc::TYPE_ID, 1)?;
+    let one_hot = type_id.broadcast_eq(&ids)?.to_dtype(map.dtype())?;
+    let before = map.narrow(D::Minus1, 0, mc::TYPE_ID)?;
+    let after = map.narrow(D::Minus1, mc::TYPE_ID + 1, cm - mc::TYPE_ID - 1)?;
+    Ok(Tensor::cat(&[before, after, one_hot], D::Minus1)?)
 }
 
 /// The factors that put the metric channels of agent (`ca` channels, history `h`) and map
@@ -88,13 +107,19 @@ impl SceneEncoder {
         let d = cfg.hidden;
         Ok(Self {
             agent_encoder: PolylineEncoder::new(cfg.tokenizer.agent_channels(), d, d, vb.pp("agent_encoder"))?,
-            map_encoder: PolylineEncoder::new(MAP_CHANNELS, cfg.map_hidden, cfg.map_hidden, vb.pp("map_encoder"))?,
+            map_encoder: PolylineEncoder::new(
+                if cfg.map_type_one_hot { MAP_CHANNELS - 1 + N_MAP_TYPES } else { MAP_CHANNELS },
+                cfg.map_hidden,
+                cfg.map_hidden,
+                vb.pp("map_encoder"),
+            )?,
             map_projection: Linear::new(cfg.map_hidden, d, vb.pp("map_projection"))?,
             position: Linear::new(d, d, vb.pp("position"))?,
             layers: (0..cfg.encoder_layers)
                 .map(|i| TransformerLayer::new(d, cfg.n_heads, vb.pp(format!("layers.{i}"))))
                 .collect::<Result<_>>()?,
             norm: LayerNorm::new(d, vb.pp("norm"))?,
+            map_type_one_hot: cfg.map_type_one_hot,
             input_factors: (cfg.input_scale != 1.0)
                 .then(|| input_factors(cfg.input_scale, cfg.tokenizer.agent_channels(), cfg.tokenizer.n_history)),
         })
@@ -111,6 +136,10 @@ impl SceneEncoder {
                 input.map.broadcast_mul(&Tensor::new(fm.as_slice(), input.map.device())?)?,
             ),
             None => (input.agents.clone(), input.map.clone()),
+        };
+        let (map_in, cm) = match self.map_type_one_hot {
+            true => (map_type_one_hot(&map_in)?, cm - 1 + N_MAP_TYPES),
+            false => (map_in, cm),
         };
         let agents = self
             .agent_encoder
@@ -304,7 +333,10 @@ impl NashFormer {
         let device = vb.device().clone();
         Ok(Self {
             encoder: SceneEncoder::new(cfg, vb.pp("encoder"))?,
-            fusion: Mlp::new(&[2 * d + 4, cfg.fusion_hidden, d], vb.pp("fusion"))?,
+            fusion: Mlp::new(
+                &[2 * d + 4 + if cfg.decoder.state_context { 8 } else { 0 }, cfg.fusion_hidden, d],
+                vb.pp("fusion"),
+            )?,
             query_embedding: Mlp::new(&[d, d, d], vb.pp("query_embedding"))?,
             decoder: (0..=cfg.decoder_layers)
                 .map(|i| DecoderLayer::new(cfg, vb.pp(format!("decoder.{i}"))))
@@ -338,7 +370,11 @@ impl NashFormer {
         let own = tokens.narrow(1, 0, 1)?.squeeze(1)?.contiguous()?;
         let swap: Vec<u32> = (0..v as u32).map(|i| i ^ 1).collect();
         let other = own.index_select(&Tensor::new(swap.as_slice(), own.device())?, 0)?;
-        let fused = self.fusion.forward(&Tensor::cat(&[&own, &other, &input.other_pose], D::Minus1)?)?;
+        let fused = match self.cfg.decoder.state_context {
+            true => Tensor::cat(&[&own, &other, &input.other_pose, &input.target_state], D::Minus1)?,
+            false => Tensor::cat(&[&own, &other, &input.other_pose], D::Minus1)?,
+        };
+        let fused = self.fusion.forward(&fused)?;
         // Queries: each view's own anchors, embedded, plus the fused context.
         let mut anchors = self.anchors.unsqueeze(0)?.repeat((b, 1, 1, 1))?.reshape((v, k, 2))?;
         let mut queries =
@@ -417,6 +453,35 @@ mod tests {
 
     use super::*;
 
+    /// Two points of types 3 (a lane) and 17 (a stop sign): the id channel leaves, the
+    /// other channels keep their order, and the one-hot has a single 1 at the id.
+    #[test]
+    fn the_map_type_becomes_a_one_hot() {
+        use nashformer_scene::token::map_channel as mc;
+        let mut rows = vec![0f32; 2 * MAP_CHANNELS];
+        for (i, row) in rows.chunks_mut(MAP_CHANNELS).enumerate() {
+            for (c, x) in row.iter_mut().enumerate() {
+                *x = (100 * i + c) as f32;
+            }
+        }
+        rows[mc::TYPE_ID] = 3.0;
+        rows[MAP_CHANNELS + mc::TYPE_ID] = 17.0;
+        let map = Tensor::from_vec(rows.clone(), (1, 1, 2, MAP_CHANNELS), &Device::Cpu).unwrap();
+        let out = map_type_one_hot(&map).unwrap();
+        assert_eq!(out.dims(), &[1, 1, 2, MAP_CHANNELS - 1 + N_MAP_TYPES]);
+        let out = out.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let width = MAP_CHANNELS - 1 + N_MAP_TYPES;
+        for (i, id) in [(0usize, 3usize), (1, 17)] {
+            let got = &out[i * width..(i + 1) * width];
+            let kept: Vec<f32> =
+                (0..MAP_CHANNELS).filter(|&c| c != mc::TYPE_ID).map(|c| rows[i * MAP_CHANNELS + c]).collect();
+            assert_eq!(&got[..MAP_CHANNELS - 1], kept.as_slice());
+            let mut want = vec![0f32; N_MAP_TYPES];
+            want[id] = 1.0;
+            assert_eq!(&got[MAP_CHANNELS - 1..], want.as_slice());
+        }
+    }
+
     #[test]
     fn input_factors_scale_the_metric_channels_only() {
         use nashformer_scene::token::map_channel as mc;
@@ -462,6 +527,7 @@ mod tests {
             token_xy: Tensor::from_vec([xy.clone(), xy].concat(), (v, n, 2), &dev).unwrap(),
             local_bias: None,
             other_pose: zeros(&[v, 4]),
+            target_state: zeros(&[v, 8]),
         };
         let mut path = Vec::new();
         for _view in 0..v {

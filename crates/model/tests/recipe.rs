@@ -55,8 +55,13 @@ fn paths(t: &Tensor) -> Vec<Vec<Vec<Vec<Vec<f32>>>>> {
 
 #[test]
 fn each_layer_is_anchored_at_the_previous_layer_s_endpoints() {
-    let cfg =
-        config(DecoderRecipe { refine_anchors: true, anchor_relative: true, map_along_path: 0, output_scale: 1.0 });
+    let cfg = config(DecoderRecipe {
+        refine_anchors: true,
+        anchor_relative: true,
+        map_along_path: 0,
+        output_scale: 1.0,
+        state_context: false,
+    });
     let map = VarMap::new();
     let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
     let offsets = [[1.0, 0.0], [0.0, 2.0], [-0.5, 0.25]];

@@ -148,3 +148,34 @@ fn predictions_do_not_change_when_the_scene_moves() {
     let worst = base.iter().zip(&shifted).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
     assert!(worst < 1e-3, "largest change {worst}");
 }
+
+/// `target_state` holds both targets' last observed velocity (in units of
+/// `STATE_SPEED_UNIT`) and acceleration, read back from the agent channels of the batch.
+#[test]
+fn the_target_state_is_both_targets_kinematics() {
+    use nashformer_scene::token::agent_channel as ac;
+    let cfg = tiny();
+    let scenes: Vec<_> = (0..2).map(|i| tokenize(&synthetic_crossing(i), &cfg.tokenizer).unwrap()).collect();
+    let batch = collate(&scenes, &cfg.tokenizer, Padding::BatchMax).unwrap();
+    let input = ModelInput::from_batch(&batch, &cfg, &Device::Cpu).unwrap();
+    assert_eq!(input.target_state.dims(), &[4, 8]);
+    let state = input.target_state.to_vec2::<f32>().unwrap();
+    let (a, h, ca) = (batch.n_agents, batch.n_history, batch.agent_channels);
+    let after = ac::TIME_ONE_HOT + h;
+    for (view, row) in state.iter().enumerate() {
+        for slot in 0..2 {
+            let base = (view * a + slot) * h;
+            let step = (0..h).rev().find(|&t| batch.agents_valid[base + t] == 1).unwrap();
+            let ch = &batch.agents[(base + step) * ca..][..ca];
+            let want = [
+                ch[after + ac::after_time::VX] / STATE_SPEED_UNIT,
+                ch[after + ac::after_time::VY] / STATE_SPEED_UNIT,
+                ch[after + ac::after_time::AX],
+                ch[after + ac::after_time::AY],
+            ];
+            assert_eq!(&row[slot * 4..slot * 4 + 4], &want, "view {view} slot {slot}");
+        }
+    }
+    // The own agent moves (the crossing's targets drive), so the test is not all zeros.
+    assert!(state.iter().all(|r| r[0] > 0.0), "{state:?}");
+}

@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use candle_core::{DType, Device};
+use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
-use nashformer_losses::total_loss;
+use nashformer_losses::{total_loss, Targets};
 use nashformer_metrics::womd::{MetricsAccumulator, MotionMetricsConfig};
 use nashformer_model::{intention_points, NashFormer};
 
@@ -39,10 +39,14 @@ pub struct TrainRun {
     pub device: Device,
 }
 
-/// Mean WOMD headline metrics of the 6 most probable modes on a dataset; how spread the
-/// modes are (`top_mode_entropy`: entropy of which mode is the most probable, over the
-/// scenes, ln K at most, 0 when one mode always wins; `mode_entropy`: mean entropy of a
-/// scene's mode probabilities); and the mean coverage KL when a utility model is given.
+/// Mean WOMD headline metrics of the 6 most probable modes on a dataset (each the mean
+/// of the 3, 5 and 8 s rows); `ade_8s_top6` and `ade_8s_all_modes`, per scene the lowest
+/// joint ADE over the whole future (the mean of the two targets' ADE at every observed
+/// step, in metres) among the 6 most probable modes and among all K modes (what a perfect
+/// choice of 6 could reach at best); how spread the modes are (`top_mode_entropy`:
+/// entropy of which mode is the most probable, over the scenes, ln K at most, 0 when one
+/// mode always wins; `mode_entropy`: mean entropy of a scene's mode probabilities); and
+/// the mean coverage KL when a utility model is given.
 pub fn validate(
     model: &NashFormer,
     data: &Dataset,
@@ -55,10 +59,12 @@ pub fn validate(
     let cfg = model.config();
     let mut top_counts = vec![0usize; cfg.n_queries];
     let mut entropy_sum = 0.0f64;
+    let (mut ade_top, mut ade_all) = (0.0f64, 0.0f64);
     for start in (0..data.len()).step_by(batch_size) {
         let indices: Vec<usize> = (start..(start + batch_size).min(data.len())).collect();
-        let (input, _, batch) = data.batch(&indices, cfg, device)?;
+        let (input, targets, batch) = data.batch(&indices, cfg, device)?;
         let out = model.forward(&input)?;
+        let ades = mode_ades(&out.prediction().trajectories, &targets)?;
         if let Some(cov) = coverage {
             means.add(cov, &out, &batch, &data.scenes(&indices))?;
         }
@@ -67,6 +73,11 @@ pub fn validate(
         for (j, (all, probs)) in modes.into_iter().enumerate() {
             let top = predictions::top_modes(&probs, predictions::N_PREDICTIONS);
             top_counts[top[0]] += 1;
+            let best = |modes: &mut dyn Iterator<Item = usize>| {
+                modes.map(|m| f64::from(ades[j][m])).fold(f64::INFINITY, f64::min)
+            };
+            ade_top += best(&mut top.iter().copied());
+            ade_all += best(&mut (0..probs.len()));
             entropy_sum += entropy(probs.iter().map(|&p| f64::from(p)));
             let total: f32 = top.iter().map(|&m| probs[m]).sum();
             let chosen: Vec<_> = top.iter().map(|&m| all[m].clone()).collect();
@@ -87,12 +98,26 @@ pub fn validate(
         let shares = top_counts.iter().map(|&c| c as f64 / n_scenes as f64);
         metrics["top_mode_entropy"] = serde_json::json!(entropy(shares));
         metrics["mode_entropy"] = serde_json::json!(entropy_sum / n_scenes as f64);
+        metrics["ade_8s_top6"] = serde_json::json!(ade_top / n_scenes as f64);
+        metrics["ade_8s_all_modes"] = serde_json::json!(ade_all / n_scenes as f64);
     }
     if let (Some(kl), Some(equilibria)) = (means.kl(), means.equilibria()) {
         metrics["coverage_kl"] = serde_json::json!(kl);
         metrics["equilibria"] = serde_json::json!(equilibria);
     }
     Ok(metrics)
+}
+
+/// Each scene's joint ADE of every mode, `[B][K]` metres: `trajectories [B, 2, K, F, 7]`
+/// (each view's own agent in its frame) against `targets.future [B, 2, F, 4]` at its valid
+/// steps, the mean of the two agents.
+fn mode_ades(trajectories: &Tensor, targets: &Targets) -> candle_core::Result<Vec<Vec<f32>>> {
+    let pos = trajectories.narrow(4, 0, 2)?;
+    let gt = targets.future.narrow(3, 0, 2)?.unsqueeze(2)?;
+    let valid = targets.valid.unsqueeze(2)?;
+    let dist = pos.broadcast_sub(&gt)?.sqr()?.sum(4)?.sqrt()?.broadcast_mul(&valid)?;
+    let count = valid.sum(3)?.clamp(1.0, f64::INFINITY)?;
+    dist.sum(3)?.broadcast_div(&count)?.mean(1)?.to_vec2::<f32>()
 }
 
 /// Shannon entropy (nats) of a distribution.
