@@ -5,6 +5,7 @@ mod analyze;
 mod baseline;
 mod demo;
 mod eval;
+mod export_batch;
 mod generate;
 mod inspect;
 mod intention;
@@ -53,6 +54,9 @@ enum Command {
     /// Predict with a non-learned baseline (cv, cv-braking, lane-templates); writes the
     /// JSON input of `metrics`.
     Baseline(baseline::BaselineArgs),
+    /// One batch of a run's inputs, outputs, losses and gradients in a safetensors file,
+    /// for an independent implementation to check against (scripts/torch_reference.py).
+    ExportBatch(export_batch::ExportBatchArgs),
 }
 
 /// Runs a parsed command line.
@@ -70,5 +74,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Analyze(args) => analyze::run(args),
         Command::TrainUtility(args) => train_utility::run(args),
         Command::IntentionPoints(args) => intention::run(args),
+        Command::ExportBatch(args) => export_batch::run(args),
     }
 }

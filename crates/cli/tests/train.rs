@@ -335,3 +335,72 @@ fn the_default_recipe_beats_the_braking_baseline_without_collapsing() {
     assert!(model < baseline, "the model's validation minADE {model} is not below cv-braking's {baseline}");
     assert!(entropy > GUARD_ENTROPY_FLOOR, "the modes collapsed: top-mode entropy {entropy} <= {GUARD_ENTROPY_FLOOR}");
 }
+
+/// The header of a safetensors file: each tensor's dtype and shape, and the metadata.
+fn safetensors_header(path: &Path) -> serde_json::Value {
+    let bytes = std::fs::read(path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    serde_json::from_slice(&bytes[8..8 + n]).unwrap()
+}
+
+#[test]
+fn export_batch_writes_inputs_outputs_losses_and_every_gradient() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&data, 6, 4);
+    let cfg = config(dir.path(), 3, 2, 1e-3);
+    let run = dir.path().join("run");
+    let out = train(&[], &cfg, &data, &run);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let file = dir.path().join("batch.safetensors");
+    let export = |scenes: &str| {
+        bin()
+            .args(["export-batch", "--scenes", scenes, "--checkpoint"])
+            .arg(&run)
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(&file)
+            .output()
+            .unwrap()
+    };
+    let out = export("4");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let header = safetensors_header(&file);
+    let meta = &header["__metadata__"];
+    assert_eq!(meta["format"], "nashformer-export-batch/1");
+    assert_eq!(meta["step"], "3");
+    let saved: serde_json::Value = serde_json::from_str(meta["config"].as_str().unwrap()).unwrap();
+    let (k, layers) =
+        (saved["model"]["n_queries"].as_u64().unwrap(), saved["model"]["decoder_layers"].as_u64().unwrap());
+    let scenes: Vec<String> = serde_json::from_str(meta["scenes"].as_str().unwrap()).unwrap();
+    assert_eq!(scenes.len(), 4);
+    let shape = |name: &str| -> Vec<u64> {
+        header[name]["shape"]
+            .as_array()
+            .unwrap_or_else(|| panic!("no {name}"))
+            .iter()
+            .map(|d| d.as_u64().unwrap())
+            .collect()
+    };
+    assert_eq!(shape("input.agents")[0], 8);
+    assert_eq!(shape("target.future"), vec![4, 2, 80, 4]);
+    for i in 0..=layers {
+        assert_eq!(shape(&format!("output.layer.{i}.trajectories")), vec![4, 2, k, 80, 7]);
+        assert_eq!(shape(&format!("output.layer.{i}.logits")), vec![4, k]);
+    }
+    assert_eq!(shape("loss.total"), vec![1]);
+    assert_eq!(header["loss.positive"]["dtype"], "I64");
+    // A gradient for every weight of the checkpoint, of its shape.
+    let weights = safetensors_header(&run.join("checkpoint/weights.safetensors"));
+    let names: Vec<&String> = weights.as_object().unwrap().keys().filter(|k| *k != "__metadata__").collect();
+    assert!(names.len() > 50, "{}", names.len());
+    for name in names {
+        assert_eq!(header[format!("grad.{name}")]["shape"], weights[name]["shape"], "{name}");
+    }
+    // Too many scenes, or none, are refused with the count.
+    let out = export("100");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("only 6 scenes"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(!export("0").status.success());
+}

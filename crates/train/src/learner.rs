@@ -246,7 +246,7 @@ pub fn fit<L: Learner>(
 }
 
 /// One step's loss value, logged terms and gradients, summed over its micro-batches.
-pub(crate) struct BatchGradients {
+pub struct BatchGradients {
     /// The batch's loss.
     pub value: f32,
     /// Its logged terms.
@@ -259,7 +259,7 @@ pub(crate) struct BatchGradients {
 /// [`Learner::micro_batch`] rows weighted by its share of the rows, computed in
 /// parallel, then summed in micro-batch order (the same sums on any number of threads).
 /// Logged terms are the same weighted means (null where a micro-batch has none).
-pub(crate) fn batch_gradients<L: Learner>(learner: &L, step: usize, rows: &[usize]) -> anyhow::Result<BatchGradients> {
+pub fn batch_gradients<L: Learner>(learner: &L, step: usize, rows: &[usize]) -> anyhow::Result<BatchGradients> {
     let per = learner.micro_batch().clamp(1, rows.len().max(1));
     let n = rows.len().max(1) as f64;
     let parts: Vec<(f64, StepLoss, f32, GradStore)> = rows

@@ -11,6 +11,8 @@
 //! - [`game`]: the coverage loss's batch assembly (Mean Shift on a batch's samples, labels,
 //!   `KL(q || q*)`).
 //! - [`evaluation`]: WOMD metrics, coverage, outcome recall, curves; the baselines' scores.
+//! - [`export`]: one batch's inputs, outputs, losses and gradients for an independent
+//!   implementation to check against.
 //! - [`analysis`]: the game analysis of any model's joint predictions (JSON in, JSON out).
 //!
 //! ```no_run
@@ -29,6 +31,7 @@ pub mod config;
 pub mod data;
 pub mod device;
 pub mod evaluation;
+pub mod export;
 pub mod game;
 pub mod init;
 pub mod learner;
