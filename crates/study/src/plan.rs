@@ -46,25 +46,25 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// `nashformer demo`: about 12 minutes on 2 CPU cores.
+    /// `nashformer demo`: about 9 minutes on 2 CPU cores (8 min 40 s measured, docs/results.md).
     pub fn demo() -> Self {
         Self {
             name: "demo".into(),
             preset: "tiny".into(),
             n_queries: 32,
-            train_scenes: 5000,
+            train_scenes: 8000,
             val_scenes: 150,
             test_scenes: 300,
             seed: 0,
             utility_steps: 300,
-            predictor_steps: 1000,
+            predictor_steps: 1500,
             batch_size: 8,
             learning_rate: 3e-3,
             gamma: DEFAULT_GAMMA,
             bandwidth: DEFAULT_BANDWIDTH,
             rho: DEFAULT_RHO,
             scale: nashformer_game::AdvantageScale::Standardized,
-            validate_every: 250,
+            validate_every: 500,
             n_pictures: 3,
         }
     }
