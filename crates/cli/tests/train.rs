@@ -404,3 +404,46 @@ fn export_batch_writes_inputs_outputs_losses_and_every_gradient() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("only 6 scenes"), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(!export("0").status.success());
 }
+
+/// `--print-config` writes the resolved config with the flags applied, every key out, and
+/// what it prints is a config that `--config` reads back to the same text.
+#[test]
+fn print_config_is_a_template_that_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let print = |args: &[&str]| {
+        let out = bin().args(["train", "--print-config"]).args(args).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let text = print(&["--preset", "small", "--steps", "7", "--batch-size", "4", "--seed", "9"]);
+    let cfg: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(cfg["optim"]["steps"], 7);
+    assert_eq!(cfg["optim"]["batch_size"], 4);
+    assert_eq!(cfg["optim"]["micro_batch"], 2);
+    assert_eq!(cfg["seed"], 9);
+    assert_eq!(cfg["model"]["hidden"], 128);
+    assert!(cfg["model"]["decoder"]["map_along_path"].is_u64(), "{text}");
+    let path = dir.path().join("template.json");
+    std::fs::write(&path, &text).unwrap();
+    assert_eq!(print(&["--config", path.to_str().unwrap()]), text);
+    // A bad value is named before anything is printed.
+    let out = bin().args(["train", "--print-config", "--steps", "0"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("optim.steps = 0"));
+}
+
+#[test]
+fn a_run_stopped_by_max_steps_says_how_to_continue() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    generate(&data, 4, 6);
+    let cfg = config(dir.path(), 5, 2, 1e-3);
+    let run = dir.path().join("run");
+    let out = train(&["--max-steps", "2"], &cfg, &data, &run);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("stopped at step 2 of 5 (--max-steps); continue with --resume"), "{stderr}");
+    let out = train(&["--resume"], &cfg, &data, &run);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("stopped at step"));
+}

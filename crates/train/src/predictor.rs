@@ -200,6 +200,12 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
         batch_size,
     };
     fit(&mut learner, &run, &map, &mut optimizer, &schedule)?;
+    if schedule.last_step < cfg.optim.steps {
+        eprintln!(
+            "stopped at step {} of {} (--max-steps); continue with --resume",
+            schedule.last_step, cfg.optim.steps
+        );
+    }
     Ok(job.out)
 }
 

@@ -19,14 +19,14 @@ pub struct TrainArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Training data: Scenario TFRecord files or directories of them (e.g. from `generate`).
-    #[arg(long, required = true, num_args = 1..)]
+    #[arg(long, required_unless_present = "print_config", num_args = 1..)]
     data: Vec<PathBuf>,
     /// Validation data, scored with the WOMD metrics.
     #[arg(long, num_args = 1..)]
     val: Vec<PathBuf>,
     /// The run directory: config.json, metrics.jsonl, checkpoint/.
-    #[arg(long)]
-    out: PathBuf,
+    #[arg(long, required_unless_present = "print_config")]
+    out: Option<PathBuf>,
     /// Seed (overrides the config's).
     #[arg(long)]
     seed: Option<u64>,
@@ -51,6 +51,17 @@ pub struct TrainArgs {
     /// Intention points from `nashformer intention-points` (by default computed from --data).
     #[arg(long)]
     intention_points: Option<PathBuf>,
+    /// Optimiser steps of the run (overrides the config's `optim.steps`; a resumed run
+    /// keeps its saved config).
+    #[arg(long, conflicts_with = "resume")]
+    steps: Option<usize>,
+    /// Scenes per step (overrides the config's `optim.batch_size`).
+    #[arg(long, conflicts_with = "resume")]
+    batch_size: Option<usize>,
+    /// Print the resolved config (the preset or --config with every other flag applied,
+    /// every key written out) as JSON, a starting template for --config, and exit.
+    #[arg(long)]
+    print_config: bool,
 }
 
 pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
@@ -78,14 +89,30 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         game.gamma = args.gamma.unwrap_or(game.gamma);
         cfg.game = Some(game);
     }
+    if let Some(steps) = args.steps {
+        cfg.optim.steps = steps;
+    }
+    if let Some(batch_size) = args.batch_size {
+        cfg.optim.batch_size = batch_size;
+    }
     if args.max_steps == Some(0) {
         bail!("--max-steps must be at least 1");
     }
+    cfg.check()?;
+    if args.print_config {
+        let text = serde_json::to_string_pretty(&cfg)? + "\n";
+        // A closed pipe (`| head`) is not an error.
+        match std::io::Write::write_all(&mut std::io::stdout(), text.as_bytes()) {
+            Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => return Err(e.into()),
+            _ => return Ok(ExitCode::SUCCESS),
+        }
+    }
+    let out = args.out.context("--out is required")?;
     let job = TrainRun {
         cfg,
         train_files: tfrecord_files(&args.data)?,
         val_files: tfrecord_files(&args.val)?,
-        out: args.out,
+        out,
         resume: args.resume,
         overwrite: args.overwrite,
         max_steps: args.max_steps,
