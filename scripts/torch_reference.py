@@ -63,6 +63,7 @@ TRAJECTORY_CHANNELS = 7
 STEP_SECONDS = 0.1  # reference.rs
 PATH_STRIDE = 10  # model.rs: path points one second apart choose a query's map segments
 STATE_SPEED_UNIT = 10.0
+ANCHOR_MIN_SPEED = 2.0  # m/s: intention points in current_speed units scale by at least this
 LOG_SIGMA_RANGE = (-1.6094379124341004, 5.0)  # gmm_nll.rs: [ln 0.2, 5]
 RHO_LIMIT = 0.5
 
@@ -439,6 +440,11 @@ class NashFormer(nn.Module):
         ctx = [own, other, inp["other_pose"]] + ([inp["target_state"]] if rec["state_context"] else [])
         fused = self.fusion(torch.cat(ctx, dim=-1))  # [V, d]
         anchors = self.anchors.to(tokens.dtype).unsqueeze(0).expand(b, -1, -1, -1).reshape(v, k, 2)
+        if self.m.get("intention_unit", "metres") == "current_speed":
+            # Intention points in seconds at each view's own agent's current speed (>= 2 m/s).
+            own_v = inp["target_state"][:, 0:2].detach().float() * STATE_SPEED_UNIT
+            per_view = torch.clamp(torch.hypot(own_v[:, 0], own_v[:, 1]), min=ANCHOR_MIN_SPEED)
+            anchors = anchors * per_view.to(tokens.dtype)[:, None, None]
         queries = self.query_embedding(position_embedding(anchors, d)) + fused.unsqueeze(1)  # [V, K, d]
         scale = None
         if rec["output_scale"] != 1.0:
@@ -488,9 +494,10 @@ class NashFormer(nn.Module):
 # Losses
 # ---------------------------------------------------------------------------
 
-def positive_modes(trajectories, future, valid, intention_points, mode):
-    """The positive joint mode per scene [B] (numpy int64, no gradient): the intention
-    point (or, `nearest_prediction`, the predicted endpoints) nearest the ground-truth
+def positive_modes(trajectories, future, valid, anchors, mode):
+    """The positive joint mode per scene [B] (numpy int64, no gradient): the first layer's
+    anchors [B, 2, K, 2] (each view's intention points in metres; or, with
+    `nearest_prediction`, the predicted endpoints) nearest the ground-truth
     endpoints at each agent's last observed step, averaged over the two agents; first
     minimum on ties."""
     valid = valid.detach().float().numpy() > 0.5  # [B, 2, F]
@@ -505,9 +512,9 @@ def positive_modes(trajectories, future, valid, intention_points, mode):
         d = np.hypot(end[..., 0] - gt[:, :, None, 0], end[..., 1] - gt[:, :, None, 1])  # [B, 2, K]
         cost = (d[:, 0] + d[:, 1]) / np.float32(2)
     elif mode == "nearest_intention":
-        p = np.asarray(intention_points, dtype=np.float32).reshape(-1, 4)[None]  # [1, K, 4]
-        cost = (np.hypot(p[..., 0] - gt[:, None, 0, 0], p[..., 1] - gt[:, None, 0, 1])
-                + np.hypot(p[..., 2] - gt[:, None, 1, 0], p[..., 3] - gt[:, None, 1, 1])) / np.float32(2)
+        a = anchors.detach().float().numpy()  # [B, 2, K, 2]
+        d = np.hypot(a[..., 0] - gt[:, :, None, 0], a[..., 1] - gt[:, :, None, 1])  # [B, 2, K]
+        cost = (d[:, 0] + d[:, 1]) / np.float32(2)
     else:
         raise ValueError(f"unknown loss.positive {mode!r}")
     return np.argmin(cost, axis=-1).astype(np.int64)
@@ -553,7 +560,7 @@ def dense_future_loss(predicted, future, valid):
     return masked_mean((predicted - future).abs().sum(-1), valid)
 
 
-def total_loss(out, targets, intention_points, lc):
+def total_loss(out, targets, lc):
     """Per decoder layer alpha NLL + beta CE + w_v velocity, averaged over layers, plus
     w_d dense. Returns (total tensor, {"nll", "classification", "velocity", "dense"} means
     over layers as floats, the last layer's positive modes)."""
@@ -562,8 +569,8 @@ def total_loss(out, targets, intention_points, lc):
     positive = None
     n = len(out["layers"])
     for layer in out["layers"]:
-        positive = positive_modes(layer["trajectories"], targets["future"], targets["valid"], intention_points,
-                                  lc["positive"])
+        positive = positive_modes(layer["trajectories"], targets["future"], targets["valid"],
+                                  out["layers"][0]["anchors"], lc["positive"])
         chosen = gather_positive(layer["trajectories"], positive)
         nll = gmm_nll(chosen, targets["future"], targets["valid"])
         cls = classification_loss(layer["logits"], positive)
@@ -705,7 +712,7 @@ def cmd_check(args):
             record("output", f"layer.{i}.{key}", rel_err(layer[key], batch[f"output.layer.{i}.{key}"]))
     if out["dense_future"] is not None:
         record("output", "dense_future", rel_err(out["dense_future"], batch["output.dense_future"]))
-    total, parts, positive = total_loss(out, targets, m["intention_points"], lc)
+    total, parts, positive = total_loss(out, targets, lc)
     theirs_pos = batch["loss.positive"].numpy()
     if not np.array_equal(positive, theirs_pos):
         failures.append(f"loss positive modes: ours {positive.tolist()} candle {theirs_pos.tolist()}")
@@ -783,7 +790,7 @@ def float64_gradients(model, inp, targets, m, lc):
     exact = copy.deepcopy(model).double()
     exact.zero_grad()
     out = exact({k: t.double() for k, t in inp.items()})
-    total, _, _ = total_loss(out, {k: t.double() for k, t in targets.items()}, m["intention_points"], lc)
+    total, _, _ = total_loss(out, {k: t.double() for k, t in targets.items()}, lc)
     total.backward()
     return {n: (p.grad if p.grad is not None else torch.zeros_like(p)).detach() for n, p in exact.named_parameters()}
 
@@ -806,7 +813,7 @@ def cmd_time(args):
 
     def train_step():
         out = model(inp)
-        total, _, _ = total_loss(out, targets, m["intention_points"], lc)
+        total, _, _ = total_loss(out, targets, lc)
         for p in model.parameters():
             p.grad = None
         total.backward()
@@ -910,7 +917,7 @@ def cmd_selftest(args):
         assert layer["logits"].shape == (b, k) and layer["anchors"].shape == (b, 2, k, 2)
     if m["dense_future"]:
         assert out["dense_future"].shape == (b, 2, m["tokenizer"]["max_agents"], f, 4)
-    total, parts, positive = total_loss(out, targets, m["intention_points"], lc)
+    total, parts, positive = total_loss(out, targets, lc)
     assert torch.isfinite(total), total
     total.backward()
     none = [n for n, p in model.named_parameters()
@@ -923,7 +930,7 @@ def cmd_selftest(args):
     grads = {n: p.grad.clone() for n, p in model.named_parameters()}
     CANDLE_OPS = False
     model.zero_grad()
-    total2, _, _ = total_loss(model(inp), targets, m["intention_points"], lc)
+    total2, _, _ = total_loss(model(inp), targets, lc)
     total2.backward()
     worst = max(rel_err(p.grad, grads[n]) for n, p in model.named_parameters() if not structurally_zero(n))
     print(f"native relu/amax against candle's conventions: loss {abs(total2.item() - total.item()):.3g}, "
@@ -934,7 +941,7 @@ def cmd_selftest(args):
     # detached functions of the weights, which a finite difference would see.
     model64, m, lc, _, inp64, tg64 = random_case(args.preset, args.scenes, args.seed, torch.float64,
                                                  decoder={**DECODER_ORIGINAL, "output_scale": 2.0})
-    loss = total_loss(model64(inp64), tg64, m["intention_points"], lc)[0]
+    loss = total_loss(model64(inp64), tg64, lc)[0]
     loss.backward()
     named = dict(model64.named_parameters())
     rng = np.random.default_rng(1)
@@ -950,9 +957,9 @@ def cmd_selftest(args):
             eps = args.fd_eps
             old = flat[j].item()
             flat[j] = old + eps
-            up = total_loss(model64(inp64), tg64, m["intention_points"], lc)[0].item()
+            up = total_loss(model64(inp64), tg64, lc)[0].item()
             flat[j] = old - eps
-            down = total_loss(model64(inp64), tg64, m["intention_points"], lc)[0].item()
+            down = total_loss(model64(inp64), tg64, lc)[0].item()
             flat[j] = old
             fd, ad = (up - down) / (2 * eps), prm.grad.view(-1)[j].item()
             err = abs(fd - ad) / max(abs(fd), abs(ad), 1e-8)

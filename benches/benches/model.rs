@@ -40,7 +40,7 @@ fn model(c: &mut Criterion) {
         group.bench_with_input(BenchmarkId::new("train_step", preset), &preset, |b, _| {
             b.iter(|| {
                 let out = net.forward(&input).expect("forward");
-                let loss = total_loss(&out, &targets, &cfg.intention_points, &LossConfig::default()).expect("loss");
+                let loss = total_loss(&out, &targets, &LossConfig::default()).expect("loss");
                 black_box(loss.total.backward().expect("backward"))
             })
         });

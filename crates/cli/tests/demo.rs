@@ -113,3 +113,37 @@ fn quick_demo_writes_every_row_column_and_picture() {
     let stderr = String::from_utf8_lossy(&other.stderr);
     assert!(stderr.contains("different plan") && stderr.contains("study"), "{stderr}");
 }
+
+#[test]
+fn seeds_give_every_cell_a_spread_and_every_claim_a_verdict() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("study");
+    let out = demo(&dir, &["--seeds", "2"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("[10/10]"), "two more training stages: {stderr}");
+    for run in ["base", "game", "base-seed2", "game-seed2"] {
+        assert!(dir.join("runs").join(run).join("config.json").is_file(), "runs/{run}");
+    }
+    let seed_of = |run: &str| -> u64 {
+        let text = std::fs::read_to_string(dir.join("runs").join(run).join("config.json")).unwrap();
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()["seed"].as_u64().unwrap()
+    };
+    assert_eq!((seed_of("base"), seed_of("base-seed2")), (0, 1));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let columns = report["columns"].as_array().unwrap();
+    let ade = columns.iter().position(|c| c == "minADE").unwrap();
+    for row in report["rows"].as_array().unwrap() {
+        let sd = row["spread"][ade].as_f64().unwrap_or_else(|| panic!("a minADE spread in {row}"));
+        assert!(sd.is_finite() && sd >= 0.0, "{row}");
+    }
+    for claim in report["claims"].as_array().unwrap() {
+        let verdict = claim["verdict"].as_str().unwrap();
+        assert!(["supported", "contradicted", "tie", "not_measured"].contains(&verdict), "{claim}");
+        assert_eq!(claim["supported"].as_bool(), Some(verdict == "supported"), "{claim}");
+    }
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains(" ± "), "cells show mean ± standard deviation");
+    assert!(md.contains("over the 2 seeds"), "the claims say the spread is part of the margin");
+}

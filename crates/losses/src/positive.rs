@@ -27,12 +27,13 @@ fn last_valid(valid: &[f32], b: usize, f: usize) -> Vec<[usize; 2]> {
 ///
 /// # Shapes
 /// - `trajectories`: `[B, 2, K, F, 7]`; `future`: `[B, 2, F, 4]`; `valid`: `[B, 2, F]`
-/// - `intention_points`: `[K][4]` (needed by [`PositiveMode::NearestIntention`])
+/// - `anchors`: the first decoder layer's anchors, each view's own agent's intention
+///   point in metres in its frame, `[B, 2, K, 2]` (read by [`PositiveMode::NearestIntention`])
 pub fn positive_modes(
     trajectories: &Tensor,
     future: &Tensor,
     valid: &Tensor,
-    intention_points: &[[f32; 4]],
+    anchors: &Tensor,
     mode: PositiveMode,
 ) -> candle_core::Result<Vec<u32>> {
     let (b, _, k, f, c) = trajectories.dims5()?;
@@ -64,15 +65,21 @@ pub fn positive_modes(
             }
         }
         PositiveMode::NearestIntention => {
+            let anchors = f32s(anchors)?;
+            if anchors.len() != b * 2 * k * 2 {
+                candle_core::bail!("anchors hold {} values, expected [B, 2, K, 2] = {}", anchors.len(), b * 4 * k);
+            }
             for s in 0..b {
                 let (g0, g1) = (gt(s, 0), gt(s, 1));
-                let cost = |m: usize| {
-                    let p = intention_points[m];
-                    ((p[0] - g0[0]).hypot(p[1] - g0[1]) + (p[2] - g1[0]).hypot(p[3] - g1[1])) / 2.0
+                let point = |a: usize, m: usize| {
+                    let i = ((s * 2 + a) * k + m) * 2;
+                    [anchors[i], anchors[i + 1]]
                 };
-                out.push(
-                    (0..k.min(intention_points.len())).min_by(|&x, &y| cost(x).total_cmp(&cost(y))).unwrap_or(0) as u32
-                );
+                let cost = |m: usize| {
+                    let (p0, p1) = (point(0, m), point(1, m));
+                    ((p0[0] - g0[0]).hypot(p0[1] - g0[1]) + (p1[0] - g1[0]).hypot(p1[1] - g1[1])) / 2.0
+                };
+                out.push((0..k).min_by(|&x, &y| cost(x).total_cmp(&cost(y))).unwrap_or(0) as u32);
             }
         }
     }

@@ -51,19 +51,15 @@ pub struct LossBreakdown {
 }
 
 /// The loss of a forward pass.
-pub fn total_loss(
-    output: &ModelOutput,
-    targets: &Targets,
-    intention_points: &[[f32; 4]],
-    cfg: &LossConfig,
-) -> candle_core::Result<LossBreakdown> {
+pub fn total_loss(output: &ModelOutput, targets: &Targets, cfg: &LossConfig) -> candle_core::Result<LossBreakdown> {
     let n = output.layers.len() as f64;
     let mut total: Option<Tensor> = None;
     let (mut nll_sum, mut cls_sum, mut vel_sum) = (0.0, 0.0, 0.0);
     let mut last_positive = Vec::new();
+    // The positive intention is the first layer's anchors', the same for every layer (MTR).
+    let intentions = &output.layers.first().expect("at least one decoder layer").anchors;
     for layer in &output.layers {
-        let positive =
-            positive_modes(&layer.trajectories, &targets.future, &targets.valid, intention_points, cfg.positive)?;
+        let positive = positive_modes(&layer.trajectories, &targets.future, &targets.valid, intentions, cfg.positive)?;
         let chosen = gather_positive(&layer.trajectories, &positive)?;
         let nll = gmm_nll(&chosen, &targets.future, &targets.valid)?;
         let cls = classification_loss(&layer.logits, &positive)?;

@@ -102,10 +102,19 @@ fn positive_mode_is_the_nearest_prediction() {
         traj[i + 1] = future[(a * F + last) * 4 + 1];
     }
     let (t, fu, va) = tensors(&traj, &future, &valid);
-    assert_eq!(positive_modes(&t, &fu, &va, &[], PositiveMode::NearestPrediction).unwrap(), vec![0]);
+    let no_anchors = Tensor::zeros((1, 2, 2, 2), candle_core::DType::F64, &Device::Cpu).unwrap();
+    assert_eq!(positive_modes(&t, &fu, &va, &no_anchors, PositiveMode::NearestPrediction).unwrap(), vec![0]);
     // Agent 0's last observed step is 1 (future values 4, 5), agent 1's is 2 (20, 21).
-    let points = [[100.0, 0.0, 100.0, 0.0], [future[4] as f32, future[5] as f32, future[20] as f32, future[21] as f32]];
-    assert_eq!(positive_modes(&t, &fu, &va, &points, PositiveMode::NearestIntention).unwrap(), vec![1]);
+    // Anchors `[1, 2, K, 2]`: mode 0 far off for both agents, mode 1 on the ground truth.
+    let anchors = [100.0, 0.0, future[4], future[5], 100.0, 0.0, future[20], future[21]];
+    let anchors = Tensor::from_slice(&anchors, (1, 2, 2, 2), &Device::Cpu).unwrap();
+    assert_eq!(positive_modes(&t, &fu, &va, &anchors, PositiveMode::NearestIntention).unwrap(), vec![1]);
+    // Only one agent's anchor near: the mean over both agents decides (mode 0 wins when
+    // its far agent is nearer than mode 1's).
+    let mixed =
+        [future[4], future[5], future[4] + 9.0, future[5], future[20] + 3.0, future[21], future[20], future[21]];
+    let mixed = Tensor::from_slice(&mixed, (1, 2, 2, 2), &Device::Cpu).unwrap();
+    assert_eq!(positive_modes(&t, &fu, &va, &mixed, PositiveMode::NearestIntention).unwrap(), vec![0]);
 }
 
 /// Central differences of `loss` with respect to every input value against autograd.

@@ -4,6 +4,7 @@ use nashformer_scene::TokenizerConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::intention::IntentionUnit;
 
 /// How encoder tokens attend to each other.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -132,6 +133,10 @@ pub struct ModelConfig {
     /// own frame (see `intention_points`). Empty until computed.
     #[serde(default)]
     pub intention_points: Vec<[f32; 4]>,
+    /// The unit of `intention_points`: metres, or seconds at each agent's current speed
+    /// (docs/model.md). A config without it reads metres. By default, this is metres.
+    #[serde(default)]
+    pub intention_unit: IntentionUnit,
 }
 
 impl ModelConfig {
@@ -159,6 +164,7 @@ impl ModelConfig {
                 input_scale: 1.0,
                 map_type_one_hot: false,
                 intention_points: Vec::new(),
+                intention_unit: IntentionUnit::Metres,
             },
             "small" => ModelConfig {
                 tokenizer: TokenizerConfig { agent_futures: true, ..tok(32, 128) },
@@ -175,6 +181,7 @@ impl ModelConfig {
                 input_scale: 1.0,
                 map_type_one_hot: false,
                 intention_points: Vec::new(),
+                intention_unit: IntentionUnit::Metres,
             },
             "paper" => ModelConfig {
                 tokenizer: TokenizerConfig { agent_futures: true, ..tok(128, 768) },
@@ -191,6 +198,7 @@ impl ModelConfig {
                 input_scale: 1.0,
                 map_type_one_hot: false,
                 intention_points: Vec::new(),
+                intention_unit: IntentionUnit::Metres,
             },
             other => {
                 return Err(Error::Config {

@@ -1,19 +1,88 @@
 //! Joint intention points: k-means over the training set's joint endpoint pairs.
 
-use nashformer_scene::token::FUTURE_CHANNELS;
-use nashformer_scene::SceneTokens;
+use nashformer_scene::token::{agent_channel as ac, FUTURE_CHANNELS};
+use nashformer_scene::{SceneTokens, TargetView};
+use serde::{Deserialize, Serialize};
+
+/// The speed below which [`IntentionUnit::CurrentSpeed`] scales as if the agent drove at
+/// this many m/s, so that a standing agent's anchors do not all sit on it.
+pub const ANCHOR_MIN_SPEED: f32 = 2.0;
+
+/// What one unit of an intention point is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IntentionUnit {
+    /// Metres in the agent's frame, the same anchors in every scene (MTR). A config
+    /// without the field reads this.
+    #[default]
+    Metres,
+    /// Seconds at the agent's current speed (at least [`ANCHOR_MIN_SPEED`]): a point
+    /// `(x, y)` is the anchor `(x v, y v)` m, so that the anchors of a fast and a slow
+    /// agent span the same share of where each can get, and the k-means centres spend
+    /// themselves on where agents go (routes, who yields) rather than on how fast scenes are.
+    CurrentSpeed,
+}
+
+impl IntentionUnit {
+    /// The name configs use (`metres`, `current_speed`).
+    pub fn name(self) -> &'static str {
+        match self {
+            IntentionUnit::Metres => "metres",
+            IntentionUnit::CurrentSpeed => "current_speed",
+        }
+    }
+
+    /// Metres per unit for an agent moving at `speed` m/s.
+    pub fn metres_per_unit(self, speed: f32) -> f32 {
+        match self {
+            IntentionUnit::Metres => 1.0,
+            IntentionUnit::CurrentSpeed => speed.max(ANCHOR_MIN_SPEED),
+        }
+    }
+}
+
+/// The view's own agent's speed (m/s) at its last observed history step (0 when none is
+/// observed), as [`crate::ModelInput::target_state`] reads it.
+pub fn current_speed(view: &TargetView) -> f32 {
+    let h = if view.n_agents == 0 { 0 } else { view.agents_valid.len() / view.n_agents };
+    let Some(step) = (0..h).rev().find(|&t| view.agents_valid[t]) else { return 0.0 };
+    let channels = view.agents.len() / (view.n_agents * h);
+    let row = &view.agents[step * channels..(step + 1) * channels];
+    let after = ac::TIME_ONE_HOT + h;
+    row[after + ac::after_time::VX].hypot(row[after + ac::after_time::VY])
+}
 
 /// A scene's joint endpoint: each target's last observed future position in its own
-/// frame, `[x0, y0, x1, y1]`; `None` when a target has no observed future.
-pub fn endpoint_pair(tokens: &SceneTokens) -> Option<[f32; 4]> {
+/// frame, `[x0, y0, x1, y1]`, in `unit`; `None` when a target has no observed future.
+pub fn endpoint_pair(tokens: &SceneTokens, unit: IntentionUnit) -> Option<[f32; 4]> {
     let mut out = [0f32; 4];
     for (i, view) in tokens.views.iter().enumerate() {
         let f = view.future_valid.len() / 2;
         let last = (0..f).rev().find(|&t| view.future_valid[t])?;
-        out[2 * i] = view.future[last * FUTURE_CHANNELS];
-        out[2 * i + 1] = view.future[last * FUTURE_CHANNELS + 1];
+        let scale = unit.metres_per_unit(current_speed(view));
+        out[2 * i] = view.future[last * FUTURE_CHANNELS] / scale;
+        out[2 * i + 1] = view.future[last * FUTURE_CHANNELS + 1] / scale;
     }
     Some(out)
+}
+
+/// The distance (m) from a scene's ground-truth endpoints to its nearest joint intention
+/// point, the mean over both targets of each one's distance to its anchor, the nearest
+/// by that mean (the positive rule's cost); `None` when a target has no observed future.
+pub fn nearest_anchor_distance(tokens: &SceneTokens, points: &[[f32; 4]], unit: IntentionUnit) -> Option<f32> {
+    let mut ends = [[0f32; 2]; 2];
+    let mut scales = [1f32; 2];
+    for (i, view) in tokens.views.iter().enumerate() {
+        let f = view.future_valid.len() / 2;
+        let last = (0..f).rev().find(|&t| view.future_valid[t])?;
+        ends[i] = [view.future[last * FUTURE_CHANNELS], view.future[last * FUTURE_CHANNELS + 1]];
+        scales[i] = unit.metres_per_unit(current_speed(view));
+    }
+    let cost = |p: &[f32; 4]| {
+        (0..2).map(|i| (p[2 * i] * scales[i] - ends[i][0]).hypot(p[2 * i + 1] * scales[i] - ends[i][1])).sum::<f32>()
+            / 2.0
+    };
+    points.iter().map(cost).min_by(f32::total_cmp)
 }
 
 /// `k` centres of `points` by k-means (k-means++ seeding, then Lloyd's iterations until

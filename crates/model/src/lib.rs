@@ -21,7 +21,9 @@ pub mod rng;
 pub use config::{Attention, DecoderRecipe, ModelConfig};
 pub use error::{Error, Result};
 pub use input::{ModelInput, STATE_SPEED_UNIT};
-pub use intention::{endpoint_pair, intention_points};
+pub use intention::{
+    current_speed, endpoint_pair, intention_points, nearest_anchor_distance, IntentionUnit, ANCHOR_MIN_SPEED,
+};
 pub use layers::{position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
 pub use linear::Linear;
 pub use model::{LayerOutput, ModelOutput, NashFormer, TRAJECTORY_CHANNELS};

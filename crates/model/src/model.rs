@@ -10,6 +10,7 @@ use nashformer_scene::token::N_MAP_TYPES;
 use crate::config::ModelConfig;
 use crate::error::{Error, Result};
 use crate::input::ModelInput;
+use crate::intention::IntentionUnit;
 use crate::layers::{key_bias, position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
 use crate::linear::Linear;
 use crate::norm::LayerNorm;
@@ -249,6 +250,19 @@ fn first_reference(input: &ModelInput, anchors: &Tensor, n_future: usize) -> Res
     Ok(Tensor::from_vec(paths, (v, k, n_future, 2), anchors.device())?)
 }
 
+/// Metres per intention-point unit for each view's own agent, from its current speed in
+/// [`ModelInput::target_state`].
+///
+/// # Shapes
+/// - returns `[V, 1, 1]`
+fn anchor_scale(input: &ModelInput, unit: IntentionUnit) -> Result<Tensor> {
+    let state = input.target_state.flatten_all()?.to_vec1::<f32>()?;
+    let scale: Vec<f32> =
+        state.chunks(8).map(|s| unit.metres_per_unit(s[0].hypot(s[1]) * crate::input::STATE_SPEED_UNIT)).collect();
+    let v = scale.len();
+    Ok(Tensor::from_vec(scale, (v, 1, 1), input.target_state.device())?)
+}
+
 /// Future steps between the path points by which a query's map segments are chosen (1 s).
 const PATH_STRIDE: usize = 10;
 
@@ -377,6 +391,9 @@ impl NashFormer {
         let fused = self.fusion.forward(&fused)?;
         // Queries: each view's own anchors, embedded, plus the fused context.
         let mut anchors = self.anchors.unsqueeze(0)?.repeat((b, 1, 1, 1))?.reshape((v, k, 2))?;
+        if self.cfg.intention_unit != IntentionUnit::Metres {
+            anchors = anchors.broadcast_mul(&anchor_scale(input, self.cfg.intention_unit)?)?;
+        }
         let mut queries =
             self.query_embedding.forward(&position_embedding(&anchors, d)?)?.broadcast_add(&fused.unsqueeze(1)?)?;
         let recipe = self.cfg.decoder;

@@ -179,3 +179,53 @@ fn the_target_state_is_both_targets_kinematics() {
     // The own agent moves (the crossing's targets drive), so the test is not all zeros.
     assert!(state.iter().all(|r| r[0] > 0.0), "{state:?}");
 }
+
+/// With `IntentionUnit::CurrentSpeed`, the first layer's anchors are the points times each
+/// view's own agent's speed at the current step (at least `ANCHOR_MIN_SPEED`), read here
+/// from the scenario's states rather than the tokens.
+#[test]
+fn current_speed_anchors_scale_with_each_agents_speed() {
+    let mut cfg = tiny();
+    cfg.intention_unit = IntentionUnit::CurrentSpeed;
+    let map = VarMap::new();
+    let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+    let scenes: Vec<_> = (0..2).map(synthetic_crossing).collect();
+    let tokens: Vec<_> = scenes.iter().map(|s| tokenize(s, &cfg.tokenizer).unwrap()).collect();
+    let batch = collate(&tokens, &cfg.tokenizer, Padding::BatchMax).unwrap();
+    let input = ModelInput::from_batch(&batch, &cfg, &Device::Cpu).unwrap();
+    let anchors = model.forward(&input).unwrap().layers[0].anchors.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let k = cfg.n_queries;
+    for (b, (scene, t)) in scenes.iter().zip(&tokens).enumerate() {
+        for slot in 0..2 {
+            let state = scene.tracks[t.target_track_indices[slot]].states[scene.current_time_index];
+            let scale = state.vx.hypot(state.vy).max(ANCHOR_MIN_SPEED);
+            assert!(scale > ANCHOR_MIN_SPEED, "the scene's targets move");
+            for m in 0..k {
+                let p = cfg.intention_points[m];
+                for c in 0..2 {
+                    let got = anchors[((b * 2 + slot) * k + m) * 2 + c];
+                    let want = p[2 * slot + c] * scale;
+                    assert!(
+                        (got - want).abs() <= 1e-4 * want.abs().max(1.0),
+                        "scene {b} slot {slot} mode {m}: {got} vs {want}"
+                    );
+                }
+            }
+        }
+        // The unit's endpoints are the metric ones over the same speeds.
+        let metres = endpoint_pair(t, IntentionUnit::Metres).unwrap();
+        let seconds = endpoint_pair(t, IntentionUnit::CurrentSpeed).unwrap();
+        for slot in 0..2 {
+            let state = scene.tracks[t.target_track_indices[slot]].states[scene.current_time_index];
+            let scale = state.vx.hypot(state.vy);
+            for c in 0..2 {
+                let (m, s) = (metres[2 * slot + c], seconds[2 * slot + c] * scale);
+                assert!((m - s).abs() <= 1e-4 * m.abs().max(1.0), "{m} vs {s}");
+            }
+        }
+        // An anchor on the ground truth is 0 m from it in either unit.
+        let exact = [seconds];
+        assert!(nearest_anchor_distance(t, &exact, IntentionUnit::CurrentSpeed).unwrap() < 1e-3);
+        assert!(nearest_anchor_distance(t, &[metres], IntentionUnit::Metres).unwrap() < 1e-3);
+    }
+}

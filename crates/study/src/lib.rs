@@ -72,8 +72,10 @@ pub struct StudyResults {
     pub dir: PathBuf,
     /// The utility model's training summary.
     pub utility: UtilitySummary,
-    /// Per model (`MODELS` order): its evaluation on the test split.
+    /// Per model (`MODELS` order): its evaluation on the test split (the first seed's).
     pub reports: Vec<EvalReport>,
+    /// With [`Plan::seeds`] > 1, per further seed (`seed + 1`, ...) both models' evaluations.
+    pub seed_reports: Vec<Vec<EvalReport>>,
     /// Per model: the kept test scenes.
     pub details: Vec<Vec<SceneDetail>>,
     /// The baselines on the test split's scenes.
@@ -242,17 +244,27 @@ fn joint_intention_points(
     let t = stages.start("joint intention points (k-means over the training endpoints)");
     let model_cfg = TrainConfig::preset(&plan.preset)?.model;
     let train = Dataset::load(&tfrecord_files(std::slice::from_ref(&splits.train))?, &model_cfg)?;
-    let pairs = train.endpoint_pairs();
+    let unit = model_cfg.intention_unit;
+    let pairs = train.endpoint_pairs(unit);
     if pairs.is_empty() {
         bail!("{}: no scene with a target pair to compute intention points from", splits.train.display());
     }
     let points = intention_points(&pairs, plan.n_queries, plan.seed);
+    let distance = train.mean_anchor_distance(&points, unit);
     drop(train);
-    let text = serde_json::to_string_pretty(&serde_json::json!({ "k": plan.n_queries, "points": points }))?;
+    let text = serde_json::to_string_pretty(&serde_json::json!({
+        "k": plan.n_queries, "unit": unit.name(), "mean_distance_m": distance, "points": points
+    }))?;
     nashformer_scene::write_atomically(&dir.join("intention_points.json"), |mut f| {
         std::io::Write::write_all(&mut f, text.as_bytes())
     })?;
-    eprintln!("  {} points from {} endpoint pairs", points.len(), pairs.len());
+    eprintln!(
+        "  {} points ({}) from {} endpoint pairs, the nearest {:.2} m from a scene's endpoints on average",
+        points.len(),
+        unit.name(),
+        pairs.len(),
+        distance.unwrap_or(f64::NAN)
+    );
     stages.finish("intention points", t, false);
     Ok((model_cfg, points))
 }
@@ -303,22 +315,42 @@ fn train_predictors(
     utility_model: &Path,
     stages: &mut Stages,
 ) -> anyhow::Result<()> {
-    for (name, gamma) in [("base", 0.0), ("game", plan.gamma)] {
-        let what = if gamma > 0.0 {
-            format!("the game-aware predictor (gamma = {gamma})")
-        } else {
-            "the base predictor (gamma = 0)".to_string()
-        };
-        let t = stages.start(&what);
-        let cfg = predictor_config(plan, points, utility_model, gamma)?;
-        let reused = train_predictor(cfg, [&splits.train, &splits.val], &dir.join("runs").join(name))?;
-        stages.finish(&format!("train {name}"), t, reused);
+    for seed in 0..plan.seeds {
+        for (name, gamma) in [("base", 0.0), ("game", plan.gamma)] {
+            let mut what = if gamma > 0.0 {
+                format!("the game-aware predictor (gamma = {gamma})")
+            } else {
+                "the base predictor (gamma = 0)".to_string()
+            };
+            if plan.seeds > 1 {
+                what += &format!(", seed {} of {}", seed + 1, plan.seeds);
+            }
+            let t = stages.start(&what);
+            let mut cfg = predictor_config(plan, points, utility_model, gamma)?;
+            cfg.seed = plan.seed + seed as u64;
+            let reused = train_predictor(cfg, [&splits.train, &splits.val], &run_dir(dir, name, seed))?;
+            stages.finish(&format!("train {}", run_name(name, seed)), t, reused);
+        }
     }
     Ok(())
 }
 
-/// Both models' evaluation on the test split: the split, per model its report and its kept scenes.
-type Evaluated = (Dataset, Vec<EvalReport>, Vec<Vec<SceneDetail>>);
+/// A predictor's run name: `base`, `game` for the first seed, `base-seed2`, ... after it.
+fn run_name(model: &str, seed: usize) -> String {
+    match seed {
+        0 => model.to_string(),
+        s => format!("{model}-seed{}", s + 1),
+    }
+}
+
+/// A predictor's run directory (see [`run_name`]).
+fn run_dir(dir: &Path, model: &str, seed: usize) -> PathBuf {
+    dir.join("runs").join(run_name(model, seed))
+}
+
+/// Both models' evaluation on the test split: the split, per model its report and its kept
+/// scenes (the first seed's), and per further seed both models' reports.
+type Evaluated = (Dataset, Vec<EvalReport>, Vec<Vec<SceneDetail>>, Vec<Vec<EvalReport>>);
 
 /// Stage: evaluates both predictors on the test split.
 fn evaluate_models(
@@ -329,7 +361,11 @@ fn evaluate_models(
     utility_model: &Path,
     stages: &mut Stages,
 ) -> anyhow::Result<Evaluated> {
-    let t = stages.start("evaluating both predictors on the test split");
+    let t = stages.start(if plan.seeds > 1 {
+        "evaluating every predictor on the test split"
+    } else {
+        "evaluating both predictors on the test split"
+    });
     let device = Device::Cpu;
     let test = Dataset::load(&tfrecord_files(std::slice::from_ref(&splits.test))?, model_cfg)?;
     let labels = BenchmarkLabels::find(std::slice::from_ref(&splits.test))?;
@@ -342,28 +378,38 @@ fn evaluate_models(
     };
     let game = GameModule::load(&game_cfg)?;
     let keep: Vec<usize> = (0..test.len().min(40)).collect();
-    let (mut reports, mut details) = (Vec::new(), Vec::new());
-    for name in MODELS {
-        let (model, _, _) = load_trained(&dir.join("runs").join(name), &device)?;
-        let settings = EvalSettings {
-            samplers: samplers(),
-            batch_size: 16,
-            game: Some(&game),
-            labels: Some(&labels),
-            keep: keep.clone(),
-            device: device.clone(),
-        };
-        let mut progress = Progress::stderr();
-        let (report, kept) = evaluation::evaluate(&model, &test, &settings, &mut |done, total| {
-            progress.update(&format!("  {name}: {done}/{total} scenes"))
-        })?;
-        progress.finish();
-        eprint!("{}", evaluation::table(&report));
-        reports.push(report);
-        details.push(kept);
+    let (mut reports, mut details, mut seed_reports) = (Vec::new(), Vec::new(), Vec::new());
+    for seed in 0..plan.seeds {
+        let mut these = Vec::new();
+        for name in MODELS {
+            let (model, _, _) = load_trained(&run_dir(dir, name, seed), &device)?;
+            let settings = EvalSettings {
+                samplers: samplers(),
+                batch_size: 16,
+                game: Some(&game),
+                labels: Some(&labels),
+                keep: if seed == 0 { keep.clone() } else { Vec::new() },
+                device: device.clone(),
+            };
+            let mut progress = Progress::stderr();
+            let run = run_name(name, seed);
+            let (report, kept) = evaluation::evaluate(&model, &test, &settings, &mut |done, total| {
+                progress.update(&format!("  {run}: {done}/{total} scenes"))
+            })?;
+            progress.finish();
+            eprint!("{}", evaluation::table(&report));
+            these.push(report);
+            if seed == 0 {
+                details.push(kept);
+            }
+        }
+        match seed {
+            0 => reports = these,
+            _ => seed_reports.push(these),
+        }
     }
     stages.finish("evaluate", t, false);
-    Ok((test, reports, details))
+    Ok((test, reports, details, seed_reports))
 }
 
 /// Runs every stage of the study in `dir`; returns the results and writes the report.
@@ -371,7 +417,7 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
     plan.check()?;
     let started = Instant::now();
     save_plan(plan, dir)?;
-    let mut stages = Stages { times: Vec::new(), n: 8, done: 0 };
+    let mut stages = Stages { times: Vec::new(), n: 6 + 2 * plan.seeds, done: 0 };
     let data = dir.join("data");
     let splits = Splits { train: data.join("train"), val: data.join("val"), test: data.join("test") };
 
@@ -380,7 +426,8 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
     let utility = utility_stage(plan, dir, &splits, &mut stages)?;
     let utility_model = dir.join("utility").join("utility");
     train_predictors(plan, dir, &splits, &points, &utility_model, &mut stages)?;
-    let (test, reports, details) = evaluate_models(plan, dir, &splits, &model_cfg, &utility_model, &mut stages)?;
+    let (test, reports, details, seed_reports) =
+        evaluate_models(plan, dir, &splits, &model_cfg, &utility_model, &mut stages)?;
 
     let t = stages.start("the baselines on the test split (lane templates fitted on the training split)");
     let baselines = baselines::run(&splits.train, &test, &dir.join(baselines::TEMPLATES_FILE))?;
@@ -392,6 +439,7 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
         dir: dir.to_path_buf(),
         utility,
         reports,
+        seed_reports,
         details,
         baselines,
         test,

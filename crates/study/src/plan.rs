@@ -43,6 +43,15 @@ pub struct Plan {
     pub validate_every: usize,
     /// Test scenes drawn with their chosen modes.
     pub n_pictures: usize,
+    /// Predictors of each kind, trained from seeds `seed`, `seed + 1`, ... on the same data
+    /// and utility model; the report gives each cell's mean and standard deviation over
+    /// them, and a claim needs a difference beyond both spreads. A plan without it reads 1.
+    #[serde(default = "one")]
+    pub seeds: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl Plan {
@@ -66,6 +75,7 @@ impl Plan {
             scale: nashformer_game::AdvantageScale::Standardized,
             validate_every: 500,
             n_pictures: 3,
+            seeds: 1,
         }
     }
 
@@ -117,6 +127,7 @@ impl Plan {
             ("utility_steps", self.utility_steps as u64),
             ("predictor_steps", self.predictor_steps as u64),
             ("batch_size", self.batch_size as u64),
+            ("seeds", self.seeds as u64),
         ] {
             if v == 0 {
                 bail!("plan: {field} must be at least 1");

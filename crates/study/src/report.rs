@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::baselines;
 use super::figures::Picture;
 use super::{sampler_index, StudyResults, MODELS};
-use nashformer_train::evaluation::SamplerReport;
+use nashformer_train::evaluation::{EvalReport, SamplerReport};
 
 /// The report's columns, in order.
 pub const COLUMNS: [&str; 13] = [
@@ -35,8 +35,11 @@ pub struct Row {
     pub gt_loss: bool,
     /// The sampling method.
     pub method: String,
-    /// Values in [`COLUMNS`] order (`None`: not measured).
+    /// Values in [`COLUMNS`] order (`None`: not measured); with several seeds, the mean.
     pub values: Vec<Option<f64>>,
+    /// With several seeds, each value's standard deviation over them (n - 1 in the
+    /// denominator); `None` with one seed.
+    pub spread: Vec<Option<f64>>,
     /// The paper's numbers for this row in the same columns, where it gives them.
     pub paper: Vec<Option<f64>>,
 }
@@ -50,8 +53,89 @@ pub struct Claim {
     pub paper: String,
     /// What this run measured.
     pub measured: String,
-    /// Whether the measurement supports it.
+    /// Whether the measurement supports it: only a [`Verdict::Supported`] one.
     pub supported: bool,
+    /// What the measurement says, differences within [`CLAIM_MARGIN`] being ties.
+    pub verdict: Verdict,
+}
+
+/// A difference between two of a run's values counts only when it exceeds this share of
+/// the smaller one (and at least [`CLAIM_FLOOR`]); a smaller one is a tie, which is not
+/// support. Two per cent: about what a second training seed moves minADE by on the demo's
+/// plan (docs/model.md's ablation log), so a single run cannot claim less.
+pub const CLAIM_MARGIN: f64 = 0.02;
+
+/// The smallest difference that counts (the tables' rounding).
+pub const CLAIM_FLOOR: f64 = 1e-3;
+
+/// What a run says about a claim.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// The difference the claim states, beyond the margin.
+    Supported,
+    /// The opposite difference, beyond the margin.
+    Contradicted,
+    /// Within the margin: neither.
+    Tie,
+    /// A value is missing.
+    NotMeasured,
+}
+
+impl Verdict {
+    /// Whether `high` exceeds `low` by more than the margin ([`Verdict::Contradicted`] when
+    /// it is below by more, [`Verdict::Tie`] in between): [`CLAIM_MARGIN`] of the smaller,
+    /// at least [`CLAIM_FLOOR`], and at least `spread` (the two values' standard
+    /// deviations over seeds, summed; 0 with one seed).
+    pub fn above(high: Option<f64>, low: Option<f64>, spread: f64) -> Verdict {
+        let Some((h, l)) = high.zip(low) else { return Verdict::NotMeasured };
+        let margin = (CLAIM_MARGIN * h.abs().min(l.abs())).max(CLAIM_FLOOR).max(spread);
+        if h - l > margin {
+            Verdict::Supported
+        } else if l - h > margin {
+            Verdict::Contradicted
+        } else {
+            Verdict::Tie
+        }
+    }
+
+    /// Whether `low` is below `high` by more than the margin.
+    pub fn below(low: Option<f64>, high: Option<f64>, spread: f64) -> Verdict {
+        Verdict::above(high, low, spread)
+    }
+
+    /// All of `parts`: supported when every one is, contradicted when any is, otherwise
+    /// a tie (or not measured when one is missing).
+    pub fn all(parts: &[Verdict]) -> Verdict {
+        if parts.contains(&Verdict::NotMeasured) || parts.is_empty() {
+            Verdict::NotMeasured
+        } else if parts.iter().all(|&v| v == Verdict::Supported) {
+            Verdict::Supported
+        } else if parts.contains(&Verdict::Contradicted) {
+            Verdict::Contradicted
+        } else {
+            Verdict::Tie
+        }
+    }
+
+    /// A bound the claim states outright (`holds`), no margin involved.
+    pub fn bound(holds: Option<bool>) -> Verdict {
+        match holds {
+            None => Verdict::NotMeasured,
+            Some(true) => Verdict::Supported,
+            Some(false) => Verdict::Contradicted,
+        }
+    }
+
+    /// The report's word for it.
+    pub fn word(self) -> &'static str {
+        match self {
+            Verdict::Supported => "yes",
+            Verdict::Contradicted => "**no**",
+            Verdict::Tie => "**no** (a tie, within the margin)",
+            Verdict::NotMeasured => "**no** (not measured)",
+        }
+    }
 }
 
 /// The paper's Table 2 (ablation: KL, minADE, N_modes, H_Util, H_Yield, H_Follow, H_TTC)
@@ -98,21 +182,41 @@ fn row_values(kl: Option<f64>, s: &SamplerReport) -> Vec<Option<f64>> {
     ]
 }
 
-/// The table's rows: (GT loss off, on) x the study's samplers.
+/// The table's rows: (GT loss off, on) x the study's samplers; with several seeds, each
+/// cell's mean and standard deviation over them.
 pub fn rows(results: &StudyResults) -> Vec<Row> {
     let mut rows = Vec::new();
     for (m, _) in MODELS.iter().enumerate() {
         let report = &results.reports[m];
-        for s in &report.samplers {
+        let seeds: Vec<&EvalReport> =
+            std::iter::once(report).chain(results.seed_reports.iter().map(|r| &r[m])).collect();
+        for (i, s) in report.samplers.iter().enumerate() {
+            let per_seed: Vec<Vec<Option<f64>>> =
+                seeds.iter().map(|r| row_values(r.coverage_kl, &r.samplers[i])).collect();
+            let (values, spread) = (0..COLUMNS.len()).map(|c| mean_and_spread(per_seed.iter().map(|v| v[c]))).unzip();
             rows.push(Row {
                 gt_loss: m == 1,
                 method: s.sampler.clone(),
-                values: row_values(report.coverage_kl, s),
+                values,
+                spread,
                 paper: paper_row(m == 1, &s.sampler),
             });
         }
     }
     rows
+}
+
+/// The mean of the values and, with more than one, their standard deviation (n - 1); the
+/// mean is `None` when any is.
+fn mean_and_spread(values: impl Iterator<Item = Option<f64>>) -> (Option<f64>, Option<f64>) {
+    let Some(v) = values.collect::<Option<Vec<f64>>>() else { return (None, None) };
+    if v.is_empty() {
+        return (None, None);
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let spread = (v.len() > 1).then(|| (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt());
+    (Some(mean), spread)
 }
 
 fn value(rows: &[Row], gt_loss: bool, method: &str, column: &str) -> Option<f64> {
@@ -156,10 +260,27 @@ impl Claims<'_> {
         value(self.rows, gt_loss, method, column).map(round3)
     }
 
-    /// Adds a claim; an unmeasured one (`None`) is not supported.
-    fn push(&mut self, claim: &str, paper: &str, measured: String, supported: Option<bool>) {
-        let supported = supported.unwrap_or(false);
-        self.out.push(Claim { claim: claim.into(), paper: paper.into(), measured, supported });
+    /// A row's standard deviation over seeds (0 with one seed).
+    fn sd(&self, gt_loss: bool, method: &str, column: &str) -> f64 {
+        let c = COLUMNS.iter().position(|&x| x == column);
+        let row = self.rows.iter().find(|r| r.gt_loss == gt_loss && r.method == method);
+        row.zip(c).and_then(|(r, c)| r.spread[c]).unwrap_or(0.0)
+    }
+
+    /// Whether cell `high` exceeds cell `low` (each `(gt_loss, method)`) in `column`
+    /// beyond the margin and both spreads.
+    fn above(&self, high: (bool, &str), low: (bool, &str), column: &str) -> Verdict {
+        Verdict::above(
+            self.v(high.0, high.1, column),
+            self.v(low.0, low.1, column),
+            self.sd(high.0, high.1, column) + self.sd(low.0, low.1, column),
+        )
+    }
+
+    /// Adds a claim with its verdict.
+    fn push(&mut self, claim: &str, paper: &str, measured: String, verdict: Verdict) {
+        let supported = verdict == Verdict::Supported;
+        self.out.push(Claim { claim: claim.into(), paper: paper.into(), measured, supported, verdict });
     }
 }
 
@@ -170,32 +291,34 @@ fn coverage_claims(c: &mut Claims) {
         "The coverage loss lowers the held-out KL(q || q*).",
         "0.302 -> 0.104",
         format!("{} -> {}", fmt(kl0), fmt(kl1)),
-        kl0.zip(kl1).map(|(a, b)| b < a),
+        c.above((false, "NMS 2.5"), (true, "NMS 2.5"), "KL"),
     );
     let (n0, n1) = (c.v(false, "NMS 2.5", "N_modes"), c.v(true, "NMS 2.5", "N_modes"));
     c.push(
         "With the coverage loss, NMS (2.5 m) covers more equilibria.",
         "N_modes 1.575 -> 2.069",
         format!("N_modes {} -> {}", fmt(n0), fmt(n1)),
-        n0.zip(n1).map(|(a, b)| b > a),
+        c.above((true, "NMS 2.5"), (false, "NMS 2.5"), "N_modes"),
     );
+    // The highest of the other rows.
     let best = c
         .rows
         .iter()
+        .filter(|r| !(r.gt_loss && r.method == "NES 10"))
         .filter_map(|r| r.values[5].map(|n| (round3(n), r)))
         .max_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(n, r)| (n, format!("{} {}", if r.gt_loss { "game-aware" } else { "base" }, r.method)));
+        .map(|(n, r)| (n, (r.gt_loss, r.method.clone())));
     let nes = c.v(true, "NES 10", "N_modes");
     c.push(
         "The coverage loss with NES covers the most equilibria of all rows.",
         "N_modes 2.150, the highest",
         format!(
-            "{} (highest: {} with {})",
+            "{} (highest of the others: {} with {})",
             fmt(nes),
-            best.as_ref().map_or("-".into(), |b| b.1.clone()),
+            best.as_ref().map_or("-".into(), |b| format!("{} {}", if b.1 .0 { "game-aware" } else { "base" }, b.1 .1)),
             fmt(best.as_ref().map(|b| b.0))
         ),
-        nes.zip(best.as_ref()).map(|(n, b)| n >= b.0),
+        best.as_ref().map_or(Verdict::NotMeasured, |b| c.above((true, "NES 10"), (b.1 .0, &b.1 .1), "N_modes")),
     );
     let entropies = ["H_Util", "H_Yield", "H_Follow", "H_TTC"];
     let pairs: Vec<(Option<f64>, Option<f64>)> =
@@ -209,11 +332,9 @@ fn coverage_claims(c: &mut Claims) {
             .map(|(c, (a, b))| format!("{c} {} -> {}", fmt(*a), fmt(*b)))
             .collect::<Vec<_>>()
             .join(", "),
-        pairs
-            .iter()
-            .map(|(a, b)| a.zip(*b).map(|(a, b)| b > a))
-            .collect::<Option<Vec<bool>>>()
-            .map(|v| v.iter().all(|&x| x)),
+        Verdict::all(
+            &entropies.iter().map(|col| c.above((true, "NMS 2.5"), (false, "NMS 2.5"), col)).collect::<Vec<_>>(),
+        ),
     );
 }
 
@@ -229,44 +350,50 @@ fn accuracy_claims(results: &StudyResults, c: &mut Claims) {
             fmt(a1),
             a0.zip(a1).map_or("-".into(), |(a, b)| format!("{:+.1} %", 100.0 * (b / a - 1.0)))
         ),
-        a0.zip(a1).map(|(a, b)| b <= a * 1.05),
+        Verdict::bound(a0.zip(a1).map(|(a, b)| b <= a * 1.05)),
     );
     let (f24, nms) = (c.v(false, "FPS top 24", "minADE"), c.v(false, "NMS 2.5", "minADE"));
     c.push(
         "FPS gives up accuracy: on the base model FPS (top 24) has a higher minADE than NMS (2.5 m).",
         "1.370 against 0.961 m",
         format!("{} against {} m", fmt(f24), fmt(nms)),
-        f24.zip(nms).map(|(a, b)| a > b),
+        c.above((false, "FPS top 24"), (false, "NMS 2.5"), "minADE"),
     );
     let nes0 = c.v(false, "NES 10", "minADE");
     c.push(
-        "NES alone (base model) is at least as accurate as NMS (2.5 m).",
+        "NES alone (base model) is more accurate than NMS (2.5 m).",
         "minADE 0.944 against 0.961 m",
         format!("minADE {} against {} m", fmt(nes0), fmt(nms)),
-        nes0.zip(nms).map(|(a, b)| a <= b),
+        c.above((false, "NMS 2.5"), (false, "NES 10"), "minADE"),
     );
     let base = &results.reports[0].samplers[sampler_index("NMS 2.5")];
     let game = &results.reports[1].samplers[sampler_index("NES 10")];
     let curve: Vec<(usize, Option<f64>, Option<f64>)> =
         base.curve.iter().zip(&game.curve).map(|(b, g)| (b.n_samples, b.n_modes, g.n_modes)).collect();
-    let last = curve.last().and_then(|(_, b, g)| b.zip(*g)).map(|(b, g)| round3(g) > round3(b));
-    let never_below = curve
+    // At every number of samples not below beyond the margin, and above beyond it at the last.
+    let never_below: Vec<Verdict> = curve
         .iter()
-        .map(|(_, b, g)| b.zip(*g).map(|(b, g)| round3(g) >= round3(b)))
-        .collect::<Option<Vec<bool>>>()
-        .map(|v| v.iter().all(|&x| x));
+        .map(|&(_, b, g)| match Verdict::below(g.map(round3), b.map(round3), 0.0) {
+            Verdict::Supported => Verdict::Contradicted,
+            Verdict::NotMeasured => Verdict::NotMeasured,
+            _ => Verdict::Supported,
+        })
+        .collect();
+    let last =
+        curve.last().map_or(Verdict::NotMeasured, |&(_, b, g)| Verdict::above(g.map(round3), b.map(round3), 0.0));
+    let verdict = Verdict::all(&[Verdict::all(&never_below), last]);
     c.push(
         "The game-aware predictor with NES covers at least as many equilibria as the base with NMS at every number of chosen samples, and more at 6 (Fig. 5).",
         "no plateau for NashFormer; the base plateaus around the fourth sample",
         curve.iter().map(|(n, b, g)| format!("{n}: {} vs {}", fmt(*g), fmt(*b))).collect::<Vec<_>>().join("; "),
-        last.zip(never_below).map(|(a, b)| a && b),
+        verdict,
     );
     let (r0, r1) = (c.v(false, "NMS 2.5", "recall"), c.v(true, "NES 10", "recall"));
     c.push(
         "(The benchmark's own question, not a claim of the paper) Game-aware + NES recalls more of the ground-truth outcomes than base + NMS (2.5 m).",
         "not measured in the paper (WOMD has one logged future per scene)",
         format!("recall {} -> {}", fmt(r0), fmt(r1)),
-        r0.zip(r1).map(|(a, b)| b > a),
+        c.above((true, "NES 10"), (false, "NMS 2.5"), "recall"),
     );
 }
 
@@ -284,9 +411,11 @@ fn markdown_table(rows: &[Row], paper: bool) -> String {
             continue;
         }
         let _ = write!(s, "| {} | {} |", if r.gt_loss { "yes" } else { "no" }, r.method);
-        for (c, v) in COLUMNS.iter().zip(values) {
-            let text = match (*c, v) {
-                ("scenes", Some(v)) => format!("{v:.0}"),
+        for (i, (c, v)) in COLUMNS.iter().zip(values).enumerate() {
+            let spread = if paper { None } else { r.spread[i] };
+            let text = match (*c, v, spread) {
+                ("scenes", Some(v), _) => format!("{v:.0}"),
+                (_, Some(_), Some(sd)) => format!("{} ± {}", fmt(*v), fmt(Some(sd))),
                 _ => fmt(*v),
             };
             let _ = write!(s, " {text} |");
@@ -302,7 +431,7 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
     let claims = claims(results, &rows);
     let mut md = markdown_intro(results);
     md += &markdown_tables(results, &rows);
-    md += &markdown_claims(&claims);
+    md += &markdown_claims(&claims, results.plan.seeds);
     md += &markdown_closing(results, pictures);
     let dir = &results.dir;
     let json = report_json(results, &rows, &claims, pictures)?;
@@ -321,7 +450,7 @@ fn markdown_intro(results: &StudyResults) -> String {
     let _ = writeln!(
         md,
         "{} training, {} validation and {} test scenes of the built-in benchmark (seeds {}, {}, {}); \
-         predictor preset `{}` with K = {} joint queries, {} steps of {} scenes for each predictor, the same seed; \
+         predictor preset `{}` with K = {} joint queries, {} steps of {} scenes for each predictor, {}; \
          coverage loss weight gamma = {} for the game-aware one; Mean Shift bandwidth {} m. \
          Ran in {:.0} s on {} CPU core(s) ({}).\n",
         plan.train_scenes,
@@ -334,6 +463,14 @@ fn markdown_intro(results: &StudyResults) -> String {
         plan.n_queries,
         plan.predictor_steps,
         plan.batch_size,
+        match plan.seeds {
+            1 => format!("both from seed {}", plan.seed),
+            n => format!(
+                "{n} of each from seeds {} to {} (each cell: mean ± standard deviation)",
+                plan.seed,
+                plan.seed + n as u64 - 1
+            ),
+        },
         plan.gamma,
         plan.bandwidth,
         results.total_seconds,
@@ -393,26 +530,24 @@ fn equilibria_section(results: &StudyResults) -> String {
 }
 
 /// The markdown's section with the paper's claims against this run.
-fn markdown_claims(claims: &[Claim]) -> String {
+fn markdown_claims(claims: &[Claim], seeds: usize) -> String {
     let mut md = String::from(
         "## The paper's claims against this run\n\n| claim | paper | this run | supported |\n|---|---|---|---|\n",
     );
     for c in claims {
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {} |",
-            c.claim,
-            c.paper,
-            c.measured,
-            if c.supported { "yes" } else { "**no**" }
-        );
+        let _ = writeln!(md, "| {} | {} | {} | {} |", c.claim, c.paper, c.measured, c.verdict.word());
     }
     let n_yes = claims.iter().filter(|c| c.supported).count();
     let _ = writeln!(
         md,
-        "\n{n_yes} of {} supported by this run. One seed and one run per model: differences smaller than a few \
-         hundredths are within what another seed could change.\n",
-        claims.len()
+        "\n{n_yes} of {} supported by this run. A difference counts only beyond {:.0} % of the smaller value \
+         (and at least {CLAIM_FLOOR}, the tables' rounding){}; a smaller one is a tie, and a tie is not support.\n",
+        claims.len(),
+        100.0 * CLAIM_MARGIN,
+        match seeds {
+            1 => ". One seed per model: run with `--seeds 3` to see the spread".to_string(),
+            n => format!(" and beyond the two cells' standard deviations over the {n} seeds, summed"),
+        }
     );
     md
 }
@@ -480,4 +615,60 @@ fn report_json(
 fn write_text(path: &Path, text: &str) -> anyhow::Result<()> {
     nashformer_scene::write_atomically(path, |mut f| std::io::Write::write_all(&mut f, text.as_bytes()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_difference_counts_only_beyond_the_margin() {
+        // 2 % of the smaller value: 2.0 against 2.05 differs by 0.05 > 0.04, 2.03 by 0.03.
+        assert_eq!(Verdict::above(Some(2.05), Some(2.0), 0.0), Verdict::Supported);
+        assert_eq!(Verdict::above(Some(2.03), Some(2.0), 0.0), Verdict::Tie);
+        assert_eq!(Verdict::above(Some(2.0), Some(2.0), 0.0), Verdict::Tie, "a tie is not support");
+        assert_eq!(Verdict::above(Some(1.9), Some(2.0), 0.0), Verdict::Contradicted);
+        assert_eq!(Verdict::below(Some(1.9), Some(2.0), 0.0), Verdict::Supported);
+        assert_eq!(Verdict::above(None, Some(2.0), 0.0), Verdict::NotMeasured);
+        // Near zero the floor (the tables' rounding) decides: 0.0015 against 0.001 counts.
+        assert_eq!(Verdict::above(Some(0.0015), Some(0.001), 0.0), Verdict::Tie);
+        assert_eq!(Verdict::above(Some(0.0025), Some(0.001), 0.0), Verdict::Supported);
+        // With seeds, the spread decides beyond the stated margin: 2.05 against 2.0 with
+        // standard deviations summing to 0.06 is a tie.
+        assert_eq!(Verdict::above(Some(2.05), Some(2.0), 0.06), Verdict::Tie);
+        assert_eq!(Verdict::above(Some(2.1), Some(2.0), 0.06), Verdict::Supported);
+    }
+
+    #[test]
+    fn all_parts_must_hold() {
+        use Verdict::*;
+        assert_eq!(Verdict::all(&[Supported, Supported]), Supported);
+        assert_eq!(Verdict::all(&[Supported, Tie]), Tie);
+        assert_eq!(Verdict::all(&[Tie, Contradicted]), Contradicted);
+        assert_eq!(Verdict::all(&[Supported, NotMeasured]), NotMeasured);
+        assert_eq!(Verdict::all(&[]), NotMeasured);
+        assert_eq!(Verdict::bound(Some(true)), Supported);
+        assert_eq!(Verdict::bound(Some(false)), Contradicted);
+    }
+
+    /// A claim whose two rows are equal is a tie in the report, not support.
+    #[test]
+    fn equal_rows_support_nothing() {
+        let row = |gt_loss: bool, method: &str| Row {
+            gt_loss,
+            method: method.into(),
+            values: vec![Some(1.0); COLUMNS.len()],
+            spread: vec![None; COLUMNS.len()],
+            paper: vec![None; COLUMNS.len()],
+        };
+        let rows: Vec<Row> =
+            [false, true].iter().flat_map(|&g| ["NMS 2.5", "NES 10", "FPS top 24"].map(|m| row(g, m))).collect();
+        let mut c = Claims { rows: &rows, out: Vec::new() };
+        coverage_claims(&mut c);
+        assert!(!c.out.is_empty());
+        for claim in &c.out {
+            assert_eq!(claim.verdict, Verdict::Tie, "{}", claim.claim);
+            assert!(!claim.supported);
+        }
+    }
 }

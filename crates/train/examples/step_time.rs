@@ -76,7 +76,7 @@ impl Learner for Exported<'_> {
     fn loss(&self, _step: usize, rows: &[usize]) -> anyhow::Result<StepLoss> {
         let (input, targets) = self.rows(rows)?;
         let out = self.model.forward(&input)?;
-        let loss = total_loss(&out, &targets, &self.cfg.model.intention_points, &self.cfg.loss)?;
+        let loss = total_loss(&out, &targets, &self.cfg.loss)?;
         Ok(StepLoss { total: loss.total, terms: serde_json::Map::new() })
     }
 
@@ -140,7 +140,7 @@ fn main() -> anyhow::Result<()> {
         let s = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
         let out = model.forward(&input)?;
-        let loss = total_loss(&out, &targets, &cfg.model.intention_points, &cfg.loss)?;
+        let loss = total_loss(&out, &targets, &cfg.loss)?;
         optimizer.step(&loss.total.backward()?, 1e-4, cfg.optim.grad_clip)?;
         let w = t.elapsed().as_secs_f64() * 1e3;
         // The first two rounds warm the allocator and the caches.

@@ -6,7 +6,7 @@ use anyhow::{bail, Context};
 use candle_core::Device;
 use nashformer_losses::Targets;
 use nashformer_model::rng::XorShift64;
-use nashformer_model::{ModelConfig, ModelInput};
+use nashformer_model::{IntentionUnit, ModelConfig, ModelInput};
 use nashformer_scene::{collate, tokenize, Padding, ReadOptions, Scenario, ScenarioReader, SceneTokens};
 
 /// The TFRecord files of `inputs`: files as given, directories by their `*.tfrecord` files.
@@ -78,9 +78,18 @@ impl Dataset {
     }
 
     /// The joint endpoint pairs `[x0, y0, x1, y1]` of the scenes whose targets both have
-    /// a valid final state (what the intention points are fitted to).
-    pub fn endpoint_pairs(&self) -> Vec<[f32; 4]> {
-        self.tokens.iter().filter_map(nashformer_model::endpoint_pair).collect()
+    /// a valid final state (what the intention points are fitted to), in `unit`.
+    pub fn endpoint_pairs(&self, unit: IntentionUnit) -> Vec<[f32; 4]> {
+        self.tokens.iter().filter_map(|t| nashformer_model::endpoint_pair(t, unit)).collect()
+    }
+
+    /// The mean distance (m) from each scene's ground-truth endpoints to its nearest joint
+    /// intention point (see [`nashformer_model::nearest_anchor_distance`]), over the
+    /// scenes where both targets have a valid final state; `None` when there is none.
+    pub fn mean_anchor_distance(&self, points: &[[f32; 4]], unit: IntentionUnit) -> Option<f64> {
+        let d: Vec<f32> =
+            self.tokens.iter().filter_map(|t| nashformer_model::nearest_anchor_distance(t, points, unit)).collect();
+        (!d.is_empty()).then(|| d.iter().map(|&x| f64::from(x)).sum::<f64>() / d.len() as f64)
     }
 
     /// The scenarios at `indices` with their target pairs (track indices).

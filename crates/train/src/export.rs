@@ -70,7 +70,7 @@ pub fn export_batch(run: &Path, data: &[PathBuf], n_scenes: usize, out: &Path) -
     let rows: Vec<usize> = (0..n_scenes).collect();
     let (input, targets, _) = dataset.batch(&rows, &cfg.model, &device)?;
     let output = model.forward(&input)?;
-    let loss = total_loss(&output, &targets, &cfg.model.intention_points, &cfg.loss)?;
+    let loss = total_loss(&output, &targets, &cfg.loss)?;
     let grads = loss.total.backward()?;
 
     let mut tensors = input_tensors(&input);

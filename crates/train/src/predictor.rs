@@ -213,9 +213,16 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
 /// config has none.
 fn fill_intention_points(cfg: &mut TrainConfig, train: &Dataset) {
     if cfg.model.intention_points.is_empty() {
-        let pairs = train.endpoint_pairs();
+        let unit = cfg.model.intention_unit;
+        let pairs = train.endpoint_pairs(unit);
         cfg.model.intention_points = intention_points(&pairs, cfg.model.n_queries, cfg.seed);
-        eprintln!("computed {} joint intention points from {} endpoint pairs", cfg.model.n_queries, pairs.len());
+        let distance = train.mean_anchor_distance(&cfg.model.intention_points, unit).unwrap_or(f64::NAN);
+        eprintln!(
+            "computed {} joint intention points ({}) from {} endpoint pairs: the nearest is {distance:.2} m from a scene's endpoints on average",
+            cfg.model.n_queries,
+            unit.name(),
+            pairs.len()
+        );
     }
 }
 
@@ -243,7 +250,7 @@ impl Learner for Predictor<'_> {
     fn loss(&self, _step: usize, rows: &[usize]) -> anyhow::Result<StepLoss> {
         let (input, targets, batch) = self.train.batch(rows, &self.cfg.model, &self.device)?;
         let out = self.model.forward(&input)?;
-        let mut loss = total_loss(&out, &targets, &self.cfg.model.intention_points, &self.cfg.loss)?;
+        let mut loss = total_loss(&out, &targets, &self.cfg.loss)?;
         let mut coverage = None;
         if let Some(game) = self.game.filter(|g| g.cfg.gamma > 0.0) {
             let l_cov = game.loss(&out, &batch, &self.train.scenes(rows))?;

@@ -36,6 +36,11 @@ pub struct PlanOverrides {
     /// Mean Shift bandwidth in metres (10 by default).
     #[arg(long)]
     bandwidth: Option<f32>,
+    /// Predictors of each kind, from seeds seed, seed + 1, ... (1 by default): every cell
+    /// of the report becomes a mean and standard deviation, and a claim needs a difference
+    /// beyond both spreads. Each seed adds both predictors' training time.
+    #[arg(long)]
+    seeds: Option<usize>,
 }
 
 impl PlanOverrides {
@@ -52,6 +57,7 @@ impl PlanOverrides {
         plan.seed = self.seed.unwrap_or(plan.seed);
         plan.gamma = self.gamma.unwrap_or(plan.gamma);
         plan.bandwidth = self.bandwidth.unwrap_or(plan.bandwidth);
+        plan.seeds = self.seeds.unwrap_or(plan.seeds);
         plan
     }
 }

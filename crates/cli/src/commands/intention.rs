@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::bail;
-use nashformer_model::{intention_points, ModelConfig};
+use nashformer_model::{intention_points, IntentionUnit, ModelConfig};
 
 use nashformer_train::data::{tfrecord_files, Dataset};
 
@@ -26,6 +26,18 @@ pub struct IntentionArgs {
     /// k-means seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// The points' unit: `metres`, or `current-speed` (seconds at each target's current
+    /// speed; the model config's `intention_unit` must say the same). By default, the
+    /// preset's.
+    #[arg(long, value_enum)]
+    unit: Option<Unit>,
+}
+
+/// `--unit` values.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Unit {
+    Metres,
+    CurrentSpeed,
 }
 
 pub fn run(args: IntentionArgs) -> anyhow::Result<ExitCode> {
@@ -34,7 +46,12 @@ pub fn run(args: IntentionArgs) -> anyhow::Result<ExitCode> {
     }
     let cfg = ModelConfig::preset(&args.preset)?;
     let data = Dataset::load(&tfrecord_files(&args.data)?, &cfg)?;
-    let pairs = data.endpoint_pairs();
+    let unit = match args.unit {
+        Some(Unit::Metres) => IntentionUnit::Metres,
+        Some(Unit::CurrentSpeed) => IntentionUnit::CurrentSpeed,
+        None => cfg.intention_unit,
+    };
+    let pairs = data.endpoint_pairs(unit);
     if pairs.len() < args.k {
         bail!(
             "--k {}: only {} endpoint pairs in the data, so points would repeat; use --k {} or less, or more data",
@@ -44,10 +61,19 @@ pub fn run(args: IntentionArgs) -> anyhow::Result<ExitCode> {
         );
     }
     let points = intention_points(&pairs, args.k, args.seed);
-    let text = serde_json::to_string_pretty(
-        &serde_json::json!({ "k": args.k, "seed": args.seed, "n_pairs": pairs.len(), "points": points }),
-    )?;
+    let distance = data.mean_anchor_distance(&points, unit);
+    let text = serde_json::to_string_pretty(&serde_json::json!({
+        "k": args.k, "seed": args.seed, "unit": unit.name(), "n_pairs": pairs.len(),
+        "mean_distance_m": distance, "points": points
+    }))?;
     nashformer_scene::write_atomically(&args.out, |mut f| std::io::Write::write_all(&mut f, text.as_bytes()))?;
+    eprintln!(
+        "{} points ({}) from {} endpoint pairs: the nearest is {:.2} m from a scene's endpoints on average",
+        points.len(),
+        unit.name(),
+        pairs.len(),
+        distance.unwrap_or(f64::NAN)
+    );
     println!("{}", args.out.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context};
 
+use nashformer_model::IntentionUnit;
 use nashformer_train::config::{GameConfig, TrainConfig};
 use nashformer_train::data::tfrecord_files;
 use nashformer_train::predictor::{train_predictor as run, TrainRun};
@@ -83,6 +84,13 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         cfg.model.intention_points = serde_json::from_value(value["points"].clone())
             .with_context(|| format!("{}: `points` must be a list of [x0, y0, x1, y1]", path.display()))?;
         cfg.model.n_queries = cfg.model.intention_points.len();
+        // The points' unit comes with them (files written before units existed are metres).
+        cfg.model.intention_unit = match value.get("unit") {
+            None => IntentionUnit::Metres,
+            Some(u) => serde_json::from_value(u.clone()).with_context(|| {
+                format!("{}: `unit` must be \"metres\" or \"current_speed\", not {u}", path.display())
+            })?,
+        };
     }
     if let Some(utility) = &args.utility {
         let mut game = GameConfig::new(utility);
