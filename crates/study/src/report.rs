@@ -431,7 +431,7 @@ pub fn write(results: &StudyResults, pictures: &[Picture]) -> anyhow::Result<Pat
     let claims = claims(results, &rows);
     let mut md = markdown_intro(results);
     md += &markdown_tables(results, &rows);
-    md += &markdown_claims(&claims, results.plan.seeds);
+    md += &markdown_claims(&claims, &rows, results.plan.seeds);
     md += &markdown_closing(results, pictures);
     let dir = &results.dir;
     let json = report_json(results, &rows, &claims, pictures)?;
@@ -530,10 +530,14 @@ fn equilibria_section(results: &StudyResults) -> String {
 }
 
 /// The markdown's section with the paper's claims against this run.
-fn markdown_claims(claims: &[Claim], seeds: usize) -> String {
-    let mut md = String::from(
-        "## The paper's claims against this run\n\n| claim | paper | this run | supported |\n|---|---|---|---|\n",
-    );
+fn markdown_claims(claims: &[Claim], rows: &[Row], seeds: usize) -> String {
+    let mut md = String::from("## The paper's claims against this run\n\n");
+    if predictors_indistinguishable(rows) {
+        md += "**Warning: the base and the game-aware predictor tie in every measured cell of every method** \
+               (within the margin below): this run cannot tell them apart, most likely because it is too short \
+               to train either. No claim below that compares them can be supported.\n\n";
+    }
+    md += "| claim | paper | this run | supported |\n|---|---|---|---|\n";
     for c in claims {
         let _ = writeln!(md, "| {} | {} | {} | {} |", c.claim, c.paper, c.measured, c.verdict.word());
     }
@@ -550,6 +554,23 @@ fn markdown_claims(claims: &[Claim], seeds: usize) -> String {
         }
     );
     md
+}
+
+/// Whether every row of the base predictor ties with the game-aware one's for the same
+/// method in every column both measure (see [`Verdict::above`]).
+fn predictors_indistinguishable(rows: &[Row]) -> bool {
+    let c = Claims { rows, out: Vec::new() };
+    let pairs: Vec<(&Row, &Row)> = rows
+        .iter()
+        .filter(|r| !r.gt_loss)
+        .filter_map(|b| rows.iter().find(|g| g.gt_loss && g.method == b.method).map(|g| (b, g)))
+        .collect();
+    !pairs.is_empty()
+        && pairs.iter().all(|(b, _)| {
+            COLUMNS.iter().filter(|&&col| col != "scenes").all(|col| {
+                matches!(c.above((true, &b.method), (false, &b.method), col), Verdict::Tie | Verdict::NotMeasured)
+            })
+        })
 }
 
 /// The markdown's pictures, stage times, utility model summary and file list.
@@ -670,5 +691,11 @@ mod tests {
             assert_eq!(claim.verdict, Verdict::Tie, "{}", claim.claim);
             assert!(!claim.supported);
         }
+        assert!(predictors_indistinguishable(&rows), "equal rows: the report warns");
+        assert!(markdown_claims(&c.out, &rows, 1).contains("cannot tell them apart"));
+        let mut apart = rows.clone();
+        apart[3].values[1] = Some(1.5); // the game-aware NMS 2.5 row's minADE
+        assert!(!predictors_indistinguishable(&apart));
+        assert!(!markdown_claims(&c.out, &apart, 1).contains("cannot tell them apart"));
     }
 }
