@@ -129,6 +129,11 @@ pub struct ModelConfig {
     /// number, as before). By default, this is false.
     #[serde(default)]
     pub map_type_one_hot: bool,
+    /// A layer norm inside the agent and map polyline encoders' per-point MLPs, before
+    /// each ReLU ([`crate::Mlp::with_norm`]). A config without it reads false (no norm, as
+    /// before). By default, this is false.
+    #[serde(default)]
+    pub polyline_norm: bool,
     /// Joint intention points, `[n_queries][4]`: both targets' endpoints, each in its
     /// own frame (see `intention_points`). Empty until computed.
     #[serde(default)]
@@ -163,6 +168,7 @@ impl ModelConfig {
                 decoder: DecoderRecipe::default(),
                 input_scale: 1.0,
                 map_type_one_hot: false,
+                polyline_norm: false,
                 intention_points: Vec::new(),
                 intention_unit: IntentionUnit::Metres,
             },
@@ -180,6 +186,7 @@ impl ModelConfig {
                 decoder: DecoderRecipe::default(),
                 input_scale: 1.0,
                 map_type_one_hot: false,
+                polyline_norm: false,
                 intention_points: Vec::new(),
                 intention_unit: IntentionUnit::Metres,
             },
@@ -197,6 +204,7 @@ impl ModelConfig {
                 decoder: DecoderRecipe::default(),
                 input_scale: 1.0,
                 map_type_one_hot: false,
+                polyline_norm: false,
                 intention_points: Vec::new(),
                 intention_unit: IntentionUnit::Metres,
             },

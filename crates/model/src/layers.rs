@@ -11,10 +11,13 @@ use crate::norm::LayerNorm;
 /// Large negative bias that masks attention scores and max-pooling.
 pub(crate) const NEG: f64 = -1e9;
 
-/// `Linear -> ReLU -> ... -> Linear` over the last dimension.
+/// `Linear -> ReLU -> ... -> Linear` over the last dimension, optionally with a layer
+/// norm before each ReLU (`Linear -> LayerNorm -> ReLU`, as MTR's polyline MLPs have a
+/// batch norm there).
 #[derive(Debug, Clone)]
 pub struct Mlp {
     layers: Vec<Linear>,
+    norms: Vec<LayerNorm>,
 }
 
 impl Mlp {
@@ -22,7 +25,19 @@ impl Mlp {
     pub fn new(dims: &[usize], vb: VarBuilder) -> Result<Self> {
         let layers =
             dims.windows(2).enumerate().map(|(i, w)| Linear::new(w[0], w[1], vb.pp(i))).collect::<Result<_>>()?;
-        Ok(Self { layers })
+        Ok(Self { layers, norms: Vec::new() })
+    }
+
+    /// The same with a layer norm (`norm{i}`) after every hidden layer, before its ReLU.
+    pub fn with_norm(dims: &[usize], vb: VarBuilder) -> Result<Self> {
+        let mut mlp = Self::new(dims, vb.clone())?;
+        let hidden = &dims[1..dims.len().saturating_sub(1)];
+        mlp.norms = hidden
+            .iter()
+            .enumerate()
+            .map(|(i, &w)| LayerNorm::new(w, vb.pp(format!("norm{i}"))))
+            .collect::<Result<_>>()?;
+        Ok(mlp)
     }
 }
 
@@ -32,6 +47,9 @@ impl Module for Mlp {
         for (i, layer) in self.layers.iter().enumerate() {
             x = layer.forward(&x)?;
             if i + 1 < self.layers.len() {
+                if let Some(norm) = self.norms.get(i) {
+                    x = norm.forward(&x)?;
+                }
                 x = x.relu()?;
             }
         }
@@ -154,6 +172,15 @@ impl PolylineEncoder {
         Ok(Self {
             pre: Mlp::new(&[in_dim, hidden, hidden], vb.pp("pre"))?,
             post: Mlp::new(&[2 * hidden, hidden, hidden], vb.pp("post"))?,
+            out: Linear::new(hidden, out_dim, vb.pp("out"))?,
+        })
+    }
+
+    /// The same with a layer norm inside both per-point MLPs ([`Mlp::with_norm`]).
+    pub fn with_norm(in_dim: usize, hidden: usize, out_dim: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            pre: Mlp::with_norm(&[in_dim, hidden, hidden], vb.pp("pre"))?,
+            post: Mlp::with_norm(&[2 * hidden, hidden, hidden], vb.pp("post"))?,
             out: Linear::new(hidden, out_dim, vb.pp("out"))?,
         })
     }

@@ -106,9 +106,10 @@ fn input_factors(scale: f32, ca: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
 impl SceneEncoder {
     fn new(cfg: &ModelConfig, vb: VarBuilder) -> Result<Self> {
         let d = cfg.hidden;
+        let polyline = if cfg.polyline_norm { PolylineEncoder::with_norm } else { PolylineEncoder::new };
         Ok(Self {
-            agent_encoder: PolylineEncoder::new(cfg.tokenizer.agent_channels(), d, d, vb.pp("agent_encoder"))?,
-            map_encoder: PolylineEncoder::new(
+            agent_encoder: polyline(cfg.tokenizer.agent_channels(), d, d, vb.pp("agent_encoder"))?,
+            map_encoder: polyline(
                 if cfg.map_type_one_hot { MAP_CHANNELS - 1 + N_MAP_TYPES } else { MAP_CHANNELS },
                 cfg.map_hidden,
                 cfg.map_hidden,

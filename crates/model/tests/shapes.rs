@@ -229,3 +229,54 @@ fn current_speed_anchors_scale_with_each_agents_speed() {
         assert!(nearest_anchor_distance(t, &[metres], IntentionUnit::Metres).unwrap() < 1e-3);
     }
 }
+
+/// `Mlp::with_norm` is `Linear -> LayerNorm -> ReLU -> Linear`, against the formula in
+/// plain f64 with the layer's own weights (norm weight 1, bias 0 at initialisation, eps 1e-5).
+#[test]
+fn mlp_with_norm_matches_the_formula() {
+    let map = VarMap::new();
+    let mlp = Mlp::with_norm(&[3, 4, 2], VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+    let vars = map.data().lock().unwrap().clone();
+    let get = |name: &str| -> Vec<f64> {
+        let t = vars.get(name).unwrap_or_else(|| panic!("variable {name}")).as_tensor().clone();
+        t.flatten_all().unwrap().to_dtype(DType::F64).unwrap().to_vec1::<f64>().unwrap()
+    };
+    assert!(vars.contains_key("norm0.weight") && vars.contains_key("norm0.bias"), "{:?}", vars.keys());
+    let (w0, b0, w1, b1) = (get("0.weight"), get("0.bias"), get("1.weight"), get("1.bias"));
+    let x = [0.5f64, -1.25, 2.0];
+    let h: Vec<f64> = (0..4).map(|o| b0[o] + (0..3).map(|i| w0[o * 3 + i] * x[i]).sum::<f64>()).collect();
+    let mean = h.iter().sum::<f64>() / 4.0;
+    let var = h.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / 4.0;
+    let h: Vec<f64> = h.iter().map(|v| ((v - mean) / (var + 1e-5).sqrt()).max(0.0)).collect();
+    let want: Vec<f64> = (0..2).map(|o| b1[o] + (0..4).map(|i| w1[o * 4 + i] * h[i]).sum::<f64>()).collect();
+    let input = Tensor::new(&[[0.5f32, -1.25, 2.0]], &Device::Cpu).unwrap();
+    let got = mlp.forward(&input).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    for (g, w) in got.iter().zip(&want) {
+        assert!((f64::from(*g) - w).abs() < 1e-5, "{got:?} vs {want:?}");
+    }
+    // The plain MLP has no norm.
+    let plain_map = VarMap::new();
+    Mlp::new(&[3, 4, 2], VarBuilder::from_varmap(&plain_map, DType::F32, &Device::Cpu)).unwrap();
+    assert!(!plain_map.data().lock().unwrap().contains_key("norm0.weight"));
+}
+
+/// `polyline_norm` puts a norm into both polyline encoders, and training reaches it.
+#[test]
+fn polyline_norm_is_in_both_encoders_and_trained() {
+    let mut cfg = tiny();
+    cfg.polyline_norm = true;
+    let map = VarMap::new();
+    let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+    let out = model.forward(&input(&cfg, 2)).unwrap();
+    let loss = out.prediction().trajectories.sqr().unwrap().mean_all().unwrap();
+    let grads = loss.backward().unwrap();
+    let vars = map.data().lock().unwrap().clone();
+    for encoder in ["agent_encoder", "map_encoder"] {
+        for mlp in ["pre", "post"] {
+            let name = vars.keys().find(|k| k.contains(encoder) && k.contains(&format!("{mlp}.norm0.weight")));
+            let name = name.unwrap_or_else(|| panic!("{encoder}.{mlp}'s norm in {:?}", vars.keys()));
+            let g = grads.get(vars[name].as_tensor()).expect("a gradient");
+            assert!(g.abs().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap() > 0.0, "{name}'s gradient");
+        }
+    }
+}
