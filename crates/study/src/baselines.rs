@@ -73,7 +73,23 @@ pub fn run(train_dir: &Path, test: &Dataset, templates_path: &Path) -> anyhow::R
     Ok(StudyBaselines { scores, n_fit_scenes: templates.n_fit_scenes, n_fit_skipped: templates.n_skipped_scenes })
 }
 
-/// Each model's minADE under [`COMPARED_SAMPLER`] against the best baseline's.
+/// Model `m`'s minADE, minFDE, miss rate and mAP under [`COMPARED_SAMPLER`], the mean
+/// over its seeds (`None` where a seed lacks one).
+fn compared(results: &StudyResults, m: usize) -> [Option<f64>; 4] {
+    let seeds: Vec<_> =
+        std::iter::once(&results.reports[m]).chain(results.seed_reports.iter().map(|r| &r[m])).collect();
+    let mean = |get: &dyn Fn(&nashformer_metrics::womd::MetricValues) -> Option<f32>| -> Option<f64> {
+        let v = seeds
+            .iter()
+            .map(|r| get(&r.samplers[sampler_index(COMPARED_SAMPLER)].womd).map(f64::from))
+            .collect::<Option<Vec<f64>>>()?;
+        Some(v.iter().sum::<f64>() / v.len() as f64)
+    };
+    [mean(&|w| w.min_ade), mean(&|w| w.min_fde), mean(&|w| w.miss_rate), mean(&|w| w.map)]
+}
+
+/// Each model's minADE under [`COMPARED_SAMPLER`] (the mean over seeds) against the best
+/// baseline's.
 pub fn margins(results: &StudyResults) -> Vec<Margin> {
     let best = results
         .baselines
@@ -83,9 +99,9 @@ pub fn margins(results: &StudyResults) -> Vec<Margin> {
         .min_by(|a, b| a.0.total_cmp(&b.0));
     MODELS
         .iter()
-        .zip(&results.reports)
-        .map(|(model, report)| {
-            let min_ade = report.samplers[sampler_index(COMPARED_SAMPLER)].womd.min_ade.map(f64::from);
+        .enumerate()
+        .map(|(m, model)| {
+            let min_ade = compared(results, m)[0];
             Margin {
                 model: model.to_string(),
                 sampler: COMPARED_SAMPLER.into(),
@@ -126,17 +142,14 @@ pub fn section(results: &StudyResults) -> String {
             f(s.map)
         );
     }
-    for (m, report) in results.reports.iter().enumerate() {
-        let w = &report.samplers[sampler_index(COMPARED_SAMPLER)].womd;
-        let name = if MODELS[m] == "game" { "game-aware" } else { MODELS[m] };
-        let _ = writeln!(
-            md,
-            "| {name} ({COMPARED_SAMPLER}) | {} | {} | {} | {} |",
-            f(w.min_ade),
-            f(w.min_fde),
-            f(w.miss_rate),
-            f(w.map)
-        );
+    let seeds = match results.plan.seeds {
+        1 => String::new(),
+        n => format!(", mean of {n} seeds"),
+    };
+    for (m, model) in MODELS.iter().enumerate() {
+        let [ade, fde, miss, map] = compared(results, m).map(fmt);
+        let name = if *model == "game" { "game-aware" } else { model };
+        let _ = writeln!(md, "| {name} ({COMPARED_SAMPLER}{seeds}) | {ade} | {fde} | {miss} | {map} |");
     }
     let margins = margins(results);
     let ratio = |m: &Margin| m.ratio.map_or("-".to_string(), |r| format!("{r:.2}"));

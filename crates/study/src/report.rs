@@ -385,7 +385,8 @@ fn accuracy_claims(results: &StudyResults, c: &mut Claims) {
     c.push(
         "The game-aware predictor with NES covers at least as many equilibria as the base with NMS at every number of chosen samples, and more at 6 (Fig. 5).",
         "no plateau for NashFormer; the base plateaus around the fourth sample",
-        curve.iter().map(|(n, b, g)| format!("{n}: {} vs {}", fmt(*g), fmt(*b))).collect::<Vec<_>>().join("; "),
+        curve.iter().map(|(n, b, g)| format!("{n}: {} vs {}", fmt(*g), fmt(*b))).collect::<Vec<_>>().join("; ")
+            + if results.plan.seeds > 1 { " (the first seed's predictors)" } else { "" },
         verdict,
     );
     let (r0, r1) = (c.v(false, "NMS 2.5", "recall"), c.v(true, "NES 10", "recall"));
