@@ -141,6 +141,26 @@ fn training_with_the_coverage_loss_runs_and_reports_it() {
     }
     let n_fit = report["baseline_templates"]["n_fit_scenes"].as_u64().unwrap();
     assert!((1..=16).contains(&n_fit), "fitted on {n_fit} of the 16 scenes");
+    // `--kernel flat` weighs every sample alike: the WOMD metrics of NMS do not change, the
+    // equilibria are found again; an unknown kernel is refused, naming the choices.
+    let flat_out = run.join("eval_flat.json");
+    ok(bin()
+        .args(["eval", "--sampling", "nms", "nes", "--kernel", "flat", "--checkpoint"])
+        .arg(&run)
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(&flat_out)
+        .output()
+        .unwrap());
+    let flat: Value = serde_json::from_str(&std::fs::read_to_string(&flat_out).unwrap()).unwrap();
+    assert_eq!(flat["results"]["NMS 2.5"]["womd"], report["results"]["NMS 2.5"]["womd"]);
+    assert!(flat["equilibrium_outcomes"]["n_equilibria"].as_f64().is_some_and(|n| n >= 1.0), "{flat}");
+    let bad = bin().args(["eval", "--kernel", "gaussian", "--checkpoint"]).arg(&run).arg("--data").arg(&data).output();
+    let bad = bad.unwrap();
+    assert!(!bad.status.success());
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(stderr.contains("gaussian") && stderr.contains("standardized"), "{stderr}");
 }
 
 #[test]

@@ -32,6 +32,6 @@ pub use advantage::cumulative_advantages;
 pub use coverage_loss::coverage_loss;
 pub use error::{Error, Result};
 pub use labels::{nearest_modes, predicted_histogram, target_histogram, AdvantageScale, PredictedHistogram};
-pub use mean_shift::{distance, MeanShift, MeanShiftParams, MeanShiftResult, Mode};
+pub use mean_shift::{distance, KernelWeights, MeanShift, MeanShiftParams, MeanShiftResult, Mode};
 pub use reference::{reference_converged, reference_fit};
 pub use utility::{UtilityConfig, UtilityModel};

@@ -18,6 +18,7 @@ mod masks;
 mod paths;
 mod pool;
 mod walkers;
+mod weights;
 
 use serde::Serialize;
 
@@ -25,6 +26,7 @@ use crate::error::{Error, Result};
 use kernel::{lane_max, Kernel, Lanes, LANES};
 use pool::Scratch;
 use walkers::{Climb, PointSet};
+pub use weights::KernelWeights;
 
 /// Mean Shift parameters, checked by [`MeanShiftParams::check`].
 #[derive(Debug, Clone, Copy, PartialEq)]

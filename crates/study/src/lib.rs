@@ -157,6 +157,7 @@ fn predictor_config(plan: &Plan, points: &[[f32; 4]], utility: &Path, gamma: f64
         bandwidth: plan.bandwidth,
         rho: plan.rho,
         scale: plan.scale,
+        kernel: Default::default(),
     });
     Ok(cfg)
 }
@@ -375,6 +376,7 @@ fn evaluate_models(
         bandwidth: plan.bandwidth,
         rho: plan.rho,
         scale: plan.scale,
+        kernel: Default::default(),
     };
     let game = GameModule::load(&game_cfg)?;
     let keep: Vec<usize> = (0..test.len().min(40)).collect();

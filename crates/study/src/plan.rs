@@ -55,7 +55,7 @@ fn one() -> usize {
 }
 
 impl Plan {
-    /// `nashformer demo`: about 9 minutes on 2 CPU cores (8 min 40 s measured, docs/results.md).
+    /// `nashformer demo`: about 9 minutes on 2 CPU cores (8 min 40 s measured, docs/results.md); `--seeds 3` about three times that.
     pub fn demo() -> Self {
         Self {
             name: "demo".into(),

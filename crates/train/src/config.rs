@@ -117,6 +117,11 @@ pub struct GameConfig {
     /// or `raw` (eq. 14 literally, one-hot in practice; see docs/game.md).
     #[serde(default)]
     pub scale: nashformer_game::AdvantageScale,
+    /// What weights a candidate inside Mean Shift's window: `advantages` (eq. 12 as
+    /// written, the default; a config without the key reads it), `standardized` or `flat`
+    /// ([`nashformer_game::KernelWeights`]).
+    #[serde(default)]
+    pub kernel: nashformer_game::KernelWeights,
 }
 
 fn default_gamma() -> f64 {
@@ -141,6 +146,7 @@ impl GameConfig {
             bandwidth: DEFAULT_BANDWIDTH,
             rho: DEFAULT_RHO,
             scale: Default::default(),
+            kernel: Default::default(),
         }
     }
 

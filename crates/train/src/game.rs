@@ -82,7 +82,7 @@ impl GameModule {
     ) -> anyhow::Result<MeanShiftResult> {
         let scores = cumulative_advantages(&self.utility, scenario, pair, candidates, 0.1, &Device::Cpu)?;
         let n_steps = candidates.first().map_or(0, |c| c[0].len());
-        Ok(self.mean_shift.fit(&flatten(candidates), &scores, 2, n_steps)?)
+        Ok(self.mean_shift.fit_weighted(&flatten(candidates), &scores, self.cfg.kernel, 2, n_steps)?)
     }
 
     /// `L_cov` of a batch (mean over scenes).

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{anyhow, bail};
+use nashformer_game::KernelWeights;
 use nashformer_sampling::Sampler;
 use nashformer_train::config::DEFAULT_BANDWIDTH;
 use nashformer_train::evaluation::baselines::{self, TemplateSource};
@@ -41,6 +42,11 @@ pub struct EvalArgs {
     /// Mean Shift bandwidth (m) for the equilibrium labels (NES, N_modes, H_Util).
     #[arg(long, default_value_t = DEFAULT_BANDWIDTH)]
     bandwidth: f32,
+    /// What weights a sample inside Mean Shift's window: advantages (eq. 12 as written),
+    /// standardized (the scene's advantages standardised) or flat (none). By default, the
+    /// run's (advantages for runs without one).
+    #[arg(long, value_enum)]
+    kernel: Option<Kernel>,
     /// The lane-templates baseline's templates: scenario files or directories to fit them
     /// on (their logged futures, no labels), or one templates JSON from `baseline
     /// --save-templates`. Without it, the unfitted default templates.
@@ -88,6 +94,14 @@ fn parse_samplers(specs: &[String]) -> anyhow::Result<Vec<Sampler>> {
     Ok(samplers)
 }
 
+/// `--kernel` values.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum Kernel {
+    Advantages,
+    Standardized,
+    Flat,
+}
+
 pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let job = EvalJob {
         samplers: parse_samplers(&args.sampling)?,
@@ -95,6 +109,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
         device: nashformer_train::parse_device(&args.device)?,
         utility: args.utility,
         bandwidth: args.bandwidth,
+        kernel: args.kernel.map(|k| match k {
+            Kernel::Advantages => KernelWeights::Advantages,
+            Kernel::Standardized => KernelWeights::Standardized,
+            Kernel::Flat => KernelWeights::Flat,
+        }),
         templates: TemplateSource::from_inputs(&args.baseline_fit),
         out: args.out,
         ..EvalJob::new(args.checkpoint, args.data)

@@ -33,6 +33,8 @@ pub struct EvalJob {
     pub utility: Option<PathBuf>,
     /// Mean Shift bandwidth (m) for the equilibrium labels.
     pub bandwidth: f32,
+    /// Mean Shift's window weights; by default the run's (eq. 12's for runs without one).
+    pub kernel: Option<nashformer_game::KernelWeights>,
     /// Where the lane-templates baseline's templates come from.
     pub templates: TemplateSource,
     /// Where to write the JSON report (by default `checkpoint/eval.json`).
@@ -51,6 +53,7 @@ impl EvalJob {
             device: Device::Cpu,
             utility: None,
             bandwidth: DEFAULT_BANDWIDTH,
+            kernel: None,
             templates: TemplateSource::Default,
             out: None,
         }
@@ -118,7 +121,8 @@ fn game_module(job: &EvalJob, trained: Option<&GameConfig>) -> anyhow::Result<Op
     match job.utility.clone().or_else(|| trained.map(|g| g.utility.clone())) {
         Some(utility) => {
             let trained = trained.cloned().unwrap_or_else(|| GameConfig::new(&utility));
-            let game = GameConfig { utility, gamma: 0.0, bandwidth: job.bandwidth, ..trained };
+            let kernel = job.kernel.unwrap_or(trained.kernel);
+            let game = GameConfig { utility, gamma: 0.0, bandwidth: job.bandwidth, kernel, ..trained };
             Ok(Some(GameModule::load(&game)?))
         }
         None if needs_labels => {
