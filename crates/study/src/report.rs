@@ -310,7 +310,7 @@ fn coverage_claims(c: &mut Claims) {
         .map(|(n, r)| (n, (r.gt_loss, r.method.clone())));
     let nes = c.v(true, "NES 10", "N_modes");
     c.push(
-        "The coverage loss with NES covers the most equilibria of all rows.",
+        "The coverage loss with NES covers more equilibria than any other row.",
         "N_modes 2.150, the highest",
         format!(
             "{} (highest of the others: {} with {})",
