@@ -44,7 +44,7 @@ impl IntentionUnit {
 /// The view's own agent's speed (m/s) at its last observed history step (0 when none is
 /// observed), as [`crate::ModelInput::target_state`] reads it.
 pub fn current_speed(view: &TargetView) -> f32 {
-    let h = if view.n_agents == 0 { 0 } else { view.agents_valid.len() / view.n_agents };
+    let h = view.agents_valid.len().checked_div(view.n_agents).unwrap_or(0);
     let Some(step) = (0..h).rev().find(|&t| view.agents_valid[t]) else { return 0.0 };
     let channels = view.agents.len() / (view.n_agents * h);
     let row = &view.agents[step * channels..(step + 1) * channels];
