@@ -10,8 +10,8 @@ use anyhow::{bail, Context};
 use nashformer_baselines::{fit_templates, LaneTemplateParams};
 use serde::Serialize;
 
-use super::report::fmt;
-use super::{sampler_index, StudyResults, MODELS};
+use super::report::{fmt, value, Row};
+use super::{StudyResults, MODELS};
 use nashformer_train::data::Dataset;
 use nashformer_train::evaluation::baselines::{load_scenarios, score_all, table, BaselineScore};
 
@@ -73,24 +73,15 @@ pub fn run(train_dir: &Path, test: &Dataset, templates_path: &Path) -> anyhow::R
     Ok(StudyBaselines { scores, n_fit_scenes: templates.n_fit_scenes, n_fit_skipped: templates.n_skipped_scenes })
 }
 
-/// Model `m`'s minADE, minFDE, miss rate and mAP under [`COMPARED_SAMPLER`], the mean
-/// over its seeds (`None` where a seed lacks one).
-fn compared(results: &StudyResults, m: usize) -> [Option<f64>; 4] {
-    let seeds: Vec<_> =
-        std::iter::once(&results.reports[m]).chain(results.seed_reports.iter().map(|r| &r[m])).collect();
-    let mean = |get: &dyn Fn(&nashformer_metrics::womd::MetricValues) -> Option<f32>| -> Option<f64> {
-        let v = seeds
-            .iter()
-            .map(|r| get(&r.samplers[sampler_index(COMPARED_SAMPLER)].womd).map(f64::from))
-            .collect::<Option<Vec<f64>>>()?;
-        Some(v.iter().sum::<f64>() / v.len() as f64)
-    };
-    [mean(&|w| w.min_ade), mean(&|w| w.min_fde), mean(&|w| w.miss_rate), mean(&|w| w.map)]
+/// Model `m`'s minADE, minFDE, miss rate and mAP under [`COMPARED_SAMPLER`]: its table
+/// row's values (with several seeds, their means).
+fn compared(rows: &[Row], m: usize) -> [Option<f64>; 4] {
+    ["minADE", "minFDE", "miss rate", "mAP"].map(|column| value(rows, m == 1, COMPARED_SAMPLER, column))
 }
 
 /// Each model's minADE under [`COMPARED_SAMPLER`] (the mean over seeds) against the best
 /// baseline's.
-pub fn margins(results: &StudyResults) -> Vec<Margin> {
+pub fn margins(results: &StudyResults, rows: &[Row]) -> Vec<Margin> {
     let best = results
         .baselines
         .scores
@@ -101,7 +92,7 @@ pub fn margins(results: &StudyResults) -> Vec<Margin> {
         .iter()
         .enumerate()
         .map(|(m, model)| {
-            let min_ade = compared(results, m)[0];
+            let min_ade = compared(rows, m)[0];
             Margin {
                 model: model.to_string(),
                 sampler: COMPARED_SAMPLER.into(),
@@ -115,7 +106,7 @@ pub fn margins(results: &StudyResults) -> Vec<Margin> {
 }
 
 /// The report's "Baselines" section.
-pub fn section(results: &StudyResults) -> String {
+pub fn section(results: &StudyResults, rows: &[Row]) -> String {
     let b = &results.baselines;
     let test = &results.test;
     let mut md = String::from("## Baselines\n\n");
@@ -147,11 +138,11 @@ pub fn section(results: &StudyResults) -> String {
         n => format!(", mean of {n} seeds"),
     };
     for (m, model) in MODELS.iter().enumerate() {
-        let [ade, fde, miss, map] = compared(results, m).map(fmt);
+        let [ade, fde, miss, map] = compared(rows, m).map(fmt);
         let name = if *model == "game" { "game-aware" } else { model };
         let _ = writeln!(md, "| {name} ({COMPARED_SAMPLER}{seeds}) | {ade} | {fde} | {miss} | {map} |");
     }
-    let margins = margins(results);
+    let margins = margins(results, rows);
     let ratio = |m: &Margin| m.ratio.map_or("-".to_string(), |r| format!("{r:.2}"));
     if let [base, game] = margins.as_slice() {
         let _ = writeln!(

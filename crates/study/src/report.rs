@@ -219,7 +219,8 @@ fn mean_and_spread(values: impl Iterator<Item = Option<f64>>) -> (Option<f64>, O
     (Some(mean), spread)
 }
 
-fn value(rows: &[Row], gt_loss: bool, method: &str, column: &str) -> Option<f64> {
+/// A row's value in `column` (`None` when the row or the value is missing).
+pub(super) fn value(rows: &[Row], gt_loss: bool, method: &str, column: &str) -> Option<f64> {
     let c = COLUMNS.iter().position(|&x| x == column)?;
     rows.iter().find(|r| r.gt_loss == gt_loss && r.method == method).and_then(|r| r.values[c])
 }
@@ -492,7 +493,7 @@ fn markdown_tables(results: &StudyResults, rows: &[Row]) -> String {
            chosen sample realises, plain and probability-weighted. minADE, minFDE, miss rate and mAP are the \
            official WOMD joint metrics of the 6 chosen modes (mean over the reported breakdowns).\n\n";
     md += &equilibria_section(results);
-    md += &baselines::section(results);
+    md += &baselines::section(results, rows);
     md += "## The paper's numbers for the same rows (WOMD interactive validation, quoted as reference)\n\n";
     md += &markdown_table(rows, true);
     md += "\nKL, minADE, N_modes and the entropies from the paper's Table 2 (ablation); minFDE, miss rate and mAP \
@@ -561,16 +562,17 @@ fn markdown_claims(claims: &[Claim], rows: &[Row], seeds: usize) -> String {
 /// method in every column both measure (see [`Verdict::above`]).
 fn predictors_indistinguishable(rows: &[Row]) -> bool {
     let c = Claims { rows, out: Vec::new() };
-    let pairs: Vec<(&Row, &Row)> = rows
+    let methods: Vec<&str> = rows
         .iter()
-        .filter(|r| !r.gt_loss)
-        .filter_map(|b| rows.iter().find(|g| g.gt_loss && g.method == b.method).map(|g| (b, g)))
+        .filter(|b| !b.gt_loss && rows.iter().any(|g| g.gt_loss && g.method == b.method))
+        .map(|b| b.method.as_str())
         .collect();
-    !pairs.is_empty()
-        && pairs.iter().all(|(b, _)| {
-            COLUMNS.iter().filter(|&&col| col != "scenes").all(|col| {
-                matches!(c.above((true, &b.method), (false, &b.method), col), Verdict::Tie | Verdict::NotMeasured)
-            })
+    !methods.is_empty()
+        && methods.iter().all(|&m| {
+            COLUMNS
+                .iter()
+                .filter(|&&col| col != "scenes")
+                .all(|col| matches!(c.above((true, m), (false, m), col), Verdict::Tie | Verdict::NotMeasured))
         })
 }
 
@@ -626,7 +628,7 @@ fn report_json(
         "baselines": results.baselines.scores,
         "baseline_fit": { "split": "train", "n_fit_scenes": results.baselines.n_fit_scenes,
                           "n_skipped": results.baselines.n_fit_skipped },
-        "baseline_margins": baselines::margins(results),
+        "baseline_margins": baselines::margins(results, rows),
         "utility": results.utility,
         "stages": results.times,
         "total_seconds": results.total_seconds,
