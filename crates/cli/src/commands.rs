@@ -11,6 +11,7 @@ mod inspect;
 mod intention;
 mod metrics;
 mod plot;
+mod predict;
 mod train;
 mod train_utility;
 
@@ -45,6 +46,9 @@ enum Command {
     TrainUtility(train_utility::TrainUtilityArgs),
     /// Evaluate a trained run with the WOMD metrics, for one or more sampling methods.
     Eval(eval::EvalArgs),
+    /// Predict every scenario with a trained run: a predictions file (JSON lines) or a Waymo
+    /// interaction challenge submission.
+    Predict(predict::PredictArgs),
     /// Joint intention points: k-means over the training set's joint endpoint pairs.
     IntentionPoints(intention::IntentionArgs),
     /// Train the joint predictor (checkpoints, metrics.jsonl and config in the run directory).
@@ -71,6 +75,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Baseline(args) => baseline::run(args),
         Command::Train(args) => train::run_cli(args),
         Command::Eval(args) => eval::run(args),
+        Command::Predict(args) => predict::run(args),
         Command::Analyze(args) => analyze::run(args),
         Command::TrainUtility(args) => train_utility::run(args),
         Command::IntentionPoints(args) => intention::run(args),

@@ -139,7 +139,9 @@ pub struct ModelConfig {
     #[serde(default)]
     pub intention_points: Vec<[f32; 4]>,
     /// The unit of `intention_points`: metres, or seconds at each agent's current speed
-    /// (docs/model.md). A config without it reads metres. By default, this is metres.
+    /// (docs/model.md). A config without it reads metres; the `tiny` preset uses the
+    /// current speed (measured better on the demo's plan over three seeds, docs/model.md),
+    /// `small` and `paper` metres (MTR's).
     #[serde(default)]
     pub intention_unit: IntentionUnit,
 }
@@ -170,7 +172,7 @@ impl ModelConfig {
                 map_type_one_hot: false,
                 polyline_norm: false,
                 intention_points: Vec::new(),
-                intention_unit: IntentionUnit::Metres,
+                intention_unit: IntentionUnit::CurrentSpeed,
             },
             "small" => ModelConfig {
                 tokenizer: TokenizerConfig { agent_futures: true, ..tok(32, 128) },

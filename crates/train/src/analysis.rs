@@ -3,7 +3,8 @@
 //!
 //! Input: `{"bandwidth"?, "rho"?, "n_select"?, "scenes": [{"id", "trajectories":
 //! [K][I][T][2], "weights"?: [K], "scores"?: [K], "scenario_file"?, "scenario_id"?, "dt"?}]}`;
-//! every bad value is an error naming the scene and the field.
+//! every bad value is an error naming the scene and the field. A predictions file written
+//! by `predict --samples` (JSON lines) is read as that input ([`read_input`]).
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -17,6 +18,48 @@ use serde_json::{json, Value};
 use crate::config::{DEFAULT_BANDWIDTH, DEFAULT_RHO};
 use crate::evaluation::labels::scene_equilibria;
 use crate::evaluation::BenchmarkLabels;
+
+/// An analysis input from `path`: one JSON object as above, or a predictions file (JSON
+/// lines from `predict --samples`), each line a scene: its K samples' trajectories,
+/// probabilities as weights, scores where the run had a utility model, and its scenario.
+pub fn read_input(path: &std::path::Path) -> anyhow::Result<Value> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut values = serde_json::Deserializer::from_str(&text).into_iter::<Value>();
+    let first = values.next().transpose().with_context(|| format!("{}: not JSON", path.display()))?;
+    let Some(first) = first else { bail!("{}: is empty", path.display()) };
+    if first.get("scenes").is_some() {
+        if values.next().is_some() {
+            bail!("{}: holds more than one JSON value after the input object", path.display());
+        }
+        return Ok(first);
+    }
+    let mut scenes = Vec::new();
+    for (line, record) in crate::predict::record::read_predictions(path)?.enumerate() {
+        let record = record?;
+        let Some(samples) = record.samples else {
+            bail!(
+                "{}: line {}: scenario {} has no samples: write them with `predict --samples`",
+                path.display(),
+                line + 1,
+                record.scenario_id
+            );
+        };
+        let mut scene = json!({
+            "id": record.scenario_id,
+            "trajectories": samples.trajectories,
+            "weights": samples.probabilities,
+            "scenario_id": record.scenario_id,
+        });
+        if let Some(scores) = samples.scores {
+            scene["scores"] = json!(scores);
+        }
+        if let Some(file) = record.scenario_file {
+            scene["scenario_file"] = json!(file);
+        }
+        scenes.push(scene);
+    }
+    Ok(json!({ "scenes": scenes }))
+}
 
 /// A scene's trajectories as a flat `[K, I, T, 2]` array with its sizes, checked for raggedness.
 fn trajectories(scene: &str, value: &Value) -> anyhow::Result<(Vec<f32>, usize, usize, usize)> {

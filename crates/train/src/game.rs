@@ -80,9 +80,20 @@ impl GameModule {
         pair: [usize; 2],
         candidates: &[JointPath],
     ) -> anyhow::Result<MeanShiftResult> {
+        Ok(self.scored_equilibria(scenario, pair, candidates)?.1)
+    }
+
+    /// [`GameModule::equilibria`] with the candidates' cumulative advantages, `[K]`, first.
+    pub fn scored_equilibria(
+        &self,
+        scenario: &Scenario,
+        pair: [usize; 2],
+        candidates: &[JointPath],
+    ) -> anyhow::Result<(Vec<f32>, MeanShiftResult)> {
         let scores = cumulative_advantages(&self.utility, scenario, pair, candidates, 0.1, &Device::Cpu)?;
         let n_steps = candidates.first().map_or(0, |c| c[0].len());
-        Ok(self.mean_shift.fit_weighted(&flatten(candidates), &scores, self.cfg.kernel, 2, n_steps)?)
+        let fit = self.mean_shift.fit_weighted(&flatten(candidates), &scores, self.cfg.kernel, 2, n_steps)?;
+        Ok((scores, fit))
     }
 
     /// `L_cov` of a batch (mean over scenes).

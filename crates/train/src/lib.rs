@@ -13,6 +13,8 @@
 //! - [`evaluation`]: WOMD metrics, coverage, outcome recall, curves; the baselines' scores.
 //! - [`export`]: one batch's inputs, outputs, losses and gradients for an independent
 //!   implementation to check against.
+//! - [`predict`]: a run's predictions streamed out: the predictions file (JSON lines) and
+//!   the Waymo interaction challenge's submission.
 //! - [`analysis`]: the game analysis of any model's joint predictions (JSON in, JSON out).
 //!
 //! ```no_run
@@ -36,10 +38,11 @@ pub mod game;
 pub mod init;
 pub mod learner;
 pub mod optimizer;
+pub mod predict;
 pub mod predictor;
 pub mod progress;
 pub mod utility;
 
 pub use device::parse_device;
-pub use predictor::{load_trained, train_predictor};
+pub use predictor::{load_trained, load_trained_sized, train_predictor};
 pub use utility::{load_utility, train_utility};

@@ -127,13 +127,20 @@ fn entropy(p: impl Iterator<Item = f64>) -> f64 {
 
 /// A trained predictor from a run directory's newest checkpoint, its config and its step.
 pub fn load_trained(run: &Path, device: &Device) -> anyhow::Result<(NashFormer, TrainConfig, usize)> {
+    let (model, cfg, step, _) = load_trained_sized(run, device)?;
+    Ok((model, cfg, step))
+}
+
+/// [`load_trained`], with the number of the model's parameters (scalars) last.
+pub fn load_trained_sized(run: &Path, device: &Device) -> anyhow::Result<(NashFormer, TrainConfig, usize, usize)> {
     let found =
         checkpoint::latest(run).with_context(|| format!("{}: no checkpoint in this run directory", run.display()))?;
     let cfg = checkpoint::load_config(&found)?;
     let mut map = VarMap::new();
     let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, device))?;
     let state = checkpoint::load(&found, &mut map, None, device)?;
-    Ok((model, cfg, state.step))
+    let n_parameters = map.all_vars().iter().map(|v| v.elem_count()).sum();
+    Ok((model, cfg, state.step, n_parameters))
 }
 
 impl TrainRun {

@@ -5,14 +5,13 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::Context;
-use nashformer_train::analysis::analyze;
-use serde_json::Value;
+use nashformer_train::analysis::{analyze, read_input};
 
 /// Arguments of `analyze`.
 #[derive(Debug, clap::Args)]
 pub struct AnalyzeArgs {
-    /// JSON: `{"bandwidth"?, "rho"?, "n_select"?, "scenes": [{"id", "trajectories": [K][I][T][2], "weights"?: [K], "scores"?: [K]}]}`.
+    /// JSON: `{"bandwidth"?, "rho"?, "n_select"?, "scenes": [{"id", "trajectories": [K][I][T][2], "weights"?: [K], "scores"?: [K]}]}`,
+    /// or a predictions file from `predict --samples` (JSON lines).
     #[arg(long)]
     input: PathBuf,
     /// Mean Shift bandwidth in metres (overrides the input's; 10 by default).
@@ -24,8 +23,7 @@ pub struct AnalyzeArgs {
 }
 
 pub fn run(args: AnalyzeArgs) -> anyhow::Result<ExitCode> {
-    let text = std::fs::read_to_string(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
-    let input: Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", args.input.display()))?;
+    let input = read_input(&args.input)?;
     let utility = args
         .utility
         .as_ref()

@@ -96,10 +96,19 @@ fn parse_samplers(specs: &[String]) -> anyhow::Result<Vec<Sampler>> {
 
 /// `--kernel` values.
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum Kernel {
+pub enum Kernel {
     Advantages,
     Standardized,
     Flat,
+}
+
+/// The window weights a `--kernel` value names.
+pub fn parse_kernel(kernel: Kernel) -> KernelWeights {
+    match kernel {
+        Kernel::Advantages => KernelWeights::Advantages,
+        Kernel::Standardized => KernelWeights::Standardized,
+        Kernel::Flat => KernelWeights::Flat,
+    }
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
@@ -109,11 +118,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
         device: nashformer_train::parse_device(&args.device)?,
         utility: args.utility,
         bandwidth: args.bandwidth,
-        kernel: args.kernel.map(|k| match k {
-            Kernel::Advantages => KernelWeights::Advantages,
-            Kernel::Standardized => KernelWeights::Standardized,
-            Kernel::Flat => KernelWeights::Flat,
-        }),
+        kernel: args.kernel.map(parse_kernel),
         templates: TemplateSource::from_inputs(&args.baseline_fit),
         out: args.out,
         ..EvalJob::new(args.checkpoint, args.data)

@@ -1,36 +1,64 @@
-//! `nashformer metrics --input FILE.json`: WOMD joint metrics of any model's predictions.
+//! `nashformer metrics --input FILE.json`, or `--predictions FILE --scenarios PATH...`:
+//! WOMD joint metrics of any model's predictions.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context};
-use nashformer_metrics::womd::{MetricsAccumulator, MetricsInput};
+use nashformer_metrics::womd::{MetricsAccumulator, MetricsInput, MotionMetricsConfig};
+use nashformer_train::predict::score::score_predictions;
 
 /// Arguments of `metrics`.
 #[derive(Debug, clap::Args)]
 pub struct MetricsArgs {
     /// JSON with `config` (optional overrides of the challenge config) and `scenarios`
-    /// (ground-truth `objects` and joint `predictions`); see docs/metrics.md.
-    #[arg(long)]
-    input: PathBuf,
+    /// (ground-truth `objects` and joint `predictions`); see docs/evaluation.md.
+    #[arg(long, required_unless_present = "predictions", conflicts_with_all = ["predictions", "scenarios"])]
+    input: Option<PathBuf>,
+    /// A predictions file (`nashformer predict`'s JSON lines) to score against --scenarios.
+    #[arg(long, requires = "scenarios")]
+    predictions: Option<PathBuf>,
+    /// The scenario files (or directories, patterns) holding the predictions' ground truth.
+    #[arg(long, num_args = 1.., requires = "predictions")]
+    scenarios: Vec<PathBuf>,
 }
 
 pub fn run(args: MetricsArgs) -> anyhow::Result<ExitCode> {
-    let text = std::fs::read_to_string(&args.input).with_context(|| format!("reading {}", args.input.display()))?;
+    match (&args.input, &args.predictions) {
+        (Some(input), _) => score_input(input),
+        (None, Some(predictions)) => {
+            let scored = score_predictions(predictions, &args.scenarios, MotionMetricsConfig::default())?;
+            if scored.n_unpredicted > 0 {
+                eprintln!(
+                    "note: {} of {} scenarios have no prediction and are not scored",
+                    scored.n_unpredicted,
+                    scored.n_unpredicted + scored.n_scored
+                );
+            }
+            println!("{}", serde_json::to_string_pretty(&scored.report)?);
+            Ok(ExitCode::SUCCESS)
+        }
+        (None, None) => bail!("give --input FILE.json, or --predictions FILE with --scenarios PATH..."),
+    }
+}
+
+/// Scores a metrics input JSON.
+fn score_input(path: &Path) -> anyhow::Result<ExitCode> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let input: MetricsInput =
-        serde_json::from_str(&text).with_context(|| format!("{}: not a metrics input", args.input.display()))?;
-    let mut acc = MetricsAccumulator::new(input.config).with_context(|| format!("{}: config", args.input.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("{}: not a metrics input", path.display()))?;
+    let mut acc = MetricsAccumulator::new(input.config).with_context(|| format!("{}: config", path.display()))?;
     let n_scenarios = input.scenarios.len();
     let mut unpredicted = 0usize;
     for (i, scenario) in input.scenarios.into_iter().enumerate() {
-        let typed = scenario.into_typed().with_context(|| format!("{}: scenarios[{i}]", args.input.display()))?;
+        let typed = scenario.into_typed().with_context(|| format!("{}: scenarios[{i}]", path.display()))?;
         unpredicted += usize::from(typed.predictions.is_empty());
-        acc.add(&typed).with_context(|| format!("{}: scenarios[{i}]", args.input.display()))?;
+        acc.add(&typed).with_context(|| format!("{}: scenarios[{i}]", path.display()))?;
     }
     if unpredicted == n_scenarios {
         bail!(
             "{}: none of its {n_scenarios} scenario(s) has a prediction, so there is nothing to score",
-            args.input.display()
+            path.display()
         );
     }
     if unpredicted > 0 {

@@ -25,7 +25,8 @@ pub struct PlotArgs {
     /// Metres of context drawn around the target pair's trajectories.
     #[arg(long, default_value_t = 25.0)]
     margin: f64,
-    /// An `analyze` input (joint samples) to draw over the scene; with --analysis, coloured
+    /// An `analyze` input (joint samples, or `predict --samples`' predictions file) to draw
+    /// over the scene; with --analysis, coloured
     /// by equilibrium label with the modes drawn thick. The scene with this scenario's id is used.
     #[arg(long, requires = "analysis")]
     samples: Option<PathBuf>,
@@ -43,7 +44,7 @@ fn overlay(
     let read = |p: &std::path::Path| -> anyhow::Result<serde_json::Value> {
         Ok(serde_json::from_str(&std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?)?)
     };
-    let (input, output) = (read(samples)?, read(analysis)?);
+    let (input, output) = (nashformer_train::analysis::read_input(samples)?, read(analysis)?);
     let find = |v: &serde_json::Value| v["scenes"].as_array().and_then(|s| s.iter().find(|x| x["id"] == id)).cloned();
     let scene_in = find(&input).with_context(|| format!("{}: no scene {id:?}", samples.display()))?;
     let scene_out = find(&output).with_context(|| format!("{}: no scene {id:?}", analysis.display()))?;

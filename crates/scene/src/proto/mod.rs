@@ -1,5 +1,5 @@
-//! Wire structs of `waymo.open_dataset.Scenario` (proto2), written by hand for prost so
-//! that no `protoc` is needed.
+//! Wire structs of `waymo.open_dataset.Scenario` and `MotionChallengeSubmission` (proto2),
+//! written by hand for prost so that no `protoc` is needed.
 //!
 //! Every proto2 `optional` field is an `Option`, so presence survives a decode / encode
 //! round trip and re-encoding a decoded record gives back its bytes. Enums are kept as
@@ -9,6 +9,8 @@
 
 mod map;
 mod scenario;
+mod submission;
 
 pub use map::*;
 pub use scenario::*;
+pub use submission::*;

@@ -118,11 +118,24 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
 /// target-histogram settings (so that the KL is the one it trained on).
 fn game_module(job: &EvalJob, trained: Option<&GameConfig>) -> anyhow::Result<Option<GameModule>> {
     let needs_labels = job.samplers.iter().any(|s| matches!(s, Sampler::Nes { .. }));
-    match job.utility.clone().or_else(|| trained.map(|g| g.utility.clone())) {
+    load_game(job.utility.clone(), job.bandwidth, job.kernel, needs_labels, trained)
+}
+
+/// The utility model `utility` (by default the run's, `trained`) with Mean Shift at
+/// `bandwidth` and `kernel` (by default the run's); an error when there is none and
+/// `needs_labels` (NES).
+pub(crate) fn load_game(
+    utility: Option<PathBuf>,
+    bandwidth: f32,
+    kernel: Option<nashformer_game::KernelWeights>,
+    needs_labels: bool,
+    trained: Option<&GameConfig>,
+) -> anyhow::Result<Option<GameModule>> {
+    match utility.or_else(|| trained.map(|g| g.utility.clone())) {
         Some(utility) => {
             let trained = trained.cloned().unwrap_or_else(|| GameConfig::new(&utility));
-            let kernel = job.kernel.unwrap_or(trained.kernel);
-            let game = GameConfig { utility, gamma: 0.0, bandwidth: job.bandwidth, kernel, ..trained };
+            let kernel = kernel.unwrap_or(trained.kernel);
+            let game = GameConfig { utility, gamma: 0.0, bandwidth, kernel, ..trained };
             Ok(Some(GameModule::load(&game)?))
         }
         None if needs_labels => {
