@@ -419,4 +419,33 @@ fn real_scenes_make_a_submission() {
         assert!(joint.iter().all(|j| j.trajectories.len() == 2
             && j.trajectories.iter().all(|o| o.trajectory.as_ref().unwrap().center_x.len() == 16)));
     }
+    // WOMD's tf.Example format, read natively: its pair of interest (ids 7 and 333).
+    let Some(example) = nashformer_scene::testdata::shared_file(
+        "real_scenes_make_a_submission",
+        "womd/motion_data_one_example.tfrecord",
+    ) else {
+        return;
+    };
+    let out = t.root.join("example");
+    ok(bin()
+        .args(["predict", "--format", "submission", "--account-name", "me@example.com", "--method-name", "m"])
+        .arg("--checkpoint")
+        .arg(&t.run)
+        .arg("--data")
+        .arg(&example)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap());
+    let shards = read_submission(&out.join("submission.tar.gz")).unwrap();
+    let p = &shards[0].1.scenario_predictions;
+    assert_eq!(p.len(), 1);
+    assert_eq!(p[0].scenario_id.as_deref(), Some("a3bb37c25ce56418"));
+    let mut ids: Vec<i32> = p[0].joint_prediction.as_ref().unwrap().joint_trajectories[0]
+        .trajectories
+        .iter()
+        .map(|o| o.object_id.unwrap())
+        .collect();
+    ids.sort();
+    assert_eq!(ids, [7, 333]);
 }

@@ -77,11 +77,14 @@ pub enum Error {
         /// What the decoder said.
         reason: String,
     },
-    /// The payload is a WOMD `tf.Example`, the other WOMD format.
-    #[error("{at}: payload is a tf.Example (WOMD's tf_example format), not a waymo.open_dataset.Scenario; use the Scenario-format shards (the `scenario/` folder of WOMD)")]
+    /// The payload is a `tf.Example` (WOMD's other format) that does not hold a WOMD
+    /// motion example.
+    #[error("{at}: a tf.Example (WOMD's tf_example format) that is not a WOMD motion example: {reason}")]
     TfExample {
         /// Where.
         at: RecordLocation,
+        /// What is missing or wrong, naming the feature.
+        reason: String,
     },
     /// The payload decoded but breaks a rule of the Scenario format.
     #[error("{at}: scenario {scenario_id:?}: {field}: {reason}")]

@@ -3,7 +3,8 @@
 //! - [`Scenario`]: the world-frame scene model (tracks, map, signals, prediction requests).
 //! - [`ScenarioReader`] / [`write_scenarios`]: native WOMD `Scenario` TFRecord reading and
 //!   writing, CRC-checked and streaming, with a `skip_corrupt` mode; no TensorFlow or
-//!   `protoc` needed. [`tfrecord`] has the framing alone.
+//!   `protoc` needed. [`tfrecord`] has the framing alone; [`tf_example`] reads WOMD's
+//!   other format (`tf.Example` records) into the same model, detected per record.
 //! - [`target_pair`]: the interactive pair to predict jointly.
 //! - [`tokenize`]: agent-centric inputs of both target agents ([`SceneTokens`]), and
 //!   [`collate`] to pad several scenes into a [`Batch`].
@@ -27,6 +28,7 @@ pub mod proto;
 mod scenario;
 mod summary;
 pub mod testdata;
+pub mod tf_example;
 pub mod tfrecord;
 pub mod token;
 mod wire;

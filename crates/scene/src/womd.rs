@@ -136,10 +136,12 @@ fn push_skip(kept: &mut Vec<Error>, e: Error) {
     }
 }
 
-/// Decodes one record's payload into a validated [`Scenario`].
+/// Decodes one record's payload into a validated [`Scenario`]: a
+/// `waymo.open_dataset.Scenario`, or a WOMD motion `tf.Example` (recognised by its nesting,
+/// [`crate::tf_example`]).
 pub fn decode_scenario(payload: &[u8], at: &RecordLocation) -> Result<Scenario> {
     if looks_like_tf_example(payload) {
-        return Err(Error::TfExample { at: at.clone() });
+        return crate::tf_example::decode_tf_example(payload, at);
     }
     let raw = crate::fast_decode::decode_raw(payload).map_err(|reason| Error::Decode { at: at.clone(), reason })?;
     raw.finish(at)
@@ -149,7 +151,7 @@ pub fn decode_scenario(payload: &[u8], at: &RecordLocation) -> Result<Scenario> 
 /// [`decode_scenario`]'s fast decoder is tested against. Same results, about half the speed.
 pub fn decode_scenario_with_prost(payload: &[u8], at: &RecordLocation) -> Result<Scenario> {
     if looks_like_tf_example(payload) {
-        return Err(Error::TfExample { at: at.clone() });
+        return crate::tf_example::decode_tf_example(payload, at);
     }
     let wire = proto::Scenario::decode(payload).map_err(|e| Error::Decode { at: at.clone(), reason: e.to_string() })?;
     scenario_from_proto(wire, at)

@@ -7,7 +7,7 @@
 use std::collections::HashMap;
 
 use nashformer_scene::testdata::{shared_data_dir, shared_file, REAL_SCENARIO_FILES};
-use nashformer_scene::{proto, read_scenarios, Error, ReadOptions, ScenarioReader, ScenarioSummary};
+use nashformer_scene::{proto, read_scenarios, ReadOptions, ScenarioReader, ScenarioSummary};
 use prost::Message;
 
 /// Per-scenario counts parsed from the README's provenance tables.
@@ -160,13 +160,49 @@ fn round_trip_is_lossless_on_every_real_scenario() {
 }
 
 #[test]
-fn tf_example_file_is_named_as_such() {
+fn tf_example_file_reads_as_a_scenario() {
+    // Expected values: `scripts/tf_example_reference.py` on the official file, which parses
+    // the record with protobuf classes compiled from TensorFlow's Example schema (no code of
+    // this project) and reads WOMD's documented feature layout directly (2026-12-18).
     let Some(path) = shared_file("tf_example", "womd/motion_data_one_example.tfrecord") else {
         return;
     };
-    let err = read_scenarios(&path).unwrap_err();
-    assert!(matches!(err, Error::TfExample { .. }), "{err}");
-    let message = err.to_string();
-    assert!(message.contains("motion_data_one_example.tfrecord: record 0 at byte offset 0"), "{message}");
-    assert!(message.contains("tf.Example"), "{message}");
+    let mut scenarios = read_scenarios(&path).unwrap();
+    assert_eq!(scenarios.len(), 1);
+    let s = scenarios.remove(0);
+    assert_eq!(s.id, "a3bb37c25ce56418");
+    assert_eq!((s.tracks.len(), s.n_steps(), s.current_time_index), (128, 91, 10));
+    let count = |t: nashformer_scene::ObjectType| s.tracks.iter().filter(|x| x.object_type == t).count();
+    use nashformer_scene::ObjectType as T;
+    assert_eq!([count(T::Vehicle), count(T::Pedestrian), count(T::Cyclist)], [119, 8, 1]);
+    assert_eq!(s.tracks[s.sdc_track_index.unwrap()].id, 336);
+    let ttp: Vec<i32> = s.tracks_to_predict.iter().map(|r| s.tracks[r.track_index].id).collect();
+    assert_eq!(ttp, [7, 9, 14, 41, 45, 52, 84, 333]);
+    assert_eq!(s.objects_of_interest, [7, 333]);
+    let first = &s.tracks[0];
+    assert_eq!(first.id, 7);
+    assert_eq!(first.states.iter().filter(|x| x.valid).count(), 91);
+    let now = first.states[10];
+    assert_eq!((now.x, now.y), (-348.281_799_316_406_25, -401.156_005_859_375));
+    assert_eq!((now.heading, now.vx, now.length), (-1.950_777_2, -3.302_002, 4.502_319_3));
+    assert_eq!(first.states[90].x, -310.107_360_839_843_75);
+    assert_eq!((s.timestamps[0], s.timestamps[10], s.timestamps[90]), (0.0, 0.999_21, 8.974_72));
+    // 20,000 valid roadgraph samples in 254 features: lane centres (types 2 and 3: 123 + 8),
+    // road lines (6, 7, 11, 12: 18 + 48 + 11 + 1), road edges (15, 16: 39 + 6).
+    let kinds = ScenarioSummary::of(&s).map_feature_kinds;
+    assert_eq!((kinds.lane, kinds.road_line, kinds.road_edge), (131, 78, 45));
+    assert_eq!(s.map_features.iter().map(|f| f.kind.points().len()).sum::<usize>(), 20_000);
+    let lanes_of_type = |t: i32| {
+        s.map_features
+            .iter()
+            .filter(|f| matches!(&f.kind, nashformer_scene::MapFeatureKind::Lane(l) if l.lane_type == t))
+            .count()
+    };
+    assert_eq!((lanes_of_type(2), lanes_of_type(3)), (123, 8));
+    let lights: Vec<(i64, i32)> = s.dynamic_map_states[10].lane_states.iter().map(|l| (l.lane, l.state)).collect();
+    assert_eq!(
+        lights,
+        [(231, 0), (236, 6), (237, 6), (346, 3), (347, 3), (348, 3), (351, 6), (352, 6), (353, 0), (354, 0), (355, 0)]
+    );
+    assert_eq!(s.dynamic_map_states.iter().map(|d| d.lane_states.len()).sum::<usize>(), 1223);
 }
