@@ -73,6 +73,24 @@ impl Canvas {
         Ok(())
     }
 
+    /// Copies `other` onto this canvas with its top-left corner at final pixel `(x, y)`,
+    /// clipped to this canvas.
+    pub fn paste(&mut self, other: &Canvas, x: u32, y: u32) {
+        let s = SUPERSAMPLE as usize;
+        let (dst_w, dst_h) = (self.width as usize * s, self.height as usize * s);
+        let src_w = other.width as usize * s;
+        let (x0, y0) = (x as usize * s, y as usize * s);
+        for row in 0..other.height as usize * s {
+            let ty = y0 + row;
+            if ty >= dst_h || x0 >= dst_w {
+                break;
+            }
+            let n = src_w.min(dst_w - x0);
+            let src = &other.buffer[row * src_w * 3..(row * src_w + n) * 3];
+            self.buffer[(ty * dst_w + x0) * 3..(ty * dst_w + x0 + n) * 3].copy_from_slice(src);
+        }
+    }
+
     /// Box-filters down to the final size and writes a PNG atomically.
     pub fn save_png(&self, path: &Path) -> anyhow::Result<()> {
         let (w, h, s) = (self.width as usize, self.height as usize, SUPERSAMPLE as usize);

@@ -3,6 +3,7 @@
 
 mod canvas;
 mod chart;
+mod legend;
 mod scene_plot;
 mod style;
 

@@ -52,6 +52,7 @@ fn scene_panel(
         labels: detail.labels.clone(),
         modes: chosen.iter().map(|&k| detail.samples[k].to_vec()).collect(),
         mode_labels: chosen.iter().map(|&k| lne(k)).collect(),
+        mode_weights: chosen.iter().map(|&k| detail.probabilities[k]).collect(),
         caption: Some(format!(
             "{model} + {}: {} chosen cover {distinct} of {} equilibria",
             samplers()[sampler].label(),
@@ -60,7 +61,7 @@ fn scene_panel(
         )),
     };
     let scenario = &results.test.scenarios[detail.index];
-    render_scenario_with(scenario, &PlotOptions { width: 820, margin: 12.0 }, Some(&overlay), path)?;
+    render_scenario_with(scenario, &PlotOptions { width: 820, margin: 12.0, inset: true }, Some(&overlay), path)?;
     Ok(())
 }
 

@@ -59,6 +59,8 @@ pub struct SceneDetail {
     pub samples: Vec<JointPath>,
     /// Each sample's equilibrium label, `[K]` (all 0 without a utility model).
     pub labels: Vec<usize>,
+    /// Each sample's probability (softmax of its logit), `[K]`.
+    pub probabilities: Vec<f32>,
     /// Number of equilibria Mean Shift found.
     pub n_equilibria: usize,
     /// Each sampler's chosen sample indices, in `samplers` order.
@@ -76,15 +78,8 @@ pub fn evaluate(
         anyhow::bail!("the evaluation batch size must be at least 1");
     }
     let cfg = model.config();
-    let has_lne = settings.game.is_some();
-    let mut totals: Vec<SamplerTotals> = settings
-        .samplers
-        .iter()
-        .map(|_| SamplerTotals::new(MotionMetricsConfig::default(), N_PREDICTIONS, has_lne))
-        .collect::<Result<_, _>>()?;
+    let mut scorer = Scorer::new(settings)?;
     let mut means = GameMeans::default();
-    let mut equilibria = EquilibriumTotals::default();
-    let mut details = Vec::new();
     for start in (0..data.len()).step_by(settings.batch_size) {
         let indices: Vec<usize> = (start..(start + settings.batch_size).min(data.len())).collect();
         let (input, _, batch) = data.batch(&indices, cfg, &settings.device)?;
@@ -94,12 +89,52 @@ pub fn evaluate(
             means.add(game, &out, &batch, &scenes)?;
         }
         let pred = out.prediction();
-        let coarse = predictions::world_modes(&batch, &pred.trajectories, &pred.logits)?;
-        let full = world_paths(&batch, &pred.trajectories)?;
+        scorer.add_batch(&batch, &pred.trajectories, &pred.logits, &scenes, &indices)?;
+        progress(indices.last().map_or(0, |i| i + 1), data.len());
+    }
+    Ok(scorer.finish(data.len(), &means))
+}
+
+/// What [`evaluate`] accumulates: every sampler's scores of the predictions it is given,
+/// batch by batch. It reads a model's output tensors only, so that any predictions in that
+/// form (a trained model's, or constructed ones in tests) go through the same frames,
+/// 2 Hz sampling, selection and metrics.
+pub struct Scorer<'a> {
+    settings: &'a EvalSettings<'a>,
+    totals: Vec<SamplerTotals>,
+    equilibria: EquilibriumTotals,
+    details: Vec<SceneDetail>,
+}
+
+impl<'a> Scorer<'a> {
+    /// An empty accumulator for `settings`' samplers.
+    pub fn new(settings: &'a EvalSettings<'a>) -> anyhow::Result<Self> {
+        let has_lne = settings.game.is_some();
+        let totals = settings
+            .samplers
+            .iter()
+            .map(|_| SamplerTotals::new(MotionMetricsConfig::default(), N_PREDICTIONS, has_lne))
+            .collect::<Result<_, _>>()?;
+        Ok(Self { settings, totals, equilibria: EquilibriumTotals::default(), details: Vec::new() })
+    }
+
+    /// Scores one batch: `trajectories` `[B, 2, K, F, C]` (each view's own agent in its frame,
+    /// x and y first) and `logits` `[B, K]` of the scenes `scenes` (dataset `indices`).
+    pub fn add_batch(
+        &mut self,
+        batch: &nashformer_scene::Batch,
+        trajectories: &candle_core::Tensor,
+        logits: &candle_core::Tensor,
+        scenes: &[(&Scenario, [usize; 2])],
+        indices: &[usize],
+    ) -> anyhow::Result<()> {
+        let settings = self.settings;
+        let coarse = predictions::world_modes(batch, trajectories, logits)?;
+        let full = world_paths(batch, trajectories)?;
         // The equilibria of each scene's K samples, scenes in parallel.
         let fits: Vec<Option<MeanShiftResult>> = full
             .par_iter()
-            .zip(&scenes)
+            .zip(scenes)
             .map(|(paths, (scenario, pair))| settings.game.map(|g| g.equilibria(scenario, *pair, paths)).transpose())
             .collect::<anyhow::Result<_>>()?;
         for (j, (((modes, probs), paths), fit)) in coarse.into_iter().zip(full).zip(fits).enumerate() {
@@ -108,31 +143,37 @@ pub fn evaluate(
             let scene_labels = settings.labels.and_then(|l| l.get(&scenario.id));
             if let (Some(fit), Some(l)) = (&fit, scene_labels) {
                 if let Some(m) = labels::scene_equilibria(l, scenario, &fit.modes, paths[0][0].len(), DT) {
-                    equilibria.add(&m);
+                    self.equilibria.add(&m);
                 }
             }
-            let chosen = score_scene(settings, scenario, pair, (&modes, &probs), &paths, lne, &mut totals)?;
+            let chosen = score_scene(settings, scenario, pair, (&modes, &probs), &paths, lne, &mut self.totals)?;
             let index = indices[j];
             if settings.keep.contains(&index) {
-                details.push(SceneDetail {
+                self.details.push(SceneDetail {
                     index,
                     labels: fit.as_ref().map_or_else(|| vec![0; paths.len()], |f| f.labels.clone()),
                     n_equilibria: fit.as_ref().map_or(1, |f| f.modes.len()),
+                    probabilities: probs.clone(),
                     samples: paths,
                     chosen,
                 });
             }
         }
-        progress(indices.last().map_or(0, |i| i + 1), data.len());
+        Ok(())
     }
-    let report = EvalReport {
-        n_scenes: data.len(),
-        coverage_kl: means.kl(),
-        equilibria: means.equilibria(),
-        equilibrium_outcomes: equilibria.means(),
-        samplers: settings.samplers.iter().zip(&totals).map(|(s, t)| t.report(s)).collect(),
-    };
-    Ok((report, details))
+
+    /// The report over `n_scenes` scenes, with the model's KL and equilibrium counts from
+    /// `means`, and the kept scenes.
+    pub fn finish(self, n_scenes: usize, means: &GameMeans) -> (EvalReport, Vec<SceneDetail>) {
+        let report = EvalReport {
+            n_scenes,
+            coverage_kl: means.kl(),
+            equilibria: means.equilibria(),
+            equilibrium_outcomes: self.equilibria.means(),
+            samplers: self.settings.samplers.iter().zip(&self.totals).map(|(s, t)| t.report(s)).collect(),
+        };
+        (report, self.details)
+    }
 }
 
 /// Scores every sampler's choices of one scene's samples (`modes` at the 2 Hz steps with

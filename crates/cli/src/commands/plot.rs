@@ -30,6 +30,9 @@ pub struct PlotArgs {
     /// by equilibrium label with the modes drawn thick. The scene with this scenario's id is used.
     #[arg(long, requires = "analysis")]
     samples: Option<PathBuf>,
+    /// Add an enlarged inset of where the targets' paths meet (bottom right).
+    #[arg(long)]
+    inset: bool,
     /// The `analyze` output for --samples.
     #[arg(long, requires = "samples")]
     analysis: Option<PathBuf>,
@@ -63,6 +66,7 @@ fn overlay(
             .transpose()?
             .unwrap_or_default(),
         mode_labels: Vec::new(),
+        mode_weights: Vec::new(),
         caption: None,
     })
 }
@@ -82,7 +86,7 @@ pub fn run(args: PlotArgs) -> anyhow::Result<ExitCode> {
     for scenario in reader {
         let scenario = scenario?;
         if scenario.id == args.scenario {
-            let options = PlotOptions { width: args.width, margin: args.margin };
+            let options = PlotOptions { width: args.width, margin: args.margin, inset: args.inset };
             let layer = match (&args.samples, &args.analysis) {
                 (Some(s), Some(a)) => Some(overlay(s, a, &scenario.id)?),
                 _ => None,
