@@ -13,7 +13,8 @@ fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/fixtures/synthetic_crossing.tfrecord")
 }
 
-const KEYS: [&str; 11] = [
+const KEYS: [&str; 12] = [
+    "file",
     "scenario_id",
     "n_steps",
     "current_time_index",
@@ -116,7 +117,8 @@ fn plot_draws_a_picture_of_the_scene() {
     let mut reader = decoder.read_info().unwrap();
     let mut pixels = vec![0; reader.output_buffer_size()];
     let info = reader.next_frame(&mut pixels).unwrap();
-    assert_eq!(info.width, 800);
+    // 800 px of map, and the legend's own column when a font is found.
+    assert!(info.width == 800 || info.width == 800 + 306, "width {}", info.width);
     let rgb = &pixels[..info.buffer_size()];
     let count = |pred: &dyn Fn(&[u8]) -> bool| rgb.chunks_exact(3).filter(|p| pred(p)).count();
     // Both targets' colours (red 214,39,40 and blue 31,119,180) are drawn, and dark road edges.
@@ -132,6 +134,26 @@ fn plot_draws_a_picture_of_the_scene() {
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no scenario with id \"nope\" among its 3"));
+}
+
+#[test]
+fn inspect_and_plot_take_directories_and_say_what_is_what() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    std::fs::copy(fixture(), data.join("a.tfrecord")).unwrap();
+    std::fs::copy(fixture(), data.join("validation.tfrecord-00000-of-00001")).unwrap();
+    let lines = inspect_json(&data);
+    assert_eq!(lines.len(), 6, "both files of the directory");
+    let files: Vec<&str> = lines.iter().map(|l| l["file"].as_str().unwrap()).collect();
+    assert!(files[0].ends_with("a.tfrecord") && files[5].ends_with("validation.tfrecord-00000-of-00001"), "{files:?}");
+    let out = bin().arg("inspect").arg(&data).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("predict (track indices) [0, 1]") && text.contains("interest (track ids) [1, 2]"), "{text}");
+    let png = dir.path().join("s.png");
+    let out = bin().arg("plot").arg(&data).args(["--scenario", "synthetic_crossing_2", "--out"]).arg(&png).output();
+    let out = out.unwrap();
+    assert!(out.status.success() && png.is_file(), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
 #[test]

@@ -87,4 +87,14 @@ fn bad_input_names_the_scenario_and_field() {
     unknown["config"] = json!({ "max_predictoins": 6 });
     let stderr = String::from_utf8_lossy(&run(&unknown).stderr).to_string();
     assert!(stderr.contains("unknown field `max_predictoins`"), "{stderr}");
+
+    // A missing field is named with its scenario, not only a byte position.
+    let mut missing = input([1, 2], 0.0);
+    missing["scenarios"][0]["objects"][1].as_object_mut().unwrap().remove("states");
+    let stderr = String::from_utf8_lossy(&run(&missing).stderr).to_string();
+    assert!(stderr.contains("scenarios[0] (scenario \"s1\")") && stderr.contains("states"), "{stderr}");
+    let mut top = input([1, 2], 0.0);
+    top["scenarioz"] = json!([]);
+    let stderr = String::from_utf8_lossy(&run(&top).stderr).to_string();
+    assert!(stderr.contains("scenarioz"), "{stderr}");
 }

@@ -449,3 +449,43 @@ fn real_scenes_make_a_submission() {
     ids.sort();
     assert_eq!(ids, [7, 333]);
 }
+
+#[test]
+fn train_and_eval_step_over_corrupt_records_when_asked() {
+    let t = trained(4);
+    // A copy of the shard with record 1's payload damaged (its CRC no longer matches).
+    let mut bytes = std::fs::read(t.data.join("sim-00000-of-00001.tfrecord")).unwrap();
+    let second = 16 + u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    bytes[second + 12 + 10] ^= 0x20;
+    let bad = t.root.join("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::write(bad.join("bad.tfrecord"), &bytes).unwrap();
+    let eval = |more: &[&str]| {
+        let out = t.root.join("eval_bad.json");
+        bin()
+            .arg("eval")
+            .args(more)
+            .arg("--checkpoint")
+            .arg(&t.run)
+            .arg("--data")
+            .arg(&bad)
+            .arg("--out")
+            .arg(out)
+            .output()
+    };
+    let err = failed(eval(&[]).unwrap());
+    assert!(err.contains(&format!("record 1 at byte offset {second}")), "{err}");
+    let out = ok(eval(&["--skip-corrupt"]).unwrap());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("on 3 scenes") && stderr.contains("1 corrupt records skipped"), "{stderr}");
+    let run = t.root.join("run_bad");
+    let out = ok(bin()
+        .args(["train", "--preset", "tiny", "--steps", "2", "--skip-corrupt", "--data"])
+        .arg(&bad)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("training on 3 scenes") && stderr.contains("1 corrupt records skipped"), "{stderr}");
+}

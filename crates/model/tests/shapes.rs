@@ -100,33 +100,6 @@ fn missing_intention_points_are_a_clear_error() {
     assert!(ModelConfig::preset("huge").is_err());
 }
 
-/// The scene moved: rotated by `theta` about the origin and shifted.
-fn moved(s: &nashformer_scene::Scenario, theta: f64, dx: f64, dy: f64) -> nashformer_scene::Scenario {
-    let (sn, cs) = theta.sin_cos();
-    let mut out = s.clone();
-    for t in &mut out.tracks {
-        for st in &mut t.states {
-            (st.x, st.y) = (cs * st.x - sn * st.y + dx, sn * st.x + cs * st.y + dy);
-            let (vx, vy) = (f64::from(st.vx), f64::from(st.vy));
-            (st.vx, st.vy) = ((cs * vx - sn * vy) as f32, (sn * vx + cs * vy) as f32);
-            st.heading = nashformer_scene::normalize_angle((f64::from(st.heading) + theta) as f32);
-        }
-    }
-    let mv = |p: &mut nashformer_scene::Point3| (p.x, p.y) = (cs * p.x - sn * p.y + dx, sn * p.x + cs * p.y + dy);
-    for f in &mut out.map_features {
-        use nashformer_scene::MapFeatureKind as K;
-        match &mut f.kind {
-            K::Lane(l) => l.polyline.iter_mut().for_each(mv),
-            K::RoadLine(l) => l.polyline.iter_mut().for_each(mv),
-            K::RoadEdge(e) => e.polyline.iter_mut().for_each(mv),
-            K::StopSign(s) => mv(&mut s.position),
-            K::Crosswalk(p) | K::SpeedBump(p) | K::Driveway(p) => p.iter_mut().for_each(mv),
-            K::Unset => {}
-        }
-    }
-    out
-}
-
 #[test]
 fn predictions_do_not_change_when_the_scene_moves() {
     let mut cfg = tiny();
@@ -144,7 +117,7 @@ fn predictions_do_not_change_when_the_scene_moves() {
     };
     let scenes: Vec<_> = (0..2).map(synthetic_crossing).collect();
     let base = run(scenes.clone());
-    let shifted = run(scenes.iter().map(|s| moved(s, 2.1, -830.0, 4120.0)).collect());
+    let shifted = run(scenes.iter().map(|s| nashformer_scene::testdata::moved(s, 2.1, -830.0, 4120.0)).collect());
     let worst = base.iter().zip(&shifted).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
     assert!(worst < 1e-3, "largest change {worst}");
 }

@@ -21,8 +21,10 @@ pub enum Mark {
     Line(RGBColor, f64),
     /// A filled polygon with an edge (crosswalks, speed bumps).
     Patch(RGBColor, RGBColor),
-    /// Dots in a row (stop signs, signal states).
+    /// Dots in a row (stop signs).
     Dots(&'static [RGBColor]),
+    /// Squares in a row (signal states).
+    Squares(&'static [RGBColor]),
 }
 
 /// One legend line.
@@ -102,6 +104,15 @@ pub fn draw_legend(root: &Area, entries: &[Entry], at: (u32, u32)) -> anyhow::Re
             Mark::Patch(fill, edge) => {
                 root.draw(&Rectangle::new([(l, mid - px(5.0)), (r, mid + px(5.0))], fill.filled())).map_err(err)?;
                 root.draw(&Rectangle::new([(l, mid - px(5.0)), (r, mid + px(5.0))], stroke(edge, 1.0))).map_err(err)?;
+            }
+            Mark::Squares(colors) => {
+                let step = sample / colors.len().max(1) as i32;
+                for (i, &c) in colors.iter().enumerate() {
+                    let (x, half) = (l + step / 2 + step * i as i32, px(4.0));
+                    let corners = [(x - half, mid - half), (x + half, mid + half)];
+                    root.draw(&Rectangle::new(corners, c.filled())).map_err(err)?;
+                    root.draw(&Rectangle::new(corners, stroke(OUTLINE, 0.8))).map_err(err)?;
+                }
             }
             Mark::Dots(colors) => {
                 let step = sample / colors.len().max(1) as i32;

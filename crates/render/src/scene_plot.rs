@@ -363,9 +363,11 @@ fn draw_map(root: &Area, scenario: &Scenario, view: &View) -> anyhow::Result<()>
     if let Some(signals) = scenario.dynamic_map_states.get(scenario.current_time_index) {
         for light in &signals.lane_states {
             if view.contains(&light.stop_point, 0.0) {
-                let at = view.px(light.stop_point.x, light.stop_point.y);
-                root.draw(&Circle::new(at, 4 * s, signal_color(light.state).filled())).map_err(plot_err)?;
-                root.draw(&Circle::new(at, 4 * s, stroke(OUTLINE, 0.6))).map_err(plot_err)?;
+                // A square, so that a signal's red is not read as a target's or a stop sign's.
+                let (x, y) = view.px(light.stop_point.x, light.stop_point.y);
+                let corners = [(x - 4 * s, y - 4 * s), (x + 4 * s, y + 4 * s)];
+                root.draw(&Rectangle::new(corners, signal_color(light.state).filled())).map_err(plot_err)?;
+                root.draw(&Rectangle::new(corners, stroke(OUTLINE, 0.8))).map_err(plot_err)?;
             }
         }
     }
@@ -596,7 +598,7 @@ fn legend_entries(
         .is_some_and(|d| d.lane_states.iter().any(|l| view.contains(&l.stop_point, 0.0)));
     if signals {
         const LIGHTS: [RGBColor; 3] = [RGBColor(220, 40, 40), RGBColor(240, 190, 30), RGBColor(40, 170, 70)];
-        out.push(Entry::new("signal: stop / caution / go", Mark::Dots(&LIGHTS)));
+        out.push(Entry::new("signal: stop / caution / go", Mark::Squares(&LIGHTS)));
     }
     if let Some(o) = overlay {
         const MAX_LISTED: usize = 8;

@@ -60,7 +60,7 @@ pub enum Error {
         computed: u32,
     },
     /// A record's length field exceeds the configured cap; nothing was allocated.
-    #[error("{at}: record length {length} bytes exceeds the cap of {cap} bytes (raise it with max_record_len if the file is genuine)")]
+    #[error("{at}: record length {length} bytes exceeds the cap of {cap} bytes (if the file is genuine, raise the cap: `--max-record-len` of `inspect`, `ReadOptions::max_record_len` in the library)")]
     RecordTooLong {
         /// Where.
         at: RecordLocation,

@@ -50,6 +50,38 @@ pub const REAL_SCENARIO_FILES: [&str; 4] = [
 
 use crate::scenario::*;
 
+/// `scenario` moved rigidly: every position, velocity, heading, map point and signal stop
+/// point rotated by `theta` (radians) about the origin, then shifted by `(dx, dy)`.
+pub fn moved(scenario: &Scenario, theta: f64, dx: f64, dy: f64) -> Scenario {
+    let (sn, cs) = theta.sin_cos();
+    let mut out = scenario.clone();
+    for t in &mut out.tracks {
+        for st in &mut t.states {
+            (st.x, st.y) = (cs * st.x - sn * st.y + dx, sn * st.x + cs * st.y + dy);
+            let (vx, vy) = (f64::from(st.vx), f64::from(st.vy));
+            (st.vx, st.vy) = ((cs * vx - sn * vy) as f32, (sn * vx + cs * vy) as f32);
+            st.heading = normalize_angle((f64::from(st.heading) + theta) as f32);
+        }
+    }
+    let mv = |p: &mut Point3| (p.x, p.y) = (cs * p.x - sn * p.y + dx, sn * p.x + cs * p.y + dy);
+    for f in &mut out.map_features {
+        match &mut f.kind {
+            MapFeatureKind::Lane(l) => l.polyline.iter_mut().for_each(mv),
+            MapFeatureKind::RoadLine(l) => l.polyline.iter_mut().for_each(mv),
+            MapFeatureKind::RoadEdge(e) => e.polyline.iter_mut().for_each(mv),
+            MapFeatureKind::StopSign(s) => mv(&mut s.position),
+            MapFeatureKind::Crosswalk(p) | MapFeatureKind::SpeedBump(p) | MapFeatureKind::Driveway(p) => {
+                p.iter_mut().for_each(mv)
+            }
+            MapFeatureKind::Unset => {}
+        }
+    }
+    for d in &mut out.dynamic_map_states {
+        d.lane_states.iter_mut().for_each(|s| mv(&mut s.stop_point));
+    }
+    out
+}
+
 /// A small deterministic scene for tests, examples and fixtures: two vehicles approach a
 /// four-way crossing on perpendicular lanes (the interactive pair, ids 1 and 2), a third
 /// vehicle follows the first, a pedestrian waits by a crosswalk, a parked car sits by the

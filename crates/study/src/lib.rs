@@ -184,6 +184,7 @@ fn train_predictor(cfg: TrainConfig, data: [&Path; 2], out: &Path) -> anyhow::Re
         overwrite: false,
         max_steps: None,
         device: Device::Cpu,
+        skip_corrupt: false,
     })?;
     Ok(false)
 }

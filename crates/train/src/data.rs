@@ -190,17 +190,27 @@ pub struct Dataset {
     pub tokens: Vec<SceneTokens>,
     /// Scenarios skipped because they have no target pair.
     pub skipped: usize,
+    /// Corrupt records stepped over (only when read with `skip_corrupt`).
+    pub skipped_corrupt: u64,
 }
 
 impl Dataset {
     /// Reads and tokenizes every scenario of `files`; scenarios without a target pair are
     /// skipped and counted.
     pub fn load(files: &[PathBuf], cfg: &ModelConfig) -> anyhow::Result<Self> {
+        Self::load_with(files, cfg, ReadOptions::default())
+    }
+
+    /// [`Dataset::load`] with read options (e.g. `skip_corrupt`: corrupt records are
+    /// stepped over, counted in `skipped_corrupt`, and the first one is reported on stderr).
+    pub fn load_with(files: &[PathBuf], cfg: &ModelConfig, options: ReadOptions) -> anyhow::Result<Self> {
         let mut scenarios = Vec::new();
         let mut tokens = Vec::new();
         let mut skipped = 0;
+        let mut skipped_corrupt = 0;
         for file in files {
-            for scenario in ScenarioReader::open(file, ReadOptions::default())? {
+            let mut reader = ScenarioReader::open(file, options)?;
+            for scenario in reader.by_ref() {
                 let scenario = scenario?;
                 match tokenize(&scenario, &cfg.tokenizer) {
                     Ok(t) => {
@@ -211,11 +221,15 @@ impl Dataset {
                     Err(e) => return Err(e.into()),
                 }
             }
+            if let Some(first) = reader.skip_errors().first() {
+                eprintln!("{}: skipped {} corrupt record(s); first: {first}", file.display(), reader.n_skipped());
+            }
+            skipped_corrupt += reader.n_skipped();
         }
         if tokens.is_empty() {
             bail!("no scenario with a target pair in {} file(s)", files.len());
         }
-        Ok(Self { scenarios, tokens, skipped })
+        Ok(Self { scenarios, tokens, skipped, skipped_corrupt })
     }
 
     /// Scenes.

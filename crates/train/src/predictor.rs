@@ -9,6 +9,7 @@ use candle_nn::{VarBuilder, VarMap};
 use nashformer_losses::{total_loss, Targets};
 use nashformer_metrics::womd::{MetricsAccumulator, MotionMetricsConfig};
 use nashformer_model::{intention_points, NashFormer};
+use nashformer_scene::ReadOptions;
 
 use crate::checkpoint;
 use crate::config::TrainConfig;
@@ -37,6 +38,8 @@ pub struct TrainRun {
     pub max_steps: Option<usize>,
     /// Where the tensors live.
     pub device: Device,
+    /// Step over corrupt records of the training and validation files, counting them.
+    pub skip_corrupt: bool,
 }
 
 /// Mean WOMD headline metrics of the 6 most probable modes on a dataset (each the mean
@@ -155,6 +158,7 @@ impl TrainRun {
             overwrite: false,
             max_steps: None,
             device: Device::Cpu,
+            skip_corrupt: false,
         }
     }
 }
@@ -167,15 +171,18 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
         job.cfg = saved;
     }
     job.cfg.check()?;
-    let train = Dataset::load(&tfrecord_files(&job.train_files)?, &job.cfg.model)?;
+    let options = ReadOptions { skip_corrupt: job.skip_corrupt, ..ReadOptions::default() };
+    let train = Dataset::load_with(&tfrecord_files(&job.train_files)?, &job.cfg.model, options)?;
     let val = match tfrecord_files(&job.val_files)? {
         files if files.is_empty() => None,
-        files => Some(Dataset::load(&files, &job.cfg.model)?),
+        files => Some(Dataset::load_with(&files, &job.cfg.model, options)?),
     };
+    let corrupt = train.skipped_corrupt + val.as_ref().map_or(0, |v| v.skipped_corrupt);
     eprintln!(
-        "training on {} scenes ({} without a target pair skipped){}",
+        "training on {} scenes ({} without a target pair skipped{}){}",
         train.len(),
         train.skipped,
+        if corrupt > 0 { format!(", {corrupt} corrupt records skipped") } else { String::new() },
         val.as_ref().map_or(String::new(), |v| format!(", validating on {}", v.len()))
     );
     fill_intention_points(&mut job.cfg, &train);

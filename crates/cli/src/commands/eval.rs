@@ -52,6 +52,9 @@ pub struct EvalArgs {
     /// --save-templates`. Without it, the unfitted default templates.
     #[arg(long, num_args = 1..)]
     baseline_fit: Vec<PathBuf>,
+    /// Step over corrupt records, counting them.
+    #[arg(long)]
+    skip_corrupt: bool,
 }
 
 /// A sampling method from `nms[:THRESHOLD_M]`, `fps[:TOP_K]` or `nes[:THRESHOLD_M]`.
@@ -121,6 +124,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
         kernel: args.kernel.map(parse_kernel),
         templates: TemplateSource::from_inputs(&args.baseline_fit),
         out: args.out,
+        skip_corrupt: args.skip_corrupt,
         ..EvalJob::new(args.checkpoint, args.data)
     };
     let run = evaluate_run(&job)?;

@@ -1,4 +1,4 @@
-//! `nashformer inspect FILE... [--json]`.
+//! `nashformer inspect PATH... [--json]`: files, directories or patterns.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -9,7 +9,7 @@ use nashformer_scene::{ReadOptions, ScenarioReader, ScenarioSummary};
 /// Arguments of `inspect`.
 #[derive(Debug, clap::Args)]
 pub struct InspectArgs {
-    /// Scenario TFRecord files.
+    /// TFRecord files (Scenario or tf.Example), directories or quoted patterns, as `--data`.
     #[arg(required = true)]
     files: Vec<PathBuf>,
     /// Print one JSON object per scenario and line instead of text.
@@ -38,7 +38,7 @@ fn inspect(args: &InspectArgs) -> anyhow::Result<ExitCode> {
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut failed = false;
-    for file in &args.files {
+    for file in &nashformer_train::data::tfrecord_files(&args.files)? {
         let mut reader = ScenarioReader::open(file, options)?;
         let mut n = 0usize;
         let mut error = None;
@@ -47,7 +47,9 @@ fn inspect(args: &InspectArgs) -> anyhow::Result<ExitCode> {
                 Ok(s) => {
                     let summary = ScenarioSummary::of(&s);
                     if args.json {
-                        serde_json::to_writer(&mut out, &summary)?;
+                        let mut line = serde_json::to_value(&summary)?;
+                        line["file"] = serde_json::json!(file);
+                        serde_json::to_writer(&mut out, &line)?;
                         writeln!(out)?;
                     } else {
                         writeln!(out, "{}", describe(&summary))?;
@@ -85,7 +87,8 @@ fn describe(s: &ScenarioSummary) -> String {
     format!(
         "{id}  {steps} steps (current {now})  {n} tracks ({v} vehicles, {p} pedestrians, {c} cyclists, {o} other, {u} unset)  \
          {nm} map features ({lane} lanes, {rl} road lines, {re} road edges, {ss} stop signs, {cw} crosswalks, \
-         {sb} speed bumps, {dw} driveways)  sdc {sdc}  predict {ttp:?}  interest {ooi:?}  traffic lights {tl}",
+         {sb} speed bumps, {dw} driveways)  sdc (track index) {sdc}  predict (track indices) {ttp:?}  interest (track ids) {ooi:?}  \
+         traffic lights {tl}",
         id = s.scenario_id,
         steps = s.n_steps,
         now = s.current_time_index,

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context};
-use nashformer_metrics::womd::{MetricsAccumulator, MetricsInput, MotionMetricsConfig};
+use nashformer_metrics::womd::{JsonScenario, MetricsAccumulator, MetricsInput, MotionMetricsConfig};
 use nashformer_train::predict::score::score_predictions;
 
 /// Arguments of `metrics`.
@@ -45,13 +45,25 @@ pub fn run(args: MetricsArgs) -> anyhow::Result<ExitCode> {
 /// Scores a metrics input JSON.
 fn score_input(path: &Path) -> anyhow::Result<ExitCode> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    // The top level first (unknown keys named), then each scenario on its own, so that an
+    // error names the scenario it is in.
+    let Some(scenarios) = value.get("scenarios").and_then(serde_json::Value::as_array) else {
+        bail!("{}: not a metrics input: needs a \"scenarios\" array (docs/evaluation.md)", path.display());
+    };
+    let mut top = value.clone();
+    top["scenarios"] = serde_json::json!([]);
     let input: MetricsInput =
-        serde_json::from_str(&text).with_context(|| format!("{}: not a metrics input", path.display()))?;
+        serde_json::from_value(top).with_context(|| format!("{}: not a metrics input", path.display()))?;
     let mut acc = MetricsAccumulator::new(input.config).with_context(|| format!("{}: config", path.display()))?;
-    let n_scenarios = input.scenarios.len();
+    let n_scenarios = scenarios.len();
     let mut unpredicted = 0usize;
-    for (i, scenario) in input.scenarios.into_iter().enumerate() {
-        let typed = scenario.into_typed().with_context(|| format!("{}: scenarios[{i}]", path.display()))?;
+    for (i, scenario) in scenarios.iter().enumerate() {
+        let id = scenario.get("scenario_id").and_then(serde_json::Value::as_str).unwrap_or("without an id");
+        let at = || format!("{}: scenarios[{i}] (scenario {id:?})", path.display());
+        let scenario: JsonScenario = serde_json::from_value(scenario.clone()).with_context(at)?;
+        let typed = scenario.into_typed().with_context(at)?;
         unpredicted += usize::from(typed.predictions.is_empty());
         acc.add(&typed).with_context(|| format!("{}: scenarios[{i}]", path.display()))?;
     }

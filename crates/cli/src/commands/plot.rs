@@ -11,7 +11,8 @@ use nashformer_render::{render_scenario_with, PlotOptions};
 /// Arguments of `plot`.
 #[derive(Debug, clap::Args)]
 pub struct PlotArgs {
-    /// A Scenario TFRecord file.
+    /// A TFRecord file (Scenario or tf.Example), a directory or a quoted pattern: the
+    /// scenario is looked for in each of its files.
     file: PathBuf,
     /// The id of the scenario to draw (as `inspect` prints it).
     #[arg(long)]
@@ -81,27 +82,29 @@ pub fn run(args: PlotArgs) -> anyhow::Result<ExitCode> {
     if !args.out.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
         bail!("--out {}: the picture is a PNG; name it .png", args.out.display());
     }
-    let reader = ScenarioReader::open(&args.file, ReadOptions::default())?;
+    let files = nashformer_train::data::tfrecord_files(std::slice::from_ref(&args.file))?;
     let mut seen = 0usize;
-    for scenario in reader {
-        let scenario = scenario?;
-        if scenario.id == args.scenario {
-            let options = PlotOptions { width: args.width, margin: args.margin, inset: args.inset };
-            let layer = match (&args.samples, &args.analysis) {
-                (Some(s), Some(a)) => Some(overlay(s, a, &scenario.id)?),
-                _ => None,
-            };
-            let drawn = render_scenario_with(&scenario, &options, layer.as_ref(), &args.out)
-                .with_context(|| format!("drawing scenario {} to {}", scenario.id, args.out.display()))?;
-            if !drawn.labels {
-                eprintln!(
-                    "note: no TrueType font found, so the picture has no text; set NASHFORMER_FONT to a .ttf file"
-                );
+    for file in &files {
+        for scenario in ScenarioReader::open(file, ReadOptions::default())? {
+            let scenario = scenario?;
+            if scenario.id == args.scenario {
+                let options = PlotOptions { width: args.width, margin: args.margin, inset: args.inset };
+                let layer = match (&args.samples, &args.analysis) {
+                    (Some(s), Some(a)) => Some(overlay(s, a, &scenario.id)?),
+                    _ => None,
+                };
+                let drawn = render_scenario_with(&scenario, &options, layer.as_ref(), &args.out)
+                    .with_context(|| format!("drawing scenario {} to {}", scenario.id, args.out.display()))?;
+                if !drawn.labels {
+                    eprintln!(
+                        "note: no TrueType font found, so the picture has no text; set NASHFORMER_FONT to a .ttf file"
+                    );
+                }
+                println!("{}", args.out.display());
+                return Ok(ExitCode::SUCCESS);
             }
-            println!("{}", args.out.display());
-            return Ok(ExitCode::SUCCESS);
+            seen += 1;
         }
-        seen += 1;
     }
     bail!(
         "{}: no scenario with id {:?} among its {seen} scenario(s) (`nashformer inspect` lists them)",

@@ -43,6 +43,9 @@ pub struct TrainArgs {
     /// cpu, cuda or cuda:N.
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// Step over corrupt records of --data and --val, counting them.
+    #[arg(long)]
+    skip_corrupt: bool,
     /// A frozen utility model (`train-utility`'s output) for the coverage loss.
     #[arg(long)]
     utility: Option<PathBuf>,
@@ -125,6 +128,7 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         overwrite: args.overwrite,
         max_steps: args.max_steps,
         device: nashformer_train::parse_device(&args.device)?,
+        skip_corrupt: args.skip_corrupt,
     };
     let out = run(job)?;
     println!("{}", out.display());

@@ -39,6 +39,8 @@ pub struct EvalJob {
     pub templates: TemplateSource,
     /// Where to write the JSON report (by default `checkpoint/eval.json`).
     pub out: Option<PathBuf>,
+    /// Step over corrupt records, counting them.
+    pub skip_corrupt: bool,
 }
 
 impl EvalJob {
@@ -56,6 +58,7 @@ impl EvalJob {
             kernel: None,
             templates: TemplateSource::Default,
             out: None,
+            skip_corrupt: false,
         }
     }
 }
@@ -79,7 +82,8 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
         bail!("--batch-size must be at least 1");
     }
     let (model, cfg, step) = crate::load_trained(&job.checkpoint, &job.device)?;
-    let data = Dataset::load(&tfrecord_files(&job.data)?, &cfg.model)?;
+    let options = nashformer_scene::ReadOptions { skip_corrupt: job.skip_corrupt, ..Default::default() };
+    let data = Dataset::load_with(&tfrecord_files(&job.data)?, &cfg.model, options)?;
     let game = game_module(job, cfg.game.as_ref())?;
     let labels = BenchmarkLabels::find(&job.data)?;
     // Before the model's evaluation, so that a bad template source fails at once.
@@ -89,10 +93,13 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
     } else {
         format!(" ({} with benchmark labels: outcome recall)", labels.len())
     };
-    let skipped = match data.skipped {
+    let mut skipped = match data.skipped {
         0 => String::new(),
         n => format!(", {n} without an interactive target pair skipped"),
     };
+    if data.skipped_corrupt > 0 {
+        skipped += &format!(", {} corrupt records skipped", data.skipped_corrupt);
+    }
     eprintln!("evaluating step {step} of {} on {} scenes{recall}{skipped}", job.checkpoint.display(), data.len());
     let settings = EvalSettings {
         samplers: job.samplers.clone(),
