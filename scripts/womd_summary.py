@@ -162,7 +162,9 @@ def summarize(payload):
 def main(paths):
     for path in paths:
         for payload in records(path):
-            print(json.dumps(summarize(payload), separators=(",", ":")))
+            # `inspect --json` names each line's file first, as it was given.
+            line = {"file": path, **summarize(payload)}
+            print(json.dumps(line, separators=(",", ":")))
 
 
 if __name__ == "__main__":

@@ -47,9 +47,7 @@ fn inspect(args: &InspectArgs) -> anyhow::Result<ExitCode> {
                 Ok(s) => {
                     let summary = ScenarioSummary::of(&s);
                     if args.json {
-                        let mut line = serde_json::to_value(&summary)?;
-                        line["file"] = serde_json::json!(file);
-                        serde_json::to_writer(&mut out, &line)?;
+                        serde_json::to_writer(&mut out, &JsonLine { file, summary: &summary })?;
                         writeln!(out)?;
                     } else {
                         writeln!(out, "{}", describe(&summary))?;
@@ -77,6 +75,14 @@ fn inspect(args: &InspectArgs) -> anyhow::Result<ExitCode> {
     }
     out.flush()?;
     Ok(if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS })
+}
+
+/// One `--json` line: the file it came from, then the summary's keys in their order.
+#[derive(serde::Serialize)]
+struct JsonLine<'a> {
+    file: &'a std::path::Path,
+    #[serde(flatten)]
+    summary: &'a ScenarioSummary,
 }
 
 /// One human-readable line per scenario.
