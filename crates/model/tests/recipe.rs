@@ -9,9 +9,11 @@ use nashformer_scene::{collate, tokenize, Padding};
 
 const F: usize = 80;
 
-/// Three decoder layers and intention points that differ per mode and agent.
+/// Three decoder layers and intention points that differ per mode and agent, in metres
+/// (the anchors the assertions below read; `tiny` itself uses current-speed units).
 fn config(decoder: DecoderRecipe) -> ModelConfig {
     let mut cfg = ModelConfig::preset("tiny").unwrap();
+    cfg.intention_unit = IntentionUnit::Metres;
     cfg.decoder_layers = 2;
     cfg.n_queries = 4;
     cfg.decoder = decoder;
