@@ -15,7 +15,7 @@ fn python_available() -> bool {
     let found = Command::new("python3").arg("--version").output().is_ok_and(|o| o.status.success());
     if !found {
         let why = "reference_script: python3 not found";
-        if std::env::var("CI").is_ok_and(|v| v == "true") {
+        if nashformer_scene::testdata::under_ci() {
             panic!("{why}; CI machines have it");
         }
         use std::io::Write;

@@ -19,6 +19,12 @@ pub fn shared_data_dir() -> Option<PathBuf> {
     here.ancestors().map(|a| a.join("shared").join("data")).find(|d| d.join("README.md").is_file())
 }
 
+/// Whether this runs under CI: `CI` set to `true`, `1` or `yes` in any case (CI services
+/// write `true`, some `1` or `TRUE`).
+pub fn under_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| matches!(v.trim().to_ascii_lowercase().as_str(), "true" | "1" | "yes"))
+}
+
 /// A file under the shared data directory, for a test named `who`.
 ///
 /// Returns `None` (after saying the test is skipped, and why) when the data is missing;
@@ -29,7 +35,7 @@ pub fn shared_file(who: &str, relative: &str) -> Option<PathBuf> {
         let why = format!(
             "{who}: shared data file {relative} not found (set {SHARED_DATA_ENV} or place the data in ../shared/data)"
         );
-        if std::env::var("CI").is_ok_and(|v| v == "true") {
+        if under_ci() {
             panic!("{why}; under CI missing data is a failure");
         }
         // Straight to stderr: the test harness captures `eprintln!` of passing tests,

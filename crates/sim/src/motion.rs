@@ -249,7 +249,9 @@ mod tests {
         );
         let at_8s = run[80];
         assert!(at_8s.s + 2.3 <= 40.0 && at_8s.v < 1.0, "{at_8s:?}");
-        assert!(run.iter().all(|m| m.s + 2.3 <= 40.5 || m.v > 0.0), "never past the line while held");
+        // Held until 8 s (step 80): the front never crosses the line before then.
+        let past = run.iter().take(81).position(|m| m.s + 2.3 > 40.05);
+        assert!(past.is_none(), "past the line while held, at step {past:?}");
         assert!(run[120].s > 45.0, "released after 8 s: {:?}", run[120]);
     }
 }

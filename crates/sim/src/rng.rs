@@ -93,8 +93,24 @@ mod tests {
         assert!(a.iter().all(|&v| v == a[0]));
         assert_ne!(Rng::new(7, 0).next_u64(), Rng::new(7, 1).next_u64());
         assert_ne!(Rng::new(7, 0).next_u64(), Rng::new(8, 0).next_u64());
+    }
+
+    #[test]
+    fn normal_draws_have_the_standard_normal_moments_and_tails() {
+        // 20,000 draws: the standard errors are 0.007 for the mean, 0.010 for the variance,
+        // 0.0015 for P(|x| > 2) = 0.0455 and 0.0004 for P(|x| > 3) = 0.0027; each bound
+        // below is about five of them. A constant, a uniform or a wrong scale fails.
         let mut r = Rng::new(1, 2);
-        let mean = (0..20_000).map(|_| r.normal()).sum::<f64>() / 20_000.0;
-        assert!(mean.abs() < 0.03, "{mean}");
+        let x: Vec<f64> = (0..20_000).map(|_| r.normal()).collect();
+        let n = x.len() as f64;
+        let mean = x.iter().sum::<f64>() / n;
+        let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+        let kurtosis = x.iter().map(|v| (v - mean).powi(4)).sum::<f64>() / n / var.powi(2);
+        let beyond = |k: f64| x.iter().filter(|v| v.abs() > k).count() as f64 / n;
+        assert!(mean.abs() < 0.035, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.05, "variance {var}");
+        assert!((kurtosis - 3.0).abs() < 0.25, "kurtosis {kurtosis}");
+        assert!((beyond(2.0) - 0.0455).abs() < 0.0075, "P(|x| > 2) = {}", beyond(2.0));
+        assert!((beyond(3.0) - 0.0027).abs() < 0.002, "P(|x| > 3) = {}", beyond(3.0));
     }
 }
