@@ -4,6 +4,7 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 use super::canvas::SUPERSAMPLE;
+use super::scene_plot::{plot_err, stroke, text_style};
 use super::style::*;
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
@@ -43,18 +44,6 @@ impl Entry {
     }
 }
 
-fn stroke(color: RGBColor, width_px: f64) -> ShapeStyle {
-    ShapeStyle {
-        color: color.to_rgba(),
-        filled: false,
-        stroke_width: (width_px * f64::from(SUPERSAMPLE)).round().max(1.0) as u32,
-    }
-}
-
-fn err(e: impl std::fmt::Display) -> anyhow::Error {
-    anyhow::anyhow!("drawing: {e}")
-}
-
 /// The legend's width (final pixels).
 pub const WIDTH: u32 = 290;
 
@@ -76,55 +65,58 @@ pub fn draw_legend(root: &Area, entries: &[Entry], at: (u32, u32)) -> anyhow::Re
         [(left, top), (left + (WIDTH * SUPERSAMPLE) as i32, bottom)],
         ShapeStyle { color: WHITE.mix(0.92), filled: true, stroke_width: 0 },
     ))
-    .map_err(err)?;
+    .map_err(plot_err)?;
     let mut y = top + px(6.0);
     for entry in entries {
         let mid = y + line_h / 2;
         let (l, r) = (x0, x0 + sample);
         match entry.mark {
             Mark::Box(c) => {
-                root.draw(&Rectangle::new([(l, mid - px(5.0)), (r, mid + px(5.0))], c.filled())).map_err(err)?
+                root.draw(&Rectangle::new([(l, mid - px(5.0)), (r, mid + px(5.0))], c.filled())).map_err(plot_err)?
             }
-            Mark::Outline(c) => {
-                root.draw(&Rectangle::new([(l, mid - px(5.0)), (r, mid + px(5.0))], stroke(c, 2.0))).map_err(err)?
-            }
+            Mark::Outline(c) => root
+                .draw(&Rectangle::new([(l, mid - px(5.0)), (r, mid + px(5.0))], stroke(c, 2.0)))
+                .map_err(plot_err)?,
             Mark::HistoryFuture(c) => {
-                root.draw(&PathElement::new(vec![(l, mid), (l + sample / 2 - 2, mid)], stroke(c, 2.0))).map_err(err)?;
+                root.draw(&PathElement::new(vec![(l, mid), (l + sample / 2 - 2, mid)], stroke(c, 2.0)))
+                    .map_err(plot_err)?;
                 root.draw(&DashedPathElement::new(
                     vec![(l + sample / 2 + 2, mid), (r, mid)],
                     px(4.0),
                     px(3.0),
                     stroke(c, 2.0),
                 ))
-                .map_err(err)?;
+                .map_err(plot_err)?;
             }
             Mark::Line(c, width) => {
-                root.draw(&PathElement::new(vec![(l, mid), (r, mid)], stroke(c, width))).map_err(err)?
+                root.draw(&PathElement::new(vec![(l, mid), (r, mid)], stroke(c, width))).map_err(plot_err)?
             }
             Mark::Patch(fill, edge) => {
-                root.draw(&Rectangle::new([(l, mid - px(5.0)), (r, mid + px(5.0))], fill.filled())).map_err(err)?;
-                root.draw(&Rectangle::new([(l, mid - px(5.0)), (r, mid + px(5.0))], stroke(edge, 1.0))).map_err(err)?;
+                root.draw(&Rectangle::new([(l, mid - px(5.0)), (r, mid + px(5.0))], fill.filled()))
+                    .map_err(plot_err)?;
+                root.draw(&Rectangle::new([(l, mid - px(5.0)), (r, mid + px(5.0))], stroke(edge, 1.0)))
+                    .map_err(plot_err)?;
             }
             Mark::Squares(colors) => {
                 let step = sample / colors.len().max(1) as i32;
                 for (i, &c) in colors.iter().enumerate() {
                     let (x, half) = (l + step / 2 + step * i as i32, px(4.0));
                     let corners = [(x - half, mid - half), (x + half, mid + half)];
-                    root.draw(&Rectangle::new(corners, c.filled())).map_err(err)?;
-                    root.draw(&Rectangle::new(corners, stroke(OUTLINE, 0.8))).map_err(err)?;
+                    root.draw(&Rectangle::new(corners, c.filled())).map_err(plot_err)?;
+                    root.draw(&Rectangle::new(corners, stroke(OUTLINE, 0.8))).map_err(plot_err)?;
                 }
             }
             Mark::Dots(colors) => {
                 let step = sample / colors.len().max(1) as i32;
                 for (i, &c) in colors.iter().enumerate() {
                     let at = (l + step / 2 + step * i as i32, mid);
-                    root.draw(&Circle::new(at, px(4.0), c.filled())).map_err(err)?;
-                    root.draw(&Circle::new(at, px(4.0), stroke(OUTLINE, 0.6))).map_err(err)?;
+                    root.draw(&Circle::new(at, px(4.0), c.filled())).map_err(plot_err)?;
+                    root.draw(&Circle::new(at, px(4.0), stroke(OUTLINE, 0.6))).map_err(plot_err)?;
                 }
             }
         }
-        let style = super::scene_plot::text_style(14.0, TEXT);
-        root.draw(&Text::new(entry.label.clone(), (r + px(8.0), mid - px(8.0)), style)).map_err(err)?;
+        let style = text_style(14.0, TEXT);
+        root.draw(&Text::new(entry.label.clone(), (r + px(8.0), mid - px(8.0)), style)).map_err(plot_err)?;
         y += line_h;
     }
     Ok(())

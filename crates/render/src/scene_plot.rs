@@ -267,11 +267,11 @@ fn choose_view(scenario: &Scenario, pair: Option<[usize; 2]>, options: &PlotOpti
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
-fn plot_err(e: impl std::fmt::Display) -> anyhow::Error {
+pub(crate) fn plot_err(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow!("drawing: {e}")
 }
 
-fn stroke(color: RGBColor, width_px: f64) -> ShapeStyle {
+pub(crate) fn stroke(color: RGBColor, width_px: f64) -> ShapeStyle {
     ShapeStyle {
         color: color.to_rgba(),
         filled: false,

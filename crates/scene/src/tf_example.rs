@@ -16,7 +16,7 @@ use std::collections::HashMap;
 use crate::error::{Error, RecordLocation, Result};
 use crate::proto;
 use crate::scenario::Scenario;
-use crate::wire::{expect, for_each_field, repeated_varint, wrong_type, Wire, WireResult, FIXED32, LEN};
+use crate::wire::{expect, for_each_field, repeated_float, repeated_varint, WireResult, LEN};
 
 /// One feature's values.
 #[derive(Debug, Clone, PartialEq)]
@@ -121,22 +121,6 @@ fn decode_feature(bytes: &[u8]) -> WireResult<FeatureValues> {
     Ok(out)
 }
 
-/// Appends a repeated float field's values (packed or not).
-fn repeated_float(w: &mut Wire, wire_type: u8, out: &mut Vec<f32>) -> WireResult<()> {
-    match wire_type {
-        FIXED32 => out.push(f32::from_bits(w.fixed32()?)),
-        LEN => {
-            let bytes = w.bytes()?;
-            if bytes.len() % 4 != 0 {
-                return Err("invalid packed length".into());
-            }
-            out.extend(bytes.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))));
-        }
-        other => return Err(wrong_type(FIXED32, other)),
-    }
-    Ok(())
-}
-
 /// The features of one Example, read by name with errors that name the feature.
 struct Features<'a> {
     map: HashMap<String, FeatureValues>,
@@ -205,16 +189,7 @@ pub fn decode_tf_example(payload: &[u8], at: &RecordLocation) -> Result<Scenario
     // Per field, per agent: its values at every step.
     let mut columns: HashMap<&str, Vec<f64>> = HashMap::new();
     for field in STATE_FIELDS {
-        let mut all = vec![0.0; n * n_steps];
-        let mut offset = 0;
-        for (part, len) in parts {
-            let v = f.numbers(&format!("state/{part}/{field}"), Some(n * len))?;
-            for agent in 0..n {
-                all[agent * n_steps + offset..agent * n_steps + offset + len]
-                    .copy_from_slice(&v[agent * len..(agent + 1) * len]);
-            }
-            offset += len;
-        }
+        let all = state_columns(&f, &parts, n, field, true)?.expect("a required field is there or an error");
         columns.insert(field, all);
     }
     let types = f.numbers("state/type", Some(n))?;
@@ -231,7 +206,7 @@ pub fn decode_tf_example(payload: &[u8], at: &RecordLocation) -> Result<Scenario
     let mut wire =
         proto::Scenario { scenario_id: Some(id), current_time_index: Some(parts[0].1 as i32), ..Default::default() };
     let mut timestamps: Vec<Option<f64>> = vec![None; n_steps];
-    let stamps = timestamp_columns(&f, &parts, n)?;
+    let stamps = state_columns(&f, &parts, n, "timestamp_micros", false)?;
     for agent in (0..n).filter(|&a| ids[a] != -1.0) {
         let col = |field: &str, t: usize| columns[field][agent * n_steps + t];
         let states = (0..n_steps)
@@ -279,13 +254,26 @@ pub fn decode_tf_example(payload: &[u8], at: &RecordLocation) -> Result<Scenario
     crate::convert::scenario_from_proto(wire, at)
 }
 
-/// Each agent's `timestamp_micros` at every step, `[n, steps]`, where the example has them.
-fn timestamp_columns(f: &Features, parts: &[(&str, usize); 3], n: usize) -> Result<Option<Vec<f64>>> {
+/// `state/{past,current,future}/FIELD` joined per agent, `[n, steps]` (each agent's values
+/// at every step). A missing part is an error naming it when `required`, else `None`.
+fn state_columns(
+    f: &Features,
+    parts: &[(&str, usize); 3],
+    n: usize,
+    field: &str,
+    required: bool,
+) -> Result<Option<Vec<f64>>> {
     let n_steps: usize = parts.iter().map(|p| p.1).sum();
     let mut all = vec![0.0; n * n_steps];
     let mut offset = 0;
     for &(part, len) in parts {
-        let Some(v) = f.optional(&format!("state/{part}/timestamp_micros"), n * len)? else { return Ok(None) };
+        let name = format!("state/{part}/{field}");
+        let v = if required {
+            f.numbers(&name, Some(n * len))?
+        } else {
+            let Some(v) = f.optional(&name, n * len)? else { return Ok(None) };
+            v
+        };
         for agent in 0..n {
             all[agent * n_steps + offset..agent * n_steps + offset + len]
                 .copy_from_slice(&v[agent * len..(agent + 1) * len]);

@@ -189,6 +189,22 @@ pub(crate) fn repeated_double(w: &mut Wire, wire_type: u8, out: &mut Vec<f64>) -
     Ok(())
 }
 
+/// Appends a repeated float field's values (packed or not).
+pub(crate) fn repeated_float(w: &mut Wire, wire_type: u8, out: &mut Vec<f32>) -> WireResult<()> {
+    match wire_type {
+        FIXED32 => out.push(f32::from_bits(w.fixed32()?)),
+        LEN => {
+            let bytes = w.bytes()?;
+            if bytes.len() % 4 != 0 {
+                return Err("invalid packed length".into());
+            }
+            out.extend(bytes.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))));
+        }
+        other => return Err(wrong_type(FIXED32, other)),
+    }
+    Ok(())
+}
+
 /// Walks one message's fields: `visit(w, field, wire_type)` reads a field it knows and
 /// returns `Ok(true)`, or returns `Ok(false)` and the field is skipped.
 #[inline]

@@ -118,7 +118,8 @@ pub enum StreamedScene {
 }
 
 /// The scenarios of files read one at a time and tokenized, so that memory holds one
-/// record and what the caller keeps.
+/// record and what the caller keeps. With `skip_corrupt`, each file's skipped records are
+/// counted and its first error said on stderr.
 pub struct SceneStream<'a> {
     files: &'a [PathBuf],
     tokenizer: &'a nashformer_scene::TokenizerConfig,
@@ -156,6 +157,10 @@ impl<'a> SceneStream<'a> {
             match reader.next() {
                 Some(r) => return Some(r.map(|s| (s, self.next_file - 1)).map_err(Into::into)),
                 None => {
+                    if let Some(first) = reader.skip_errors().first() {
+                        let file = self.files[self.next_file - 1].display();
+                        eprintln!("{file}: skipped {} corrupt record(s); first: {first}", reader.n_skipped());
+                    }
                     self.skipped_corrupt += reader.n_skipped();
                     self.reader = None;
                 }
@@ -202,30 +207,23 @@ impl Dataset {
     }
 
     /// [`Dataset::load`] with read options (e.g. `skip_corrupt`: corrupt records are
-    /// stepped over, counted in `skipped_corrupt`, and the first one is reported on stderr).
+    /// stepped over, counted in `skipped_corrupt`, each file's first reported on stderr;
+    /// [`SceneStream`]).
     pub fn load_with(files: &[PathBuf], cfg: &ModelConfig, options: ReadOptions) -> anyhow::Result<Self> {
         let mut scenarios = Vec::new();
         let mut tokens = Vec::new();
         let mut skipped = 0;
-        let mut skipped_corrupt = 0;
-        for file in files {
-            let mut reader = ScenarioReader::open(file, options)?;
-            for scenario in reader.by_ref() {
-                let scenario = scenario?;
-                match tokenize(&scenario, &cfg.tokenizer) {
-                    Ok(t) => {
-                        tokens.push(t);
-                        scenarios.push(scenario);
-                    }
-                    Err(nashformer_scene::Error::NoTargetPair { .. }) => skipped += 1,
-                    Err(e) => return Err(e.into()),
+        let mut stream = SceneStream::new(files, &cfg.tokenizer, options);
+        for item in stream.by_ref() {
+            match item? {
+                StreamedScene::Scene { scenario, tokens: t, .. } => {
+                    tokens.push(*t);
+                    scenarios.push(*scenario);
                 }
+                StreamedScene::NoTargetPair { .. } => skipped += 1,
             }
-            if let Some(first) = reader.skip_errors().first() {
-                eprintln!("{}: skipped {} corrupt record(s); first: {first}", file.display(), reader.n_skipped());
-            }
-            skipped_corrupt += reader.n_skipped();
         }
+        let skipped_corrupt = stream.skipped_corrupt();
         if tokens.is_empty() {
             bail!("no scenario with a target pair in {} file(s)", files.len());
         }

@@ -188,7 +188,7 @@ fn score_scene(
     lne: Option<&[usize]>,
     totals: &mut [SamplerTotals],
 ) -> anyhow::Result<Vec<Vec<usize>>> {
-    let flat: Vec<f32> = modes.iter().flat_map(|m| m.iter().flat_map(|a| a.iter().flatten().copied())).collect();
+    let flat = crate::game::flatten(modes);
     let scene = Scene {
         scenario,
         pair,

@@ -19,7 +19,7 @@ use nashformer_scene::{collate, Padding, ReadOptions, Scenario, SceneTokens};
 use crate::config::DEFAULT_BANDWIDTH;
 use crate::data::{tfrecord_files, SceneStream, StreamedScene};
 use crate::evaluation::predictions::{world_modes, world_paths, N_PREDICTIONS};
-use crate::game::GameModule;
+use crate::game::{flatten, GameModule};
 use crate::progress::Progress;
 use record::{PredictedMode, PredictedSamples, PredictionRecord, PredictionWriter};
 use submission::{parameter_string, SubmissionBuilder, SubmissionFiles, SubmissionMetadata};
@@ -158,11 +158,11 @@ pub fn predict(job: &PredictJob) -> anyhow::Result<PredictSummary> {
     let files = tfrecord_files(&job.data)?;
     let (model, cfg, step, n_parameters) = crate::predictor::load_trained_sized(&job.checkpoint, &job.device)?;
     let needs_labels = matches!(job.sampler, Sampler::Nes { .. });
-    // A utility model is loaded where NES needs it, or where samples are written (their
-    // scores and labels), or where one is named.
-    let utility = if needs_labels || job.samples || job.utility.is_some() { job.utility.clone() } else { None };
+    // A utility model is loaded where one is named, or (the run's) where NES needs it or
+    // samples are written with their scores and labels.
     let trained = if needs_labels || job.samples { cfg.game.as_ref() } else { None };
-    let game = crate::evaluation::run::load_game(utility, job.bandwidth, job.kernel, needs_labels, trained)?;
+    let game =
+        crate::evaluation::run::load_game(job.utility.clone(), job.bandwidth, job.kernel, needs_labels, trained)?;
     let predictor = Predictor {
         model: &model,
         cfg: &cfg.model,
@@ -299,7 +299,7 @@ impl Predictor<'_> {
         file: &std::path::Path,
     ) -> anyhow::Result<PredictionRecord> {
         let context = || format!("{}: scenario {}", file.display(), scenario.id);
-        let flat: Vec<f32> = modes.iter().flat_map(|m| m.iter().flat_map(|a| a.iter().flatten().copied())).collect();
+        let flat = flatten(modes);
         let samples = JointSamples::new(&flat, probs, 2, modes[0][0].len()).with_context(context)?;
         let scored =
             self.game.map(|g| g.scored_equilibria(scenario, pair, &paths)).transpose().with_context(context)?;
