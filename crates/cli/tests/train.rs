@@ -114,6 +114,38 @@ fn a_resumed_run_ends_with_the_same_weights() {
 }
 
 #[test]
+fn a_streamed_run_resumes_in_the_same_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    // 24 scenes in 5 shards of at most 5, streamed through a buffer of 6 scenes.
+    let out =
+        bin().args(["generate", "--scenes", "24", "--seed", "4", "--shard-size", "5", "--out"]).arg(&data).output();
+    assert!(out.unwrap().status.success());
+    let cfg = config(dir.path(), 14, 4, 1e-3);
+    let whole = dir.path().join("whole");
+    let out = train(&["--shuffle-buffer", "6"], &cfg, &data, &whole);
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && msg.contains("streaming 24 scenes of 5 file(s)"), "{msg}");
+    assert!(msg.contains("through a shuffle buffer of 6 scenes"), "{msg}");
+    // Stopped inside the second pass over the files (step 7 of 4 scenes: 28 draws).
+    let parts = dir.path().join("parts");
+    assert!(train(&["--shuffle-buffer", "6", "--max-steps", "7"], &cfg, &data, &parts).status.success());
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(parts.join("checkpoint/state.json")).unwrap()).unwrap();
+    assert_eq!(state["data"]["buffer"].as_array().map(Vec::len), Some(5), "{state}");
+    assert_eq!(state["data"]["pass"], 1, "{state}");
+    let second = bin().arg("train").arg("--data").arg(&data).arg("--out").arg(&parts).arg("--resume").output().unwrap();
+    assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
+    // The same losses at the steps both logged (the stopped run also logged step 7).
+    let (l, mut p) = (losses(&whole), losses(&parts));
+    p.remove(1);
+    assert_eq!(l, p);
+    let a = std::fs::read(whole.join("checkpoint/weights.safetensors")).unwrap();
+    let b = std::fs::read(parts.join("checkpoint/weights.safetensors")).unwrap();
+    assert!(a == b, "weights differ after resuming a streamed run");
+}
+
+#[test]
 fn bad_configs_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");

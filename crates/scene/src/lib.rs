@@ -40,7 +40,7 @@ pub use error::{Error, RecordLocation, Result};
 pub use pair::target_pair;
 pub use scenario::*;
 pub use summary::{MapFeatureCounts, ScenarioSummary, TrackTypeCounts};
-pub use token::{tokenize, tokenize_pair, SceneTokens, TargetView, TokenizerConfig};
+pub use token::{tokenize, tokenize_pair, MapRanking, SceneTokens, TargetView, TokenizerConfig};
 pub use womd::{
     decode_scenario, decode_scenario_with_prost, encode_scenario, read_scenarios, write_atomically, write_payloads,
     write_scenarios, ReadOptions, ScenarioReader,

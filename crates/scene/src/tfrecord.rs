@@ -86,6 +86,14 @@ impl<R: Read + Seek> RecordReader<R> {
         self.pos
     }
 
+    /// Moves to the record at byte `offset`, which is the `index`-th of the file (both
+    /// as [`RecordReader::location`] gave them earlier): reading resumes there.
+    pub fn seek_record(&mut self, offset: u64, index: u64) {
+        self.pos = offset;
+        self.index = index;
+        self.needs_seek = true;
+    }
+
     /// The total size of the input in bytes.
     pub fn file_len(&self) -> u64 {
         self.file_len

@@ -43,6 +43,7 @@ pub struct ScenarioReader<R = std::io::BufReader<std::fs::File>> {
     finished: bool,
     n_skipped: u64,
     skip_errors: Vec<Error>,
+    last: Option<RecordLocation>,
 }
 
 impl ScenarioReader {
@@ -61,7 +62,7 @@ impl<R: Read + Seek> ScenarioReader<R> {
     }
 
     fn from_records(records: RecordReader<R>, options: ReadOptions) -> Self {
-        Self { records, options, buf: Vec::new(), finished: false, n_skipped: 0, skip_errors: Vec::new() }
+        Self { records, options, buf: Vec::new(), finished: false, n_skipped: 0, skip_errors: Vec::new(), last: None }
     }
 
     /// Records skipped as corrupt so far (only in `skip_corrupt` mode).
@@ -72,6 +73,24 @@ impl<R: Read + Seek> ScenarioReader<R> {
     /// The errors of the first skipped records (at most 64 are kept).
     pub fn skip_errors(&self) -> &[Error] {
         &self.skip_errors
+    }
+
+    /// Where the record of the scenario read last starts (`None` before the first).
+    pub fn last_record(&self) -> Option<&RecordLocation> {
+        self.last.as_ref()
+    }
+
+    /// Where the next record starts: reading from here (after [`ScenarioReader::seek`])
+    /// continues with the same record.
+    pub fn next_record(&self) -> RecordLocation {
+        self.records.location()
+    }
+
+    /// Continues reading at a record of this file found earlier
+    /// ([`ScenarioReader::last_record`] or [`ScenarioReader::next_record`]).
+    pub fn seek(&mut self, at: &RecordLocation) {
+        self.records.seek_record(at.byte_offset, at.record_index);
+        self.finished = false;
     }
 
     /// Reads the next record's raw payload (no decoding), for tools that copy records.
@@ -88,7 +107,13 @@ impl<R: Read + Seek> ScenarioReader<R> {
         let at = self.records.location();
         match self.records.read_next(&mut self.buf) {
             Ok(None) => None,
-            Ok(Some(_)) => Some(decode_scenario(&self.buf, &at)),
+            Ok(Some(_)) => {
+                let decoded = decode_scenario(&self.buf, &at);
+                if decoded.is_ok() {
+                    self.last = Some(at);
+                }
+                Some(decoded)
+            }
             Err(e) => Some(Err(e)),
         }
     }

@@ -4,7 +4,7 @@
 use nashformer_scene::testdata::{shared_file, synthetic_crossing};
 use nashformer_scene::token::{agent_channel as ac, map_channel as mc, MapSegments, FUTURE_CHANNELS};
 use nashformer_scene::{
-    collate, normalize_angle, read_scenarios, tokenize, Padding, Scenario, SceneTokens, TokenizerConfig,
+    collate, normalize_angle, read_scenarios, tokenize, MapRanking, Padding, Scenario, SceneTokens, TokenizerConfig,
 };
 
 fn close(a: f32, b: f32, tol: f32) -> bool {
@@ -225,4 +225,89 @@ fn every_real_scenario_tokenizes_to_finite_values() {
     }
     // Every real scenario here has at least two tracks to predict valid at the current step.
     assert!(n_ok >= 70, "{n_ok}");
+}
+
+/// Each segment's centroid in the view's frame, in the view's order (the mean of its
+/// valid points' x, y).
+fn centroids(view: &nashformer_scene::TargetView, p: usize) -> Vec<[f32; 2]> {
+    (0..view.n_segments)
+        .map(|s| {
+            let rows: Vec<&[f32]> = (0..p)
+                .filter(|&j| view.map_valid[s * p + j])
+                .map(|j| &view.map[(s * p + j) * mc::MAP_CHANNELS..][..mc::MAP_CHANNELS])
+                .collect();
+            let n = rows.len() as f32;
+            [rows.iter().map(|r| r[mc::X]).sum::<f32>() / n, rows.iter().map(|r| r[mc::Y]).sum::<f32>() / n]
+        })
+        .collect()
+}
+
+/// Whether `got` (a view's centroids) are the `got.len()` of `all` nearest by `distance`,
+/// nearest first: their distances equal the smallest ones of `all`, in order (segments at
+/// the same distance may come in either order).
+fn nearest_first(got: &[[f32; 2]], all: &[[f32; 2]], distance: impl Fn([f32; 2]) -> f32) -> bool {
+    let mut expected: Vec<f32> = all.iter().map(|&c| distance(c)).collect();
+    expected.sort_by(f32::total_cmp);
+    got.iter().zip(&expected).all(|(&c, &d)| close(distance(c), d, 1e-3))
+}
+
+#[test]
+fn map_ranking_by_the_ray_ahead_and_the_current_speed() {
+    // Independent of the tokenizer's ranking: every segment of the full map (no limit),
+    // its centroid recomputed here from its points in the view's frame (the target at the
+    // origin heading +x), sorted by the distance the setting names.
+    let scene = synthetic_crossing(0);
+    let cfg = TokenizerConfig::default();
+    let p = cfg.points_per_segment;
+    let all = centroids(&tokenize(&scene, &cfg).unwrap().views[0], p);
+    let speed =
+        scene.tracks[tokenize(&scene, &cfg).unwrap().target_track_indices[0]].states[scene.current_time_index].speed();
+    assert!(speed > 1.0, "the crossing's target moves ({speed} m/s)");
+    let n = 12;
+    // A ray 20 m + 8 s of speed long: distance to the segment from the origin to (L, 0).
+    let ray = TokenizerConfig {
+        max_map_segments: n,
+        map_ranking: MapRanking::Ray,
+        map_center_ahead: 20.0,
+        map_center_seconds: 8.0,
+        ..cfg
+    };
+    let length = 20.0 + 8.0 * speed;
+    let to_ray = |c: [f32; 2]| (c[0] - c[0].clamp(0.0, length)).hypot(c[1]);
+    let by_ray = centroids(&tokenize(&scene, &ray).unwrap().views[0], p);
+    assert_eq!(by_ray.len(), n);
+    assert!(nearest_first(&by_ray, &all, to_ray), "{by_ray:?}");
+    // The point 30 m + 2 s of speed ahead.
+    let point = TokenizerConfig { max_map_segments: n, map_center_seconds: 2.0, ..cfg };
+    let ahead = 30.0 + 2.0 * speed;
+    let to_point = |c: [f32; 2]| (c[0] - ahead).hypot(c[1]);
+    let by_point = centroids(&tokenize(&scene, &point).unwrap().views[0], p);
+    assert!(nearest_first(&by_point, &all, to_point), "{by_point:?}");
+    // The two choices differ here, so the test tells them apart.
+    assert!(!nearest_first(&by_point, &all, to_ray) && !nearest_first(&by_ray, &all, to_point));
+    let bad = TokenizerConfig { map_center_seconds: -1.0, ..cfg };
+    assert!(tokenize(&scene, &bad).unwrap_err().to_string().contains("map_center_seconds"));
+}
+
+#[test]
+fn the_future_in_view() {
+    let scene = synthetic_crossing(0);
+    let cfg = TokenizerConfig::default();
+    let tokens = tokenize(&scene, &cfg).unwrap();
+    // The crossing's targets drive along lane centres, all of which are in the full view.
+    assert_eq!(tokens.views[0].future_in_view(2.0), Some(true));
+    // Without lane points in view, the future is not in view; without a future, no answer.
+    let mut no_map = tokens.views[0].clone();
+    no_map.map_valid.iter_mut().for_each(|v| *v = false);
+    assert_eq!(no_map.future_in_view(2.0), Some(false));
+    let mut no_future = tokens.views[0].clone();
+    no_future.future_valid.iter_mut().for_each(|v| *v = false);
+    assert_eq!(no_future.future_in_view(2.0), None);
+    // The last point moved 40 m to the right (outside the crossing's map) is out of view
+    // at 2 m, and in view once the radius reaches that far.
+    let mut off = tokens.views[0].clone();
+    let last = cfg.n_future - 1;
+    off.future[last * FUTURE_CHANNELS + 1] -= 40.0;
+    assert_eq!(off.future_in_view(2.0), Some(false));
+    assert_eq!(off.future_in_view(200.0), Some(true));
 }

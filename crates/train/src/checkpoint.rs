@@ -13,10 +13,14 @@ use super::config::TrainConfig;
 use super::optimizer::AdamW;
 
 /// Where a run is in its schedule.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RunState {
     /// Optimiser steps done.
     pub step: usize,
+    /// Where the training data's stream stands, for runs that stream it
+    /// ([`crate::stream::StreamState`]); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data: Option<serde_json::Value>,
 }
 
 fn dir(run: &Path) -> PathBuf {

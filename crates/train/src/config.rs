@@ -48,6 +48,10 @@ pub struct OptimConfig {
     pub validate_every: usize,
     /// Checkpoint every this many steps (and at the end). By default, 100.
     pub checkpoint_every: usize,
+    /// Stream the training files through a seeded shuffle buffer of this many scenes
+    /// instead of holding them all in memory (0: load them all and draw each epoch as a
+    /// seeded permutation). By default, 0.
+    pub shuffle_buffer: usize,
 }
 
 impl Default for OptimConfig {
@@ -65,6 +69,7 @@ impl Default for OptimConfig {
             log_every: 10,
             validate_every: 100,
             checkpoint_every: 100,
+            shuffle_buffer: 0,
         }
     }
 }

@@ -127,12 +127,36 @@ pub struct SceneStream<'a> {
     next_file: usize,
     reader: Option<ScenarioReader>,
     skipped_corrupt: u64,
+    skipped_no_pair: usize,
 }
 
 impl<'a> SceneStream<'a> {
     /// A stream over `files` (in order) with `options` (e.g. `skip_corrupt`).
     pub fn new(files: &'a [PathBuf], tokenizer: &'a nashformer_scene::TokenizerConfig, options: ReadOptions) -> Self {
-        Self { files, tokenizer, options, next_file: 0, reader: None, skipped_corrupt: 0 }
+        Self { files, tokenizer, options, next_file: 0, reader: None, skipped_corrupt: 0, skipped_no_pair: 0 }
+    }
+
+    /// The next at most `n` scenes with a target pair, as a dataset (`None` at the end);
+    /// the scenarios without one are counted ([`SceneStream::skipped_no_pair`]).
+    pub fn next_batch(&mut self, n: usize) -> Option<anyhow::Result<Dataset>> {
+        let mut batch = Dataset { scenarios: Vec::new(), tokens: Vec::new(), skipped: 0, skipped_corrupt: 0 };
+        while batch.len() < n {
+            match self.next() {
+                None => break,
+                Some(Err(e)) => return Some(Err(e)),
+                Some(Ok(StreamedScene::Scene { scenario, tokens, .. })) => {
+                    batch.scenarios.push(*scenario);
+                    batch.tokens.push(*tokens);
+                }
+                Some(Ok(StreamedScene::NoTargetPair { .. })) => self.skipped_no_pair += 1,
+            }
+        }
+        (!batch.is_empty()).then_some(Ok(batch))
+    }
+
+    /// Scenarios without a target pair that [`SceneStream::next_batch`] stepped over.
+    pub fn skipped_no_pair(&self) -> usize {
+        self.skipped_no_pair
     }
 
     /// Corrupt records stepped over so far (with `skip_corrupt`).

@@ -77,22 +77,59 @@ pub fn evaluate(
     if settings.batch_size == 0 {
         anyhow::bail!("the evaluation batch size must be at least 1");
     }
-    let cfg = model.config();
     let mut scorer = Scorer::new(settings)?;
     let mut means = GameMeans::default();
     for start in (0..data.len()).step_by(settings.batch_size) {
         let indices: Vec<usize> = (start..(start + settings.batch_size).min(data.len())).collect();
-        let (input, _, batch) = data.batch(&indices, cfg, &settings.device)?;
-        let out = model.forward(&input)?;
-        let scenes = data.scenes(&indices);
-        if let Some(game) = settings.game {
-            means.add(game, &out, &batch, &scenes)?;
-        }
-        let pred = out.prediction();
-        scorer.add_batch(&batch, &pred.trajectories, &pred.logits, &scenes, &indices)?;
+        add_scenes(model, data, &indices, &indices, settings, &mut scorer, &mut means)?;
         progress(indices.last().map_or(0, |i| i + 1), data.len());
     }
     Ok(scorer.finish(data.len(), &means))
+}
+
+/// [`evaluate`] on scenes that arrive in batches (a stream: memory holds one batch);
+/// `each` sees every batch after it is scored (e.g. to score the baselines on the same
+/// scenes). Scene indices (`settings.keep`, the details) count from the first scene of the
+/// first batch. Returns the report, the kept scenes and the number of scenes.
+pub fn evaluate_batches(
+    model: &NashFormer,
+    batches: &mut dyn Iterator<Item = anyhow::Result<Dataset>>,
+    settings: &EvalSettings,
+    each: &mut dyn FnMut(&Dataset) -> anyhow::Result<()>,
+) -> anyhow::Result<(EvalReport, Vec<SceneDetail>, usize)> {
+    let mut scorer = Scorer::new(settings)?;
+    let mut means = GameMeans::default();
+    let mut n = 0;
+    for data in batches {
+        let data = data?;
+        let local: Vec<usize> = (0..data.len()).collect();
+        let global: Vec<usize> = (n..n + data.len()).collect();
+        add_scenes(model, &data, &local, &global, settings, &mut scorer, &mut means)?;
+        each(&data)?;
+        n += data.len();
+    }
+    let (report, details) = scorer.finish(n, &means);
+    Ok((report, details, n))
+}
+
+/// Predicts and scores the scenes `local` of `data` (dataset indices `global`).
+fn add_scenes(
+    model: &NashFormer,
+    data: &Dataset,
+    local: &[usize],
+    global: &[usize],
+    settings: &EvalSettings,
+    scorer: &mut Scorer,
+    means: &mut GameMeans,
+) -> anyhow::Result<()> {
+    let (input, _, batch) = data.batch(local, model.config(), &settings.device)?;
+    let out = model.forward(&input)?;
+    let scenes = data.scenes(local);
+    if let Some(game) = settings.game {
+        means.add(game, &out, &batch, &scenes)?;
+    }
+    let pred = out.prediction();
+    scorer.add_batch(&batch, &pred.trajectories, &pred.logits, &scenes, global)
 }
 
 /// What [`evaluate`] accumulates: every sampler's scores of the predictions it is given,
@@ -103,6 +140,7 @@ pub struct Scorer<'a> {
     settings: &'a EvalSettings<'a>,
     totals: Vec<SamplerTotals>,
     equilibria: EquilibriumTotals,
+    samples: EquilibriumTotals,
     details: Vec<SceneDetail>,
 }
 
@@ -115,7 +153,13 @@ impl<'a> Scorer<'a> {
             .iter()
             .map(|_| SamplerTotals::new(MotionMetricsConfig::default(), N_PREDICTIONS, has_lne))
             .collect::<Result<_, _>>()?;
-        Ok(Self { settings, totals, equilibria: EquilibriumTotals::default(), details: Vec::new() })
+        Ok(Self {
+            settings,
+            totals,
+            equilibria: EquilibriumTotals::default(),
+            samples: EquilibriumTotals::default(),
+            details: Vec::new(),
+        })
     }
 
     /// Scores one batch: `trajectories` `[B, 2, K, F, C]` (each view's own agent in its frame,
@@ -141,6 +185,9 @@ impl<'a> Scorer<'a> {
             let (scenario, pair) = scenes[j];
             let lne = fit.as_ref().map(|f| f.labels.as_slice());
             let scene_labels = settings.labels.and_then(|l| l.get(&scenario.id));
+            if let Some(m) = scene_labels.and_then(|l| labels::scene_samples(l, scenario, &paths, DT)) {
+                self.samples.add(&m);
+            }
             if let (Some(fit), Some(l)) = (&fit, scene_labels) {
                 if let Some(m) = labels::scene_equilibria(l, scenario, &fit.modes, paths[0][0].len(), DT) {
                     self.equilibria.add(&m);
@@ -170,6 +217,7 @@ impl<'a> Scorer<'a> {
             coverage_kl: means.kl(),
             equilibria: means.equilibria(),
             equilibrium_outcomes: self.equilibria.means(),
+            sample_outcomes: self.samples.means(),
             samplers: self.settings.samplers.iter().zip(&self.totals).map(|(s, t)| t.report(s)).collect(),
         };
         (report, self.details)

@@ -59,6 +59,16 @@ pub trait Learner: Sync {
     fn grad_clip(&self) -> f64;
     /// Whether step `step` of a run stopping at `last_step` writes a log line.
     fn logs(&self, step: usize, last_step: usize) -> bool;
+    /// The rows of step `step`'s batch, for a learner that draws its own (from a stream);
+    /// `None` (the default): [`fit`] takes them from the seeded epoch order.
+    fn draw_batch(&mut self, _step: usize) -> anyhow::Result<Option<Vec<usize>>> {
+        Ok(None)
+    }
+    /// What a checkpoint must hold for a resumed run to draw the same batches after it
+    /// (a stream's state); `None` (the default) when the epoch order is all it needs.
+    fn data_state(&self) -> anyhow::Result<Option<serde_json::Value>> {
+        Ok(None)
+    }
     /// Work after step `step`'s update, before its checkpoint (validation), logging to `log`.
     fn after_step(&mut self, _step: usize, _last_step: usize, _log: &Path) -> anyhow::Result<()> {
         Ok(())
@@ -153,15 +163,15 @@ impl RunDir {
 
     /// Loads the weights and optimizer state of the checkpoint being resumed and drops the
     /// log lines written after it, or (from step 0) removes an old log. Returns the steps done.
-    pub fn restore(&self, map: &mut VarMap, optimizer: &mut AdamW, device: &Device) -> anyhow::Result<usize> {
+    pub fn restore(&self, map: &mut VarMap, optimizer: &mut AdamW, device: &Device) -> anyhow::Result<RunState> {
         let Some(found) = &self.resume_from else {
             let _ = std::fs::remove_file(self.log());
-            return Ok(0);
+            return Ok(RunState { step: 0, data: None });
         };
         let state = checkpoint::load(found, map, Some(optimizer), device)?;
         checkpoint::truncate_log(&self.log(), state.step)?;
         eprintln!("resumed from {} at step {}", found.display(), state.step);
-        Ok(state.step)
+        Ok(state)
     }
 }
 
@@ -197,12 +207,18 @@ pub fn fit<L: Learner>(
     let mut order = (usize::MAX, Vec::new());
     let mut summary = FitSummary { first_loss: f32::NAN, last_loss: f32::NAN };
     for step in schedule.steps_done + 1..=schedule.last_step {
-        let epoch = (step - 1) / per_epoch;
-        if order.0 != epoch {
-            order = (epoch, epoch_order(schedule.n_rows, schedule.seed, epoch as u64));
-        }
-        let pos = (step - 1) % per_epoch;
-        let loss = batch_gradients(learner, step, &order.1[pos * bs..(pos + 1) * bs])?;
+        let rows = match learner.draw_batch(step)? {
+            Some(rows) => rows,
+            None => {
+                let epoch = (step - 1) / per_epoch;
+                if order.0 != epoch {
+                    order = (epoch, epoch_order(schedule.n_rows, schedule.seed, epoch as u64));
+                }
+                let pos = (step - 1) % per_epoch;
+                order.1[pos * bs..(pos + 1) * bs].to_vec()
+            }
+        };
+        let loss = batch_gradients(learner, step, &rows)?;
         let value = loss.value;
         if !value.is_finite() {
             let kept = checkpoint::latest(&run.path)
@@ -237,7 +253,8 @@ pub fn fit<L: Learner>(
         learner.after_step(step, schedule.last_step, &log)?;
         let due = step % schedule.checkpoint_every.max(1) == 0 || step == schedule.last_step;
         if due || last_checkpoint.elapsed() >= CHECKPOINT_INTERVAL {
-            checkpoint::save(&run.path, map, optimizer, learner.config(), RunState { step })?;
+            let state = RunState { step, data: learner.data_state()? };
+            checkpoint::save(&run.path, map, optimizer, learner.config(), state)?;
             last_checkpoint = Instant::now();
         }
     }

@@ -3,6 +3,8 @@
 //!
 //! - [`config`]: the training configuration, its checks and the one place for defaults.
 //! - [`data`]: scenario files read, tokenized and batched; the seeded epoch order.
+//! - [`stream`]: training files streamed through a seeded shuffle buffer (memory bounded
+//!   by the buffer, not the dataset), resumable from a checkpoint.
 //! - [`optimizer`], [`init`], [`checkpoint`], [`learner`]: AdamW with its state in the
 //!   open, the seeded initialisation, atomic checkpoints, and the one training loop
 //!   (resume, logging, non-finite stop, progress) that both models run.
@@ -41,6 +43,7 @@ pub mod optimizer;
 pub mod predict;
 pub mod predictor;
 pub mod progress;
+pub mod stream;
 pub mod utility;
 
 pub use device::parse_device;

@@ -19,6 +19,7 @@ use crate::game::{GameMeans, GameModule};
 use crate::init::deterministic_init;
 use crate::learner::{fit, log_line, Learner, RunDir, Schedule, StepLoss};
 use crate::optimizer::AdamW;
+use crate::stream::{ShuffleStream, StreamState};
 
 /// What `train` was asked to do, resolved.
 pub struct TrainRun {
@@ -172,20 +173,50 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
     }
     job.cfg.check()?;
     let options = ReadOptions { skip_corrupt: job.skip_corrupt, ..ReadOptions::default() };
-    let train = Dataset::load_with(&tfrecord_files(&job.train_files)?, &job.cfg.model, options)?;
+    let train_files = tfrecord_files(&job.train_files)?;
     let val = match tfrecord_files(&job.val_files)? {
         files if files.is_empty() => None,
         files => Some(Dataset::load_with(&files, &job.cfg.model, options)?),
     };
-    let corrupt = train.skipped_corrupt + val.as_ref().map_or(0, |v| v.skipped_corrupt);
-    eprintln!(
-        "training on {} scenes ({} without a target pair skipped{}){}",
-        train.len(),
-        train.skipped,
-        if corrupt > 0 { format!(", {corrupt} corrupt records skipped") } else { String::new() },
-        val.as_ref().map_or(String::new(), |v| format!(", validating on {}", v.len()))
-    );
-    fill_intention_points(&mut job.cfg, &train);
+    let val_note = val.as_ref().map_or(String::new(), |v| format!(", validating on {}", v.len()));
+    let buffer = job.cfg.optim.shuffle_buffer;
+    let in_memory = if buffer == 0 {
+        let bytes: u64 = train_files.iter().filter_map(|f| std::fs::metadata(f).ok()).map(|m| m.len()).sum();
+        if bytes > LARGE_TRAINING_SET {
+            eprintln!(
+                "note: {:.1} GB of training files are held in memory; `--shuffle-buffer 1024` streams them instead",
+                bytes as f64 / 1e9
+            );
+        }
+        let train = Dataset::load_with(&train_files, &job.cfg.model, options)?;
+        let corrupt = train.skipped_corrupt + val.as_ref().map_or(0, |v| v.skipped_corrupt);
+        eprintln!(
+            "training on {} scenes ({} without a target pair skipped{}){val_note}",
+            train.len(),
+            train.skipped,
+            corrupt_note(corrupt)
+        );
+        let pairs = train.endpoint_pairs(job.cfg.model.intention_unit);
+        fill_intention_points(&mut job.cfg, &pairs, Some(&train));
+        Some(train)
+    } else {
+        let note = format!("through a shuffle buffer of {buffer} scenes{val_note}");
+        if job.cfg.model.intention_points.is_empty() {
+            // One pass for the intention points (the endpoints only are kept).
+            let pass = crate::stream::endpoint_pass(&train_files, &job.cfg.model, options)?;
+            eprintln!(
+                "streaming {} scenes of {} file(s) ({} without a target pair skipped{}) {note}",
+                pass.n_scenes,
+                train_files.len(),
+                pass.skipped,
+                corrupt_note(pass.skipped_corrupt)
+            );
+            fill_intention_points(&mut job.cfg, &pass.pairs, None);
+        } else {
+            eprintln!("streaming {} file(s) {note}", train_files.len());
+        }
+        None
+    };
     let cfg = job.cfg;
     std::fs::write(job.out.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
     let device = job.device;
@@ -194,25 +225,25 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
     deterministic_init(&map, cfg.seed)?;
     let mut optimizer = AdamW::new(&map, cfg.optim.weight_decay)?;
     let game = cfg.game.as_ref().map(GameModule::load).transpose()?;
-    let steps_done = run.restore(&mut map, &mut optimizer, &device)?;
+    let restored = run.restore(&mut map, &mut optimizer, &device)?;
+    let train = match &in_memory {
+        Some(data) => TrainScenes::Memory(data),
+        None => {
+            TrainScenes::Stream { stream: Box::new(open_stream(train_files, &cfg, options, &restored)?), current: None }
+        }
+    };
+    let n_rows = in_memory.as_ref().map_or(cfg.optim.batch_size, Dataset::len);
     let schedule = Schedule {
-        steps_done,
+        steps_done: restored.step,
         last_step: job.max_steps.map_or(cfg.optim.steps, |m| m.min(cfg.optim.steps)),
-        n_rows: train.len(),
+        n_rows,
         batch_size: cfg.optim.batch_size,
         seed: cfg.seed,
         checkpoint_every: cfg.optim.checkpoint_every,
     };
-    let batch_size = cfg.optim.batch_size.min(train.len());
-    let mut learner = Predictor {
-        model: &model,
-        cfg: &cfg,
-        train: &train,
-        val: val.as_ref(),
-        game: game.as_ref(),
-        device,
-        batch_size,
-    };
+    let batch_size = cfg.optim.batch_size.min(n_rows);
+    let mut learner =
+        Predictor { model: &model, cfg: &cfg, train, val: val.as_ref(), game: game.as_ref(), device, batch_size };
     fit(&mut learner, &run, &map, &mut optimizer, &schedule)?;
     if schedule.last_step < cfg.optim.steps {
         eprintln!(
@@ -223,20 +254,79 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
     Ok(job.out)
 }
 
-/// Computes the joint intention points from the training set's endpoint pairs when the
-/// config has none.
-fn fill_intention_points(cfg: &mut TrainConfig, train: &Dataset) {
+/// Training files larger than this in all (bytes) get a note that they could be streamed.
+const LARGE_TRAINING_SET: u64 = 2_000_000_000;
+
+/// ", N corrupt records skipped" when there were any.
+fn corrupt_note(n: u64) -> String {
+    if n > 0 {
+        format!(", {n} corrupt records skipped")
+    } else {
+        String::new()
+    }
+}
+
+/// The training stream, new or continued from the checkpoint's state.
+fn open_stream(
+    files: Vec<PathBuf>,
+    cfg: &TrainConfig,
+    options: ReadOptions,
+    restored: &checkpoint::RunState,
+) -> anyhow::Result<ShuffleStream> {
+    let (tokenizer, buffer) = (cfg.model.tokenizer, cfg.optim.shuffle_buffer);
+    match &restored.data {
+        Some(state) => {
+            let state: StreamState =
+                serde_json::from_value(state.clone()).context("the checkpoint's stream state is not readable")?;
+            ShuffleStream::resume(files, tokenizer, options, buffer, cfg.seed, &state)
+        }
+        None if restored.step > 0 => {
+            eprintln!("the checkpoint holds no stream state: the stream starts again from its beginning");
+            ShuffleStream::new(files, tokenizer, options, buffer, cfg.seed)
+        }
+        None => ShuffleStream::new(files, tokenizer, options, buffer, cfg.seed),
+    }
+}
+
+/// Computes the joint intention points from the training set's endpoint pairs `pairs`
+/// when the config has none; with the scenes in memory (`train`), says how near they are.
+fn fill_intention_points(cfg: &mut TrainConfig, pairs: &[[f32; 4]], train: Option<&Dataset>) {
     if cfg.model.intention_points.is_empty() {
         let unit = cfg.model.intention_unit;
-        let pairs = train.endpoint_pairs(unit);
-        cfg.model.intention_points = intention_points(&pairs, cfg.model.n_queries, cfg.seed);
-        let distance = train.mean_anchor_distance(&cfg.model.intention_points, unit).unwrap_or(f64::NAN);
+        cfg.model.intention_points = intention_points(pairs, cfg.model.n_queries, cfg.seed);
+        let distance = train
+            .and_then(|t| t.mean_anchor_distance(&cfg.model.intention_points, unit))
+            .map_or(String::new(), |d| format!(": the nearest is {d:.2} m from a scene's endpoints on average"));
         eprintln!(
-            "computed {} joint intention points ({}) from {} endpoint pairs: the nearest is {distance:.2} m from a scene's endpoints on average",
+            "computed {} joint intention points ({}) from {} endpoint pairs{distance}",
             cfg.model.n_queries,
             unit.name(),
             pairs.len()
         );
+    }
+}
+
+/// The training scenes as the predictor reads them.
+enum TrainScenes<'a> {
+    /// All in memory; a batch's rows index them.
+    Memory(&'a Dataset),
+    /// Streamed: each step's scenes are drawn into `current` (rows `0..batch_size`).
+    Stream {
+        /// The stream.
+        stream: Box<ShuffleStream>,
+        /// The scenes of the step being run.
+        current: Option<Dataset>,
+    },
+}
+
+impl TrainScenes<'_> {
+    /// The scenes the rows of the step being run index.
+    fn scenes(&self) -> anyhow::Result<&Dataset> {
+        match self {
+            TrainScenes::Memory(data) => Ok(data),
+            TrainScenes::Stream { current: Some(data), .. } => Ok(data),
+            TrainScenes::Stream { current: None, .. } => anyhow::bail!("no batch was drawn from the stream"),
+        }
     }
 }
 
@@ -245,7 +335,7 @@ fn fill_intention_points(cfg: &mut TrainConfig, train: &Dataset) {
 struct Predictor<'a> {
     model: &'a NashFormer,
     cfg: &'a TrainConfig,
-    train: &'a Dataset,
+    train: TrainScenes<'a>,
     val: Option<&'a Dataset>,
     game: Option<&'a GameModule>,
     device: Device,
@@ -262,12 +352,13 @@ impl Learner for Predictor<'_> {
     }
 
     fn loss(&self, _step: usize, rows: &[usize]) -> anyhow::Result<StepLoss> {
-        let (input, targets, batch) = self.train.batch(rows, &self.cfg.model, &self.device)?;
+        let train = self.train.scenes()?;
+        let (input, targets, batch) = train.batch(rows, &self.cfg.model, &self.device)?;
         let out = self.model.forward(&input)?;
         let mut loss = total_loss(&out, &targets, &self.cfg.loss)?;
         let mut coverage = None;
         if let Some(game) = self.game.filter(|g| g.cfg.gamma > 0.0) {
-            let l_cov = game.loss(&out, &batch, &self.train.scenes(rows))?;
+            let l_cov = game.loss(&out, &batch, &train.scenes(rows))?;
             coverage = Some(l_cov.to_scalar::<f32>()?);
             loss.total = (loss.total + (l_cov * game.cfg.gamma)?)?;
         }
@@ -281,6 +372,21 @@ impl Learner for Predictor<'_> {
 
     fn micro_batch(&self) -> usize {
         self.cfg.optim.micro_batch
+    }
+
+    fn draw_batch(&mut self, _step: usize) -> anyhow::Result<Option<Vec<usize>>> {
+        let TrainScenes::Stream { stream, current } = &mut self.train else { return Ok(None) };
+        let drawn = stream.draw(self.batch_size)?;
+        let rows = (0..drawn.len()).collect();
+        *current = Some(drawn);
+        Ok(Some(rows))
+    }
+
+    fn data_state(&self) -> anyhow::Result<Option<serde_json::Value>> {
+        match &self.train {
+            TrainScenes::Memory(_) => Ok(None),
+            TrainScenes::Stream { stream, .. } => Ok(Some(serde_json::to_value(stream.state())?)),
+        }
     }
 
     fn learning_rate(&self, step: usize) -> f64 {
@@ -333,7 +439,8 @@ mod tests {
         let mut cfg = TrainConfig::preset("tiny").unwrap();
         cfg.model.n_queries = 8;
         let train = Dataset::load(&tfrecord_files(&[dir.path().to_path_buf()]).unwrap(), &cfg.model).unwrap();
-        fill_intention_points(&mut cfg, &train);
+        let pairs = train.endpoint_pairs(cfg.model.intention_unit);
+        fill_intention_points(&mut cfg, &pairs, Some(&train));
         let map = VarMap::new();
         let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
         deterministic_init(&map, 3).unwrap();
@@ -344,7 +451,7 @@ mod tests {
             let learner = Predictor {
                 model: &model,
                 cfg: &cfg,
-                train: &train,
+                train: TrainScenes::Memory(&train),
                 val: None,
                 game: None,
                 device: Device::Cpu,

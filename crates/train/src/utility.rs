@@ -154,7 +154,7 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
     let model = UtilityModel::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &device))?;
     deterministic_init(&map, run_cfg.seed)?;
     let mut optimizer = AdamW::new(&map, 0.0)?;
-    let steps_done = run.restore(&mut map, &mut optimizer, &device)?;
+    let steps_done = run.restore(&mut map, &mut optimizer, &device)?.step;
     let actions: Vec<f32> = u.chunks(2).flat_map(|a| cfg.clamp([a[0], a[1]])).collect();
     let schedule = Schedule {
         steps_done,

@@ -62,6 +62,11 @@ pub struct TrainArgs {
     /// Scenes per step (overrides the config's `optim.batch_size`).
     #[arg(long, conflicts_with = "resume")]
     batch_size: Option<usize>,
+    /// Stream the training data through a seeded shuffle buffer of this many scenes, so
+    /// that memory holds the buffer and not the dataset (overrides `optim.shuffle_buffer`;
+    /// 0 holds every scene in memory, the default). `--resume` continues the same order.
+    #[arg(long, conflicts_with = "resume")]
+    shuffle_buffer: Option<usize>,
     /// Print the resolved config (the preset or --config with every other flag applied,
     /// every key written out) as JSON, a starting template for --config, and exit.
     #[arg(long)]
@@ -105,6 +110,9 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(batch_size) = args.batch_size {
         cfg.optim.batch_size = batch_size;
+    }
+    if let Some(buffer) = args.shuffle_buffer {
+        cfg.optim.shuffle_buffer = buffer;
     }
     if args.max_steps == Some(0) {
         bail!("--max-steps must be at least 1");

@@ -23,12 +23,33 @@ pub struct TokenizerConfig {
     /// Map segments are ranked by distance to the point this far ahead of the agent (m).
     /// By default, this is 30.0.
     pub map_center_ahead: f64,
+    /// What the segments' distance is measured to. By default, this is `point`.
+    #[serde(default)]
+    pub map_ranking: MapRanking,
+    /// The ranking point also moves this many seconds of the target's current speed
+    /// further ahead (0: a fixed distance), so that a fast target's map reaches as far
+    /// along its path as a slow one's. By default, this is 0.
+    #[serde(default)]
+    pub map_center_seconds: f64,
     /// Polygon edges (crosswalks, speed bumps, driveways) are resampled at this spacing (m)
     /// so that they survive the break rule. By default, this is 0.5.
     pub polygon_spacing: f64,
     /// Also write every agent's future (for dense future prediction). By default, this is false.
     #[serde(default)]
     pub agent_futures: bool,
+}
+
+/// How map segments are ranked for a view (nearest first, `max_map_segments` kept).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MapRanking {
+    /// By the distance of the segment's centroid to the point `map_center_ahead` (plus
+    /// `map_center_seconds` of the current speed) ahead of the target.
+    #[default]
+    Point,
+    /// By its distance to the straight line from the target to that point: the map
+    /// along the whole way a target would go at its current heading.
+    Ray,
 }
 
 impl Default for TokenizerConfig {
@@ -41,6 +62,8 @@ impl Default for TokenizerConfig {
             points_per_segment: 20,
             break_distance: 1.0,
             map_center_ahead: 30.0,
+            map_center_seconds: 0.0,
+            map_ranking: MapRanking::Point,
             polygon_spacing: 0.5,
             agent_futures: false,
         }
@@ -82,6 +105,13 @@ impl TokenizerConfig {
                 field: "map_center_ahead",
                 value: self.map_center_ahead.to_string(),
                 reason: "must be finite".into(),
+            });
+        }
+        if !(self.map_center_seconds.is_finite() && self.map_center_seconds >= 0.0) {
+            return Err(Error::Config {
+                field: "map_center_seconds",
+                value: self.map_center_seconds.to_string(),
+                reason: "must be a non-negative number of seconds".into(),
             });
         }
         if self.polygon_spacing > self.break_distance {

@@ -1,8 +1,9 @@
 //! Map polylines cut into fixed-length segments, and the per-view choice of segments.
 
 use crate::scenario::{MapFeatureKind, Point3, Scenario};
-use crate::token::config::{map_channel as mc, TokenizerConfig};
+use crate::token::config::{map_channel as mc, MapRanking, TokenizerConfig};
 use crate::token::frame::FastFrame;
+use crate::token::TargetView;
 
 /// Number of distinct map type ids (0 is padding).
 pub const N_MAP_TYPES: usize = 21;
@@ -126,26 +127,33 @@ impl MapSegments {
         }
     }
 
-    /// Chooses the `max_map_segments` segments nearest to the point `map_center_ahead`
-    /// metres ahead of the frame, nearest first (ties by segment order), and writes them
-    /// in the frame: `map [n, points_per_segment, MAP_CHANNELS]`, `valid [n, points_per_segment]`,
-    /// `feature_indices [n]`. Returns `n`. `scenario` must be the one the segments were built from.
+    /// Chooses the `max_map_segments` segments nearest to the point `ahead` metres ahead
+    /// of the frame (or, with [`MapRanking::Ray`], to the straight line from the frame's
+    /// origin to that point), nearest first (ties by segment order), and writes them
+    /// in the frame into `view`: `map [n, points_per_segment, MAP_CHANNELS]`, `map_valid [n,
+    /// points_per_segment]`, `map_feature_indices [n]` and `n_segments = n`. `scenario` must
+    /// be the one the segments were built from.
     pub(crate) fn write_view(
         &self,
         scenario: &Scenario,
         frame: &FastFrame,
+        ahead: f64,
         cfg: &TokenizerConfig,
-        map: &mut Vec<f32>,
-        valid: &mut Vec<bool>,
-        feature_indices: &mut Vec<usize>,
-    ) -> usize {
-        let ahead = [frame.x + cfg.map_center_ahead * frame.cos, frame.y + cfg.map_center_ahead * frame.sin];
-        let mut ranked: Vec<(f64, usize)> = self
-            .segments
-            .iter()
-            .enumerate()
-            .map(|(i, s)| ((s.centroid[0] - ahead[0]).powi(2) + (s.centroid[1] - ahead[1]).powi(2), i))
-            .collect();
+        view: &mut TargetView,
+    ) {
+        let (map, valid, feature_indices) = (&mut view.map, &mut view.map_valid, &mut view.map_feature_indices);
+        let (ux, uy) = (frame.cos, frame.sin);
+        let distance2 = |c: [f64; 2]| -> f64 {
+            let (dx, dy) = (c[0] - frame.x, c[1] - frame.y);
+            // Distance along the heading of the point on the ranking path nearest `c`.
+            let along = match cfg.map_ranking {
+                MapRanking::Point => ahead,
+                MapRanking::Ray => (dx * ux + dy * uy).clamp(0.0, ahead),
+            };
+            (dx - along * ux).powi(2) + (dy - along * uy).powi(2)
+        };
+        let mut ranked: Vec<(f64, usize)> =
+            self.segments.iter().enumerate().map(|(i, s)| (distance2(s.centroid), i)).collect();
         let n = ranked.len().min(cfg.max_map_segments);
         let by_distance = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
         if n < ranked.len() {
@@ -198,7 +206,7 @@ impl MapSegments {
                 valid[slot * p + j] = true;
             }
         }
-        n
+        view.n_segments = n;
     }
 }
 

@@ -9,7 +9,7 @@ mod config;
 mod frame;
 mod map;
 
-pub use config::{agent_channel, map_channel, TokenizerConfig, FUTURE_CHANNELS};
+pub use config::{agent_channel, map_channel, MapRanking, TokenizerConfig, FUTURE_CHANNELS};
 pub use frame::Frame;
 pub use map::{map_type_id, MapSegments, N_MAP_TYPES};
 
@@ -53,6 +53,36 @@ pub struct TargetView {
     pub agents_future: Vec<f32>,
     /// Which of those steps are observed, `[n_agents, F]` (empty when not asked for).
     pub agents_future_valid: Vec<bool>,
+}
+
+impl TargetView {
+    /// Whether the map in view reaches along this target's whole observed future: every
+    /// valid future point lies within `radius` (m) of some lane point in view (map type
+    /// ids 1 to 4). `None` when no future step is observed.
+    pub fn future_in_view(&self, radius: f32) -> Option<bool> {
+        let c = map_channel::MAP_CHANNELS;
+        let lanes: Vec<[f32; 2]> = self
+            .map
+            .chunks_exact(c)
+            .zip(&self.map_valid)
+            .filter(|(row, &valid)| valid && (1.0..=4.0).contains(&row[map_channel::TYPE_ID]))
+            .map(|(row, _)| [row[map_channel::X], row[map_channel::Y]])
+            .collect();
+        let n_future = self.future_valid.len() / 2;
+        let r2 = radius * radius;
+        let mut any = false;
+        for (t, &valid) in self.future_valid[..n_future].iter().enumerate() {
+            if !valid {
+                continue;
+            }
+            any = true;
+            let p = &self.future[t * FUTURE_CHANNELS..];
+            if !lanes.iter().any(|q| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) <= r2) {
+                return Some(false);
+            }
+        }
+        any.then_some(true)
+    }
 }
 
 /// A tokenized scenario: one view per target agent.
@@ -114,8 +144,8 @@ pub fn tokenize_pair(scenario: &Scenario, pair: [usize; 2], cfg: &TokenizerConfi
         v.agent_track_indices = agents::choose_agents(scenario, [me, other], cfg);
         v.n_agents = v.agent_track_indices.len();
         agents::write_histories(scenario, &v.agent_track_indices, pair, &fast, cfg, &mut v.agents, &mut v.agents_valid);
-        v.n_segments =
-            segments.write_view(scenario, &fast, cfg, &mut v.map, &mut v.map_valid, &mut v.map_feature_indices);
+        let ahead = cfg.map_center_ahead + cfg.map_center_seconds * f64::from(s.speed());
+        segments.write_view(scenario, &fast, ahead, cfg, &mut v);
         agents::write_futures(scenario, &[me, other], &fast, cfg, &mut v.future, &mut v.future_valid);
         if cfg.agent_futures {
             agents::write_futures(

@@ -64,28 +64,90 @@ pub fn run_baseline(
         scenarios.par_iter().map(|s| scenario_predictions(kind, s, templates)).collect::<anyhow::Result<_>>()?;
     let n_skipped = scored.iter().filter(|s| s.is_none()).count();
     let predictions: Vec<ScenarioPredictions> = scored.into_iter().flatten().collect();
-    let mut acc = MetricsAccumulator::new(MotionMetricsConfig::default())?;
-    for p in &predictions {
-        acc.add(p).with_context(|| format!("scoring scenario {}", p.scenario_id))?;
+    let mut totals = KindTotals::new(kind)?;
+    totals.add(&predictions, n_skipped)?;
+    Ok(BaselineRun { predictions, score: totals.score() })
+}
+
+/// One baseline's running metrics.
+struct KindTotals {
+    kind: BaselineKind,
+    acc: MetricsAccumulator,
+    n_scenes: usize,
+    n_skipped: usize,
+}
+
+impl KindTotals {
+    fn new(kind: BaselineKind) -> anyhow::Result<Self> {
+        Ok(Self { kind, acc: MetricsAccumulator::new(MotionMetricsConfig::default())?, n_scenes: 0, n_skipped: 0 })
     }
-    let report = acc.report();
-    let score = BaselineScore {
-        kind,
-        n_scenes: predictions.len(),
-        n_skipped,
-        min_ade: report.mean.min_ade,
-        min_fde: report.mean.min_fde,
-        miss_rate: report.mean.miss_rate,
-        map: report.mean.map,
-        report,
-    };
-    Ok(BaselineRun { predictions, score })
+
+    fn add(&mut self, predictions: &[ScenarioPredictions], n_skipped: usize) -> anyhow::Result<()> {
+        for p in predictions {
+            self.acc.add(p).with_context(|| format!("scoring scenario {}", p.scenario_id))?;
+        }
+        self.n_scenes += predictions.len();
+        self.n_skipped += n_skipped;
+        Ok(())
+    }
+
+    fn score(&self) -> BaselineScore {
+        let report = self.acc.report();
+        BaselineScore {
+            kind: self.kind,
+            n_scenes: self.n_scenes,
+            n_skipped: self.n_skipped,
+            min_ade: report.mean.min_ade,
+            min_fde: report.mean.min_fde,
+            miss_rate: report.mean.miss_rate,
+            map: report.mean.map,
+            report,
+        }
+    }
+}
+
+/// Every baseline ([`BaselineKind::ALL`], in that order) scored on scenarios given in
+/// batches (a stream), lane templates from `templates`.
+pub struct BaselineTotals<'a> {
+    templates: &'a Templates,
+    kinds: Vec<KindTotals>,
+}
+
+impl<'a> BaselineTotals<'a> {
+    /// No scenario scored yet.
+    pub fn new(templates: &'a Templates) -> anyhow::Result<Self> {
+        Ok(Self {
+            templates,
+            kinds: BaselineKind::ALL.into_iter().map(KindTotals::new).collect::<anyhow::Result<_>>()?,
+        })
+    }
+
+    /// Predicts and scores `scenarios` with every baseline.
+    pub fn add(&mut self, scenarios: &[Scenario]) -> anyhow::Result<()> {
+        for totals in &mut self.kinds {
+            let scored: Vec<Option<ScenarioPredictions>> = scenarios
+                .par_iter()
+                .map(|s| scenario_predictions(totals.kind, s, Some(self.templates)))
+                .collect::<anyhow::Result<_>>()?;
+            let n_skipped = scored.iter().filter(|s| s.is_none()).count();
+            let predictions: Vec<ScenarioPredictions> = scored.into_iter().flatten().collect();
+            totals.add(&predictions, n_skipped)?;
+        }
+        Ok(())
+    }
+
+    /// Each baseline's score over everything added.
+    pub fn scores(&self) -> Vec<BaselineScore> {
+        self.kinds.iter().map(KindTotals::score).collect()
+    }
 }
 
 /// Every baseline ([`BaselineKind::ALL`], in that order) scored on `scenarios`, lane
 /// templates from `templates`: the rows every evaluation shows beside a model's.
 pub fn score_all(scenarios: &[Scenario], templates: &Templates) -> anyhow::Result<Vec<BaselineScore>> {
-    BaselineKind::ALL.into_iter().map(|kind| Ok(run_baseline(kind, scenarios, Some(templates))?.score)).collect()
+    let mut totals = BaselineTotals::new(templates)?;
+    totals.add(scenarios)?;
+    Ok(totals.scores())
 }
 
 /// A plain-text table of baseline scores: the WOMD columns of [`crate::evaluation::table`]

@@ -133,6 +133,24 @@ pub fn scene_equilibria(
     equilibrium_outcomes(&outcomes.feasible(), &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
 }
 
+/// How a scene's K samples (each target's points at every future step, world frame, `dt`
+/// s apart) map to its ground-truth outcomes, each sample taken as its own equilibrium:
+/// precision is the share of samples that realise some outcome, recall the share of
+/// outcomes some sample realises (what any equilibria made of these samples can reach,
+/// up to modes that average samples into an outcome none of them realises).
+pub fn scene_samples(
+    labels: &SceneLabels,
+    scenario: &Scenario,
+    paths: &[JointPath],
+    dt: f32,
+) -> Option<EquilibriumOutcomes> {
+    let outcomes = Outcomes::new(labels);
+    let flat = |path: &[[f32; 2]]| -> Vec<f32> { path.iter().flatten().copied().collect() };
+    let realised: Vec<Vec<u32>> =
+        paths.iter().map(|p| outcomes.realised(scenario, [&flat(&p[0]), &flat(&p[1])], dt)).collect();
+    equilibrium_outcomes(&outcomes.feasible(), &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,10 +8,10 @@ use candle_core::Device;
 use nashformer_baselines::Templates;
 use nashformer_sampling::Sampler;
 
-use super::baselines::{self, resolve_templates, BaselineScore, TemplateSource};
-use super::{evaluate, BenchmarkLabels, EvalReport, EvalSettings};
+use super::baselines::{resolve_templates, BaselineScore, BaselineTotals, TemplateSource};
+use super::{evaluate_batches, BenchmarkLabels, EvalReport, EvalSettings};
 use crate::config::{GameConfig, DEFAULT_BANDWIDTH};
-use crate::data::{tfrecord_files, Dataset};
+use crate::data::{tfrecord_files, SceneStream};
 use crate::game::GameModule;
 use crate::progress::Progress;
 
@@ -83,7 +83,7 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
     }
     let (model, cfg, step) = crate::load_trained(&job.checkpoint, &job.device)?;
     let options = nashformer_scene::ReadOptions { skip_corrupt: job.skip_corrupt, ..Default::default() };
-    let data = Dataset::load_with(&tfrecord_files(&job.data)?, &cfg.model, options)?;
+    let files = tfrecord_files(&job.data)?;
     let game = game_module(job, cfg.game.as_ref())?;
     let labels = BenchmarkLabels::find(&job.data)?;
     // Before the model's evaluation, so that a bad template source fails at once.
@@ -91,16 +91,9 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
     let recall = if labels.is_empty() {
         String::new()
     } else {
-        format!(" ({} with benchmark labels: outcome recall)", labels.len())
+        format!(" ({} scenes with benchmark labels: outcome recall)", labels.len())
     };
-    let mut skipped = match data.skipped {
-        0 => String::new(),
-        n => format!(", {n} without an interactive target pair skipped"),
-    };
-    if data.skipped_corrupt > 0 {
-        skipped += &format!(", {} corrupt records skipped", data.skipped_corrupt);
-    }
-    eprintln!("evaluating step {step} of {} on {} scenes{recall}{skipped}", job.checkpoint.display(), data.len());
+    eprintln!("evaluating step {step} of {} on {} file(s){recall}", job.checkpoint.display(), files.len());
     let settings = EvalSettings {
         samplers: job.samplers.clone(),
         batch_size: job.batch_size,
@@ -109,11 +102,33 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
         keep: Vec::new(),
         device: job.device.clone(),
     };
+    // Streamed: memory holds one batch of scenes, whatever the data's size.
+    let mut stream = SceneStream::new(&files, &cfg.model.tokenizer, options);
+    let mut baselines = BaselineTotals::new(&templates)?;
     let mut progress = Progress::stderr();
-    let (report, _) =
-        evaluate(&model, &data, &settings, &mut |done, total| progress.update(&format!("  {done}/{total} scenes")))?;
+    let mut done = 0;
+    let (report, _, n_scenes) = {
+        let mut batches = std::iter::from_fn(|| stream.next_batch(job.batch_size));
+        evaluate_batches(&model, &mut batches, &settings, &mut |data| {
+            baselines.add(&data.scenarios)?;
+            done += data.len();
+            progress.update(&format!("  {done} scenes"));
+            Ok(())
+        })?
+    };
     progress.finish();
-    let baseline_scores = score_baselines(&data, &templates)?;
+    if n_scenes == 0 {
+        bail!("no scenario with a target pair in {} file(s)", files.len());
+    }
+    let mut skipped = match stream.skipped_no_pair() {
+        0 => String::new(),
+        n => format!(", {n} without an interactive target pair skipped"),
+    };
+    if stream.skipped_corrupt() > 0 {
+        skipped += &format!(", {} corrupt records skipped", stream.skipped_corrupt());
+    }
+    eprintln!("scored on {n_scenes} scenes{skipped}");
+    let baseline_scores = checked_baselines(baselines.scores(), n_scenes)?;
     let out = job.out.clone().unwrap_or_else(|| job.checkpoint.join("eval.json"));
     let json = report_json(step, &report, &baseline_scores, template_origin(&job.templates, &templates))?;
     let text = serde_json::to_string_pretty(&json)?;
@@ -175,17 +190,11 @@ fn report_json(
     Ok(json)
 }
 
-/// The baselines scored on exactly the scenes the model was (the dataset's: scenes
-/// without a target pair are out of both).
-fn score_baselines(data: &Dataset, templates: &Templates) -> anyhow::Result<Vec<BaselineScore>> {
-    let scores = baselines::score_all(&data.scenarios, templates)?;
-    if let Some(s) = scores.iter().find(|s| s.n_scenes != data.len()) {
-        bail!(
-            "baseline {} scored {} scenes, the model {}: they must be the same scenes",
-            s.kind,
-            s.n_scenes,
-            data.len()
-        );
+/// The baselines' scores, checked to cover exactly the `n_scenes` scenes the model was
+/// scored on (scenes without a target pair are out of both).
+fn checked_baselines(scores: Vec<BaselineScore>, n_scenes: usize) -> anyhow::Result<Vec<BaselineScore>> {
+    if let Some(s) = scores.iter().find(|s| s.n_scenes != n_scenes) {
+        bail!("baseline {} scored {} scenes, the model {n_scenes}: they must be the same scenes", s.kind, s.n_scenes);
     }
     Ok(scores)
 }

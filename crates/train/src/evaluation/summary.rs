@@ -131,6 +131,11 @@ pub struct EvalReport {
     /// How the equilibria of the final layer's K samples (the ones NES and N_modes use) map
     /// to the ground-truth outcomes, with a utility model and the benchmark's labels.
     pub equilibrium_outcomes: Option<EquilibriumMeans>,
+    /// The same for the final layer's K samples, each taken as its own equilibrium: the
+    /// share of samples that realise an outcome, and the recall any equilibria of them can
+    /// reach. With the benchmark's labels (no utility model needed).
+    #[serde(default)]
+    pub sample_outcomes: Option<EquilibriumMeans>,
     /// Per sampling method.
     pub samplers: Vec<SamplerReport>,
 }
@@ -261,6 +266,16 @@ pub fn table(report: &EvalReport) -> String {
             e.n_scenes,
             e.n_equilibria,
             e.n_outcomes,
+            e.precision,
+            e.recall,
+            e.weighted_recall,
+            f(e.duplicates)
+        );
+    }
+    if let Some(e) = &report.sample_outcomes {
+        out += &format!(
+            "the K samples themselves against the true outcomes: {:.3} of the samples realise one; {:.3} of the \
+             outcomes (weighted {:.3}) are realised by some sample, {} samples per realised outcome\n",
             e.precision,
             e.recall,
             e.weighted_recall,
