@@ -1,5 +1,6 @@
 //! `nashformer metrics` input: any bytes as JSON. Parsing, checking and scoring never
-//! panic; a report, when there is one, has only finite or missing numbers.
+//! panic; a report, when there is one, has only finite or missing numbers: every metric
+//! of every breakdown row and of the mean.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -13,7 +14,11 @@ fuzz_target!(|data: &[u8]| {
         let _ = acc.add(&typed);
     }
     let report = acc.report();
-    for v in [report.mean.min_ade, report.mean.min_fde, report.mean.miss_rate, report.mean.map].into_iter().flatten() {
-        assert!(v.is_finite(), "a non-finite metric {v}");
+    let rows = report.breakdown.iter().map(|b| &b.values).chain(std::iter::once(&report.mean));
+    for m in rows {
+        let all = [m.min_ade, m.min_fde, m.miss_rate, m.overlap_rate, m.map, m.soft_map];
+        for v in all.into_iter().flatten() {
+            assert!(v.is_finite(), "a non-finite metric {v} in {m:?}");
+        }
     }
 });

@@ -11,8 +11,9 @@ fuzz_target!(|data: &[u8]| {
     let Ok(reader) = RecordReader::new(Cursor::new(data), "fuzz.tfrecord") else { return };
     let mut reader = reader.with_max_record_len(1 << 20);
     let mut buf = Vec::new();
-    let mut last = 0u64;
     for _ in 0..4096 {
+        // Every record read and every skip moves strictly forward, and stays in the file.
+        let before = reader.position();
         match reader.read_next(&mut buf) {
             Ok(Some(_)) => {
                 assert!(buf.len() <= data.len(), "a record longer than the file");
@@ -24,7 +25,6 @@ fuzz_target!(|data: &[u8]| {
             },
         }
         let pos = reader.position();
-        assert!(pos <= data.len() as u64 && pos >= last, "position {pos} after {last} in {} bytes", data.len());
-        last = pos;
+        assert!(pos <= data.len() as u64 && pos > before, "position {pos} after {before} in {} bytes", data.len());
     }
 });

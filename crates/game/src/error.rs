@@ -39,6 +39,19 @@ pub enum Error {
         /// The value.
         value: f32,
     },
+    /// Finite values so large that Mean Shift's weighted sums overflow f32, or that f32
+    /// cannot resolve the bandwidth between them.
+    #[error(
+        "{what} hold values as large as {largest:e}: too large for Mean Shift in f32 at a {bandwidth} m bandwidth (its sums overflow or its windows lose their points); positions must be metres of a scene"
+    )]
+    Magnitude {
+        /// Which array.
+        what: &'static str,
+        /// The largest magnitude in it.
+        largest: f32,
+        /// The bandwidth (m).
+        bandwidth: f32,
+    },
     /// A utility-model config value breaks its rule.
     #[error("invalid utility config {field} = {value}: {reason}")]
     Config {

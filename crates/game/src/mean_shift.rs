@@ -140,6 +140,11 @@ impl MeanShift {
         self.tol
     }
 
+    /// The merge radius (m): distinct converged points closer than this are one mode.
+    pub fn merge_radius(&self) -> f32 {
+        self.merge_radius
+    }
+
     /// Runs Mean Shift on K candidates.
     ///
     /// # Shapes
@@ -179,30 +184,6 @@ impl MeanShift {
     ) -> Vec<Result<MeanShiftResult>> {
         use rayon::prelude::*;
         scenes.par_iter().map(|(t, s)| self.fit(t, s, n_agents, n_steps)).collect()
-    }
-
-    /// Groups converged points (`[K, I * 2]`, checked inputs) into modes as [`MeanShift::fit`]
-    /// does; for the reference implementation.
-    pub(crate) fn group(
-        &self,
-        trajectories: &[f32],
-        scores: &[f32],
-        n_agents: usize,
-        n_steps: usize,
-        converged: Vec<f32>,
-        evaluations: usize,
-    ) -> Result<MeanShiftResult> {
-        let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, self.bandwidth);
-        let roots = Scratch::iota(scores.len());
-        self.modes_from(
-            pulp::Scalar::new(),
-            &kernel,
-            trajectories,
-            scores,
-            n_agents,
-            n_steps,
-            Climb { points: converged, roots, evaluations },
-        )
     }
 
     /// Groups converged points into modes (see the module doc) and forms each mode's
@@ -298,11 +279,15 @@ impl MeanShift {
         let mut covered = Scratch::filled(chunks, 0u32);
         let mut window = Scratch::filled(k, (0u32, 0f32));
         let mut finite = true;
+        // Whether some mode's window holds no candidate: in exact arithmetic a converged
+        // point's window holds its members; f32 loses them only at absurd magnitudes.
+        let mut empty = false;
         let mut modes = Vec::with_capacity(reps.len());
         for &m in by_score.iter() {
             let rep = reps[m];
             let n =
                 compact_window(simd, &weights[rep * padded..(rep + 1) * padded], mass[rep], &mut covered, &mut window);
+            empty |= n == 0;
             let mut trajectory = vec![0f32; len];
             form::form(simd, trajectories, len, &window[..n], &mut trajectory);
             finite &= all_finite(&trajectory);
@@ -322,8 +307,12 @@ impl MeanShift {
                 outside &= outside - 1;
             }
         }
-        if !finite {
+        if !finite || empty || !all_finite(&converged) {
             first_not_finite("trajectories", trajectories)?;
+            // Every input is finite, yet a window's sum overflowed or f32 could not tell
+            // its points apart at the bandwidth.
+            let largest = trajectories.iter().fold(0f32, |m, v| m.max(v.abs()));
+            return Err(Error::Magnitude { what: "trajectories", largest, bandwidth: self.bandwidth });
         }
         // Each distinct point's final label, then each seed's; members in seed order, each
         // mode's written at its own cursor (its size is known).
@@ -362,7 +351,17 @@ impl Fit<'_> {
         check_shapes(trajectories, scores, n_agents, n_steps)?;
         let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, ms.bandwidth);
         let climb = ms.converge(simd, &kernel, n_agents);
-        ms.modes_from(simd, &kernel, trajectories, scores, n_agents, n_steps, climb)
+        match ms.modes_from(simd, &kernel, trajectories, scores, n_agents, n_steps, climb) {
+            // Some window's weights all underflowed (scores hundreds of nats below the
+            // best, e.g. raw cumulative advantages): the fast kernel weighs against the
+            // scene's best score, so the whole fit is done again by the reference, whose
+            // weights are relative to each window's best. It says what is wrong if the
+            // values are beyond f32 instead.
+            Err(Error::Magnitude { .. }) => {
+                crate::reference::reference_fit(ms, trajectories, scores, n_agents, n_steps)
+            }
+            other => other,
+        }
     }
 }
 

@@ -386,9 +386,21 @@ fn a_bad_value_is_named_wherever_it_is() {
             assert!(matches!(err, Error::NotFinite { what: "trajectories", index: i, .. } if i == index), "{err}");
         }
     }
-    // Huge but finite values, whose weighted sums overflow, are still accepted.
+    // Huge finite values whose weighted sums overflow are an error, not infinite modes.
     let traj = vec![3.0e38f32; k * len];
-    assert!(ms.fit(&traj, &vec![0.0; k], 2, 5).is_ok());
+    let err = ms.fit(&traj, &vec![0.0; k], 2, 5).unwrap_err();
+    assert!(matches!(err, Error::Magnitude { what: "trajectories", largest, .. } if largest == 3.0e38), "{err}");
+    // So are values whose sums fit but whose mean f32 cannot place within the bandwidth
+    // of them (at 1e36 its spacing is 7e28 m): the windows would lose their points.
+    let err = ms.fit(&vec![1.0e36f32; k * len], &vec![0.0; k], 2, 5).unwrap_err();
+    assert!(matches!(err, Error::Magnitude { .. }), "{err}");
+    // 1e5 m from the origin (beyond any real map), the same candidates are one mode there.
+    let traj = vec![1.0e5f32; k * len];
+    let fit = ms.fit(&traj, &vec![0.0; k], 2, 5).unwrap();
+    assert_eq!((fit.modes.len(), &fit.labels), (1, &vec![0; k]));
+    assert_eq!(fit.modes[0].members, (0..k).collect::<Vec<_>>());
+    let near = |v: &[f32]| v.iter().all(|&x| (x - 1.0e5).abs() < 0.05);
+    assert!(near(&fit.modes[0].endpoint) && near(&fit.modes[0].trajectory), "{:?}", fit.modes[0].trajectory);
 }
 
 /// 35 candidates step as two blocks of 16 walkers and a half-width block of three; the
@@ -440,4 +452,26 @@ fn many_distinct_walkers_still_merge() {
         assert_eq!(fit.labels[2 * pair], fit.labels[2 * pair + 1]);
         assert_eq!(fit.converged[4 * pair..4 * pair + 2], fit.converged[4 * pair + 2..4 * pair + 4]);
     }
+}
+
+/// Scores hundreds of nats below the scene's best (raw cumulative advantages) underflow
+/// every weight of their window against that best; the mode there is still its window's
+/// mean weighted relative to the window's own best, by hand: one agent, one step, x = 0
+/// (score 0) alone, and x = 20, 21 (scores -1000, -1001) together at b = 5, so the second
+/// mode is at (20 + 21 e^-1) / (1 + e^-1). (Weighted against the scene's best, that
+/// window's weights are all 0 and its mode came out at 0.)
+#[test]
+fn windows_far_below_the_best_score_keep_their_mode() {
+    let ms = MeanShift::params(5.0).check().unwrap();
+    let traj = [0.0f32, 0.0, 20.0, 0.0, 21.0, 0.0];
+    let scores = [0.0f32, -1000.0, -1001.0];
+    let fit = ms.fit(&traj, &scores, 1, 1).unwrap();
+    let e = (-1.0f64).exp();
+    let want = (20.0 + 21.0 * e) / (1.0 + e);
+    assert_eq!(fit.labels, vec![0, 1, 1]);
+    assert_eq!((fit.modes[0].trajectory[0], fit.modes[0].score), (0.0, 0.0));
+    assert!((f64::from(fit.modes[1].trajectory[0]) - want).abs() < 1e-4, "{:?}", fit.modes[1]);
+    assert!((f64::from(fit.modes[1].endpoint[0]) - want).abs() < 1e-4 && fit.modes[1].trajectory[1] == 0.0);
+    assert_eq!((fit.modes[1].members.clone(), fit.modes[1].score), (vec![1, 2], -1000.0));
+    assert_eq!(fit, reference_fit(&ms, &traj, &scores, 1, 1).unwrap());
 }

@@ -120,7 +120,9 @@ fn a_bad_value_in_a_long_trajectory_is_named() {
             );
         }
     }
-    // Finite values whose weighted sums overflow are accepted.
+    // Finite values whose weighted sums overflow (every point but the last two of each
+    // candidate) are named as such, not returned as infinite modes.
     let huge: Vec<f32> = traj.iter().enumerate().map(|(i, &v)| if i % len < len - 4 { 3.0e38 } else { v }).collect();
-    assert!(ms.fit(&huge, &scores, n_agents, n_steps).is_ok());
+    let err = ms.fit(&huge, &scores, n_agents, n_steps).unwrap_err();
+    assert!(matches!(err, Error::Magnitude { what: "trajectories", .. }), "{err}");
 }

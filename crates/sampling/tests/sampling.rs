@@ -98,6 +98,10 @@ fn nes_covers_every_label_it_can() {
         let labels: Vec<usize> = (0..k).map(|s| (s + case) % n_labels).collect();
         let chosen = nes(&samples, &labels, 10.0, 6).unwrap();
         assert_eq!(chosen.indices.len(), 6.min(k));
+        let mut distinct = chosen.indices.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        assert_eq!(distinct.len(), chosen.indices.len(), "case {case}: a sample chosen twice");
         let mut seen: Vec<usize> = chosen.indices.iter().map(|&s| labels[s]).collect();
         seen.sort_unstable();
         seen.dedup();

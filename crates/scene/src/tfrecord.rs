@@ -33,6 +33,12 @@ pub struct RecordInfo {
     pub len: u64,
 }
 
+/// Where a record of payload length `len` starting at `offset` ends (saturating, so that
+/// a corrupt length near `u64::MAX` compares as past any file's end).
+fn record_end(offset: u64, len: u64) -> u64 {
+    offset.saturating_add(HEADER_LEN).saturating_add(len).saturating_add(FOOTER_LEN)
+}
+
 /// Streaming TFRecord reader over any seekable byte source.
 pub struct RecordReader<R> {
     inner: R,
@@ -137,11 +143,12 @@ impl<R: Read + Seek> RecordReader<R> {
             return Err(Error::RecordTooLong { at, length: len, cap: self.max_record_len });
         }
         let body_available = available - HEADER_LEN;
-        if len + FOOTER_LEN > body_available {
+        // Saturating: a length near u64::MAX (under a cap that allows it) must not wrap.
+        if len.saturating_add(FOOTER_LEN) > body_available {
             return Err(Error::Truncated {
                 at,
                 what: "payload and its CRC",
-                needed: len + FOOTER_LEN,
+                needed: len.saturating_add(FOOTER_LEN),
                 available: body_available,
             });
         }
@@ -214,7 +221,7 @@ impl<R: Read + Seek> RecordReader<R> {
                 let offset = start + i as u64;
                 if stored == masked_crc32c(&header[..8])
                     && len <= self.max_record_len
-                    && offset + HEADER_LEN + len + FOOTER_LEN <= self.file_len
+                    && record_end(offset, len) <= self.file_len
                 {
                     return Ok(Some(offset));
                 }
@@ -230,7 +237,7 @@ impl<R: Read + Seek> RecordReader<R> {
             return Ok(None);
         }
         let len = self.peek_len(offset)?;
-        Ok(Some(offset + HEADER_LEN + len + FOOTER_LEN))
+        Ok(Some(record_end(offset, len)))
     }
 
     fn plausible_header(&mut self, offset: u64) -> Result<bool> {
@@ -244,7 +251,7 @@ impl<R: Read + Seek> RecordReader<R> {
         let stored = u32::from_le_bytes(header[8..12].try_into().expect("4 bytes"));
         Ok(stored == masked_crc32c(&header[..8])
             && len <= self.max_record_len
-            && offset + HEADER_LEN + len + FOOTER_LEN <= self.file_len)
+            && record_end(offset, len) <= self.file_len)
     }
 
     fn peek_len(&mut self, offset: u64) -> Result<u64> {
@@ -364,6 +371,47 @@ mod tests {
         reader.read_next(&mut buf).unwrap().unwrap();
         assert_eq!(buf, b"third");
         assert!(reader.read_next(&mut buf).unwrap().is_none());
+    }
+
+    /// Corrupt bytes anywhere (seeded flips of a five-record file): every record read and
+    /// every skip past a bad one moves the reader strictly forward, so reading a corrupt
+    /// file with skipping always ends.
+    #[test]
+    fn skipping_always_moves_forward() {
+        let clean = framed(&[b"first", b"second record", b"", b"a longer fourth record", b"fifth"]);
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for case in 0..300 {
+            let mut bytes = clean.clone();
+            for _ in 0..1 + case % 4 {
+                let at = (next() % bytes.len() as u64) as usize;
+                bytes[at] ^= 1 << (next() % 8);
+            }
+            let mut reader = RecordReader::new(Cursor::new(bytes.clone()), "<memory>").unwrap();
+            let mut buf = Vec::new();
+            let mut steps = 0;
+            loop {
+                let before = reader.position();
+                let moved = match reader.read_next(&mut buf) {
+                    Ok(Some(_)) => true,
+                    Ok(None) => break,
+                    Err(_) => match reader.skip_bad_record() {
+                        Ok(true) => true,
+                        Ok(false) => break,
+                        Err(e) => panic!("case {case}: skipping failed: {e}"),
+                    },
+                };
+                assert!(moved && reader.position() > before, "case {case}: stuck at {before}");
+                assert!(reader.position() <= bytes.len() as u64, "case {case}");
+                steps += 1;
+                assert!(steps <= bytes.len(), "case {case}: more steps than bytes");
+            }
+        }
     }
 
     #[test]

@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use nashformer_scene::testdata::synthetic_crossing;
-use nashformer_scene::tfrecord::masked_crc32c;
+use nashformer_scene::tfrecord::{masked_crc32c, RecordReader};
 use nashformer_scene::{encode_scenario, write_payloads, Error, MapFeatureKind, ReadOptions, Scenario, ScenarioReader};
 
 fn fixture() -> Vec<u8> {
@@ -105,13 +105,8 @@ fn every_framing_bit_flip_is_a_named_crc_error() {
 
 #[test]
 fn a_huge_length_is_rejected_with_bounded_memory() {
-    fn peak_rss_kib() -> Option<u64> {
-        let status = std::fs::read_to_string("/proc/self/status").ok()?;
-        status.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()
-    }
     let mut bytes = fixture();
     let dir = tempfile::tempdir().unwrap();
-    let before = peak_rss_kib();
     for len in [1u64 << 60, 1 << 40, 1 << 31, u64::MAX] {
         let header = len.to_le_bytes();
         bytes[..8].copy_from_slice(&header);
@@ -121,10 +116,21 @@ fn a_huge_length_is_rejected_with_bounded_memory() {
         let err = results[0].as_ref().unwrap_err();
         assert!(matches!(err, Error::RecordTooLong { .. } | Error::Truncated { .. }), "{len}: {err}");
         assert_names(err, &path, 0, 0);
-    }
-    if let (Some(a), Some(b)) = (before, peak_rss_kib()) {
-        // Nothing near the claimed lengths was allocated (the file itself is 200 KB).
-        assert!(b.saturating_sub(a) < 64 * 1024, "peak RSS grew by {} KiB", b - a);
+        // The one allocation that could follow the claimed length is the payload buffer:
+        // the caller's, so its capacity is the probe. Nothing was reserved for the
+        // record (a `reserve` of the length, even one never touched, would show here),
+        // also with a cap above the claimed 2 GiB.
+        for cap in [nashformer_scene::tfrecord::DEFAULT_MAX_RECORD_LEN, u64::MAX] {
+            let mut reader = RecordReader::open(&path).unwrap().with_max_record_len(cap);
+            let mut buf = Vec::new();
+            assert!(reader.read_next(&mut buf).is_err(), "{len}");
+            assert!(
+                buf.capacity() <= bytes.len(),
+                "{len}: {} bytes reserved for a {}-byte file",
+                buf.capacity(),
+                bytes.len()
+            );
+        }
     }
 }
 
