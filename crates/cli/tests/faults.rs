@@ -167,9 +167,10 @@ fn a_full_disk_while_checkpointing_keeps_the_last_good_checkpoint() {
         .output()
         .is_ok_and(|o| o.status.success());
     if !mounted {
-        eprintln!(
-            "SKIPPED a_full_disk_while_checkpointing: cannot mount a small tmpfs here (needs root / CAP_SYS_ADMIN)"
-        );
+        let why = "a_full_disk_while_checkpointing: cannot mount a small tmpfs here (needs root / CAP_SYS_ADMIN)";
+        // CI runs as root and must run it.
+        assert!(!nashformer_scene::testdata::under_ci(), "{why}; under CI this test must run");
+        nashformer_scene::testdata::say_skipped(why);
         return;
     }
     let run = mount.join("run");
@@ -187,6 +188,42 @@ fn a_full_disk_while_checkpointing_keeps_the_last_good_checkpoint() {
     let state: serde_json::Value = serde_json::from_str(&step.expect("a checkpoint survives")).unwrap();
     assert_eq!(state["step"], 1);
     assert!(!files.iter().any(|f| f.contains("tmp")), "{files:?}");
+}
+
+/// A file its reader may not open is named in the error. As root (CI), mode 000 does not
+/// stop the reader, so the command runs as user `nobody` (`setpriv`); otherwise as this
+/// user on a mode-000 file.
+#[test]
+fn an_unreadable_file_is_named_whoever_runs_it() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let file = three_crossings(dir.path());
+    std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o000)).unwrap();
+    let root = std::fs::read(&file).is_ok();
+    let out = if root {
+        // `nobody` must reach the file: its folder open to everyone.
+        std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+        let ran = Command::new("setpriv")
+            .args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+            .arg(env!("CARGO_BIN_EXE_nashformer"))
+            .arg("inspect")
+            .arg(&file)
+            .output();
+        match ran {
+            Ok(out) => out,
+            Err(e) => {
+                let why = format!("an_unreadable_file_is_named_whoever_runs_it: setpriv cannot run here ({e})");
+                assert!(!nashformer_scene::testdata::under_ci(), "{why}; under CI this test must run");
+                nashformer_scene::testdata::say_skipped(&why);
+                return;
+            }
+        }
+    } else {
+        bin().arg("inspect").arg(&file).output().unwrap()
+    };
+    let msg = stderr(&out);
+    assert!(!out.status.success(), "{msg}");
+    assert!(msg.contains(&file.display().to_string()) && msg.contains("ermission denied"), "{msg}");
 }
 
 #[test]

@@ -38,12 +38,16 @@ pub fn shared_file(who: &str, relative: &str) -> Option<PathBuf> {
         if under_ci() {
             panic!("{why}; under CI missing data is a failure");
         }
-        // Straight to stderr: the test harness captures `eprintln!` of passing tests,
-        // and a skip must be seen.
-        use std::io::Write;
-        let _ = writeln!(std::io::stderr(), "SKIPPED {why}");
+        say_skipped(&why);
     }
     found
+}
+
+/// Says `SKIPPED why` on stderr where it is seen: straight to the stream, because the
+/// test harness captures `eprintln!` of passing tests.
+pub fn say_skipped(why: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "SKIPPED {why}");
 }
 
 /// The four real Scenario files named in `shared/data/README.md`, relative to the data dir.

@@ -191,7 +191,11 @@ fn an_unreadable_file_is_named() {
     let path = write(dir.path(), "locked.tfrecord", &fixture());
     std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o000)).unwrap();
     if std::fs::read(&path).is_ok() {
-        eprintln!("SKIPPED an_unreadable_file_is_named: this process reads mode-000 files (running as root)");
+        // Root reads mode-000 files; `crates/cli/tests/faults.rs`
+        // (`an_unreadable_file_is_named_whoever_runs_it`) reads one as another user instead.
+        nashformer_scene::testdata::say_skipped(
+            "an_unreadable_file_is_named: this process reads mode-000 files (root); the cli faults test covers it",
+        );
         return;
     }
     let err = ScenarioReader::open(&path, ReadOptions::default()).err().expect("an error");
