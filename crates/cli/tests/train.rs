@@ -127,6 +127,7 @@ fn a_streamed_run_resumes_in_the_same_order() {
     let msg = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success() && msg.contains("streaming 24 scenes of 5 file(s)"), "{msg}");
     assert!(msg.contains("through a shuffle buffer of 6 scenes"), "{msg}");
+    assert!(msg.contains("the steps waited") && msg.contains("for the stream"), "{msg}");
     // Stopped inside the second pass over the files (step 7 of 4 scenes: 28 draws).
     let parts = dir.path().join("parts");
     assert!(train(&["--shuffle-buffer", "6", "--max-steps", "7"], &cfg, &data, &parts).status.success());

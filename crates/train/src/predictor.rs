@@ -245,6 +245,13 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
     let mut learner =
         Predictor { model: &model, cfg: &cfg, train, val: val.as_ref(), game: game.as_ref(), device, batch_size };
     fit(&mut learner, &run, &map, &mut optimizer, &schedule)?;
+    if let TrainScenes::Stream { stream, .. } = &learner.train {
+        eprintln!(
+            "the steps waited {:.2} s in all for the stream (its first fill of {} scenes included)",
+            stream.waited().as_secs_f64(),
+            cfg.optim.shuffle_buffer
+        );
+    }
     if schedule.last_step < cfg.optim.steps {
         eprintln!(
             "stopped at step {} of {} (--max-steps); continue with --resume",

@@ -73,6 +73,8 @@ pub struct ShuffleStream {
     /// The reading thread's scenes (behind a lock only so that the stream can sit in a
     /// learner shared across threads; one thread draws).
     incoming: Mutex<Receiver<anyhow::Result<Streamed>>>,
+    /// Time the draws spent waiting for the reading thread (the first fill included).
+    waited: std::time::Duration,
 }
 
 impl ShuffleStream {
@@ -130,6 +132,7 @@ impl ShuffleStream {
             buffer,
             reached,
             incoming: Mutex::new(incoming),
+            waited: std::time::Duration::ZERO,
         })
     }
 
@@ -151,7 +154,9 @@ impl ShuffleStream {
         let mut tokens = Vec::with_capacity(n);
         for _ in 0..n {
             while self.buffer.len() < self.capacity {
+                let asked = std::time::Instant::now();
                 let scene = incoming.recv().context("the stream's reading thread stopped")??;
+                self.waited += asked.elapsed();
                 self.reached = scene.after;
                 self.buffer.push(scene);
             }
@@ -161,6 +166,12 @@ impl ShuffleStream {
             tokens.push(scene.tokens);
         }
         Ok(Dataset { scenarios, tokens, skipped: 0, skipped_corrupt: 0 })
+    }
+
+    /// How long the draws have waited for scenes from the reading thread, the buffer's
+    /// first fill included: what streaming cost the steps.
+    pub fn waited(&self) -> std::time::Duration {
+        self.waited
     }
 
     /// The stream's files.
