@@ -87,6 +87,10 @@ fn quick_demo_writes_every_row_column_and_picture() {
     }
     assert!(md.contains("base predictor (NMS 2.5 m) minADE = "), "{md}");
     assert!(md.contains("| baselines |"), "the Stages table times the baselines");
+    // The equilibria against the true outcomes, each model's K samples beside them (32 each).
+    for model in ["base", "game"] {
+        assert!(md.contains(&format!("| {model}: its K samples, each its own | 32.00 |")), "{md}");
+    }
     for c in &columns {
         assert!(md.contains(&format!(" {c} |")), "report.md has column {c}");
     }

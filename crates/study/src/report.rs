@@ -511,23 +511,31 @@ fn equilibria_section(results: &StudyResults) -> String {
          | precision | recall | weighted recall | equilibria per realised outcome | scenes |\n|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for (model, report) in MODELS.iter().zip(&results.reports) {
-        let Some(e) = &report.equilibrium_outcomes else { continue };
-        let _ = writeln!(
-            md,
-            "| {model} | {:.2} | {:.2} | {} | {} | {} | {} | {} |",
-            e.n_equilibria,
-            e.n_outcomes,
-            fmt(Some(e.precision)),
-            fmt(Some(e.recall)),
-            fmt(Some(e.weighted_recall)),
-            fmt(e.duplicates),
-            e.n_scenes
-        );
+        let rows = [
+            (String::from(*model), &report.equilibrium_outcomes),
+            (format!("{model}: its K samples, each its own"), &report.sample_outcomes),
+        ];
+        for (name, e) in rows {
+            let Some(e) = e else { continue };
+            let _ = writeln!(
+                md,
+                "| {name} | {:.2} | {:.2} | {} | {} | {} | {} | {} |",
+                e.n_equilibria,
+                e.n_outcomes,
+                fmt(Some(e.precision)),
+                fmt(Some(e.recall)),
+                fmt(Some(e.weighted_recall)),
+                fmt(e.duplicates),
+                e.n_scenes
+            );
+        }
     }
     md += "\nEach equilibrium is labelled with the outcome classes its trajectory realises (both routes, who \
            passes the conflict point first). Precision: the share of equilibria that realise some true outcome \
            (probability >= 0.05); recall: the share of true outcomes some equilibrium realises. N_modes above counts \
-           equilibria among the 6 chosen samples; compare it with the true outcomes per scene, not with 6.\n\n";
+           equilibria among the 6 chosen samples; compare it with the true outcomes per scene, not with 6. The \
+           rows of the K samples take each sample as its own equilibrium: what any equilibria made of them can \
+           reach.\n\n";
     md
 }
 
