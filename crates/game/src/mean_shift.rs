@@ -189,7 +189,9 @@ impl MeanShift {
     /// Groups converged points into modes (see the module doc) and forms each mode's
     /// full trajectory once from the weights at its point. Bit-identical converged
     /// points are always one mode; distinct ones merge when closer than the merge radius.
-    /// Only the climb's roots need comparing.
+    /// Only the climb's roots need comparing. `None` when the fast kernel cannot form the
+    /// modes (a window whose weights all underflowed, or sums beyond f32): the fit is then
+    /// the reference's.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn modes_from<S: pulp::Simd>(
@@ -201,7 +203,7 @@ impl MeanShift {
         n_agents: usize,
         n_steps: usize,
         climb: Climb,
-    ) -> Result<MeanShiftResult> {
+    ) -> Result<Option<MeanShiftResult>> {
         let Climb { points: converged, roots, evaluations } = climb;
         let k = scores.len();
         let dim = n_agents * 2;
@@ -309,10 +311,9 @@ impl MeanShift {
         }
         if !finite || empty || !all_finite(&converged) {
             first_not_finite("trajectories", trajectories)?;
-            // Every input is finite, yet a window's sum overflowed or f32 could not tell
-            // its points apart at the bandwidth.
-            let largest = trajectories.iter().fold(0f32, |m, v| m.max(v.abs()));
-            return Err(Error::Magnitude { what: "trajectories", largest, bandwidth: self.bandwidth });
+            // Every input is finite, yet a window's weights all underflowed, a sum
+            // overflowed, or f32 could not tell its points apart at the bandwidth.
+            return Ok(None);
         }
         // Each distinct point's final label, then each seed's; members in seed order, each
         // mode's written at its own cursor (its size is known).
@@ -320,7 +321,7 @@ impl MeanShift {
         let seed_label = Scratch::from_iter(seed_point.iter().map(|&p| point_label[p as usize] as u32));
         fill_members(simd, &seed_label, &mut modes);
         let labels: Vec<usize> = seed_label.iter().map(|&l| l as usize).collect();
-        Ok(MeanShiftResult { modes, labels, converged, window_evaluations: evaluations })
+        Ok(Some(MeanShiftResult { modes, labels, converged, window_evaluations: evaluations }))
     }
 }
 
@@ -351,16 +352,14 @@ impl Fit<'_> {
         check_shapes(trajectories, scores, n_agents, n_steps)?;
         let kernel = Kernel::new(trajectories, scores, n_agents, n_steps, ms.bandwidth);
         let climb = ms.converge(simd, &kernel, n_agents);
-        match ms.modes_from(simd, &kernel, trajectories, scores, n_agents, n_steps, climb) {
+        match ms.modes_from(simd, &kernel, trajectories, scores, n_agents, n_steps, climb)? {
+            Some(fit) => Ok(fit),
             // Some window's weights all underflowed (scores hundreds of nats below the
             // best, e.g. raw cumulative advantages): the fast kernel weighs against the
             // scene's best score, so the whole fit is done again by the reference, whose
-            // weights are relative to each window's best. It says what is wrong if the
-            // values are beyond f32 instead.
-            Err(Error::Magnitude { .. }) => {
-                crate::reference::reference_fit(ms, trajectories, scores, n_agents, n_steps)
-            }
-            other => other,
+            // weights are relative to each window's best. It names the values instead
+            // where they are beyond f32.
+            None => crate::reference::reference_fit(ms, trajectories, scores, n_agents, n_steps),
         }
     }
 }

@@ -23,6 +23,16 @@ pub fn reference_converged(
     Ok(climb(ms, trajectories, scores, n_agents, n_steps)?.0)
 }
 
+/// The endpoints `[I * 2]` of one joint trajectory `[I, T, 2]`.
+fn endpoint(trajectory: &[f32], n_agents: usize, n_steps: usize) -> Vec<f32> {
+    (0..n_agents)
+        .flat_map(|a| {
+            let i = (a * n_steps + n_steps - 1) * 2;
+            [trajectory[i], trajectory[i + 1]]
+        })
+        .collect()
+}
+
 /// The converged endpoints and the number of window evaluations made.
 fn climb(
     ms: &MeanShift,
@@ -35,14 +45,7 @@ fn climb(
     let mut evaluations = 0;
     let k = scores.len();
     let len = n_agents * n_steps * 2;
-    let end = |traj: &[f32]| -> Vec<f32> {
-        (0..n_agents)
-            .flat_map(|a| {
-                let i = (a * n_steps + n_steps - 1) * 2;
-                [traj[i], traj[i + 1]]
-            })
-            .collect()
-    };
+    let end = |traj: &[f32]| endpoint(traj, n_agents, n_steps);
     let mut out = Vec::with_capacity(k);
     for seed in 0..k {
         let mut x = trajectories[seed * len..(seed + 1) * len].to_vec();
@@ -91,14 +94,7 @@ pub fn reference_fit(
     let (converged, evaluations) = climb(ms, trajectories, scores, n_agents, n_steps)?;
     let k = scores.len();
     let len = n_agents * n_steps * 2;
-    let end = |j: usize| -> Vec<f32> {
-        (0..n_agents)
-            .flat_map(|a| {
-                let i = j * len + (a * n_steps + n_steps - 1) * 2;
-                [trajectories[i], trajectories[i + 1]]
-            })
-            .collect()
-    };
+    let end = |j: usize| endpoint(&trajectories[j * len..(j + 1) * len], n_agents, n_steps);
     // Each candidate's kernel weight in the window at `point` relative to the window's
     // best (0 outside), and the window's log-mass `ln sum exp(s_j)` (what orders merging;
     // `-inf` for an empty window).

@@ -181,10 +181,7 @@ impl<'a> SceneStream<'a> {
             match reader.next() {
                 Some(r) => return Some(r.map(|s| (s, self.next_file - 1)).map_err(Into::into)),
                 None => {
-                    if let Some(first) = reader.skip_errors().first() {
-                        let file = self.files[self.next_file - 1].display();
-                        eprintln!("{file}: skipped {} corrupt record(s); first: {first}", reader.n_skipped());
-                    }
+                    say_skipped_records(&self.files[self.next_file - 1], reader);
                     self.skipped_corrupt += reader.n_skipped();
                     self.reader = None;
                 }
@@ -201,13 +198,40 @@ impl Iterator for SceneStream<'_> {
             Ok(s) => s,
             Err(e) => return Some(Err(e)),
         };
-        Some(match tokenize(&scenario, self.tokenizer) {
-            Ok(tokens) => Ok(StreamedScene::Scene { scenario: Box::new(scenario), tokens: Box::new(tokens), file }),
-            Err(nashformer_scene::Error::NoTargetPair { .. }) => {
-                Ok(StreamedScene::NoTargetPair { id: scenario.id, file })
-            }
-            Err(e) => Err(anyhow::Error::from(e).context(format!("tokenizing scenario {}", scenario.id))),
-        })
+        Some(tokenized(&scenario, self.tokenizer).map(|tokens| match tokens {
+            Some(tokens) => StreamedScene::Scene { scenario: Box::new(scenario), tokens: Box::new(tokens), file },
+            None => StreamedScene::NoTargetPair { id: scenario.id, file },
+        }))
+    }
+}
+
+/// A scenario's tokens; `None` when it has no interactive target pair (nothing to
+/// predict), an error naming it otherwise.
+pub(crate) fn tokenized(
+    scenario: &Scenario,
+    tokenizer: &nashformer_scene::TokenizerConfig,
+) -> anyhow::Result<Option<SceneTokens>> {
+    match tokenize(scenario, tokenizer) {
+        Ok(tokens) => Ok(Some(tokens)),
+        Err(nashformer_scene::Error::NoTargetPair { .. }) => Ok(None),
+        Err(e) => Err(anyhow::Error::from(e).context(format!("tokenizing scenario {}", scenario.id))),
+    }
+}
+
+/// Says on stderr how many corrupt records a finished reader of `path` stepped over, and
+/// the first one's error (nothing when there were none).
+pub(crate) fn say_skipped_records(path: &std::path::Path, reader: &ScenarioReader) {
+    if let Some(first) = reader.skip_errors().first() {
+        eprintln!("{}: skipped {} corrupt record(s); first: {first}", path.display(), reader.n_skipped());
+    }
+}
+
+/// ", N corrupt records skipped" when there were any (for the commands' summaries).
+pub(crate) fn corrupt_note(n: u64) -> String {
+    if n > 0 {
+        format!(", {n} corrupt records skipped")
+    } else {
+        String::new()
     }
 }
 

@@ -59,9 +59,9 @@ pub trait Learner: Sync {
     fn grad_clip(&self) -> f64;
     /// Whether step `step` of a run stopping at `last_step` writes a log line.
     fn logs(&self, step: usize, last_step: usize) -> bool;
-    /// The rows of step `step`'s batch, for a learner that draws its own (from a stream);
-    /// `None` (the default): [`fit`] takes them from the seeded epoch order.
-    fn draw_batch(&mut self, _step: usize) -> anyhow::Result<Option<Vec<usize>>> {
+    /// The rows of the next step's batch, for a learner that draws its own (from a
+    /// stream); `None` (the default): [`fit`] takes them from the seeded epoch order.
+    fn draw_batch(&mut self) -> anyhow::Result<Option<Vec<usize>>> {
         Ok(None)
     }
     /// What a checkpoint must hold for a resumed run to draw the same batches after it
@@ -207,7 +207,7 @@ pub fn fit<L: Learner>(
     let mut order = (usize::MAX, Vec::new());
     let mut summary = FitSummary { first_loss: f32::NAN, last_loss: f32::NAN };
     for step in schedule.steps_done + 1..=schedule.last_step {
-        let rows = match learner.draw_batch(step)? {
+        let rows = match learner.draw_batch()? {
             Some(rows) => rows,
             None => {
                 let epoch = (step - 1) / per_epoch;

@@ -13,7 +13,7 @@ use nashformer_scene::ReadOptions;
 
 use crate::checkpoint;
 use crate::config::TrainConfig;
-use crate::data::{tfrecord_files, Dataset};
+use crate::data::{corrupt_note, tfrecord_files, Dataset};
 use crate::evaluation::predictions;
 use crate::game::{GameMeans, GameModule};
 use crate::init::deterministic_init;
@@ -264,15 +264,6 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
 /// Training files larger than this in all (bytes) get a note that they could be streamed.
 const LARGE_TRAINING_SET: u64 = 2_000_000_000;
 
-/// ", N corrupt records skipped" when there were any.
-fn corrupt_note(n: u64) -> String {
-    if n > 0 {
-        format!(", {n} corrupt records skipped")
-    } else {
-        String::new()
-    }
-}
-
 /// The training stream, new or continued from the checkpoint's state.
 fn open_stream(
     files: Vec<PathBuf>,
@@ -381,7 +372,7 @@ impl Learner for Predictor<'_> {
         self.cfg.optim.micro_batch
     }
 
-    fn draw_batch(&mut self, _step: usize) -> anyhow::Result<Option<Vec<usize>>> {
+    fn draw_batch(&mut self) -> anyhow::Result<Option<Vec<usize>>> {
         let TrainScenes::Stream { stream, current } = &mut self.train else { return Ok(None) };
         let drawn = stream.draw(self.batch_size)?;
         let rows = (0..drawn.len()).collect();

@@ -19,7 +19,7 @@ use nashformer_model::ModelConfig;
 use nashformer_scene::{tokenize, ReadOptions, RecordLocation, Scenario, ScenarioReader, SceneTokens, TokenizerConfig};
 use serde::{Deserialize, Serialize};
 
-use crate::data::{epoch_order, Dataset, SceneStream, StreamedScene};
+use crate::data::{epoch_order, say_skipped_records, tokenized, Dataset, SceneStream, StreamedScene};
 
 /// Scenes read ahead of the buffer by the background thread.
 const READ_AHEAD: usize = 16;
@@ -56,23 +56,25 @@ struct Streamed {
     at: RecordAt,
     scenario: Scenario,
     tokens: SceneTokens,
-    /// Where the stream stands after this scene (pass, position, next record).
-    after: (u64, usize, [u64; 2]),
 }
+
+/// Where the stream stands: the pass, the position in its file order, the next record of
+/// that file (byte offset, index).
+type Place = (u64, usize, [u64; 2]);
+
+/// What the reading thread sends: a scene and where the stream stands after it.
+type Message = anyhow::Result<(Streamed, Place)>;
 
 /// The shuffle-buffered stream of a training set's scenes.
 pub struct ShuffleStream {
-    files: Vec<PathBuf>,
-    tokenizer: TokenizerConfig,
-    options: ReadOptions,
     capacity: usize,
     rng: XorShift64,
     buffer: Vec<Streamed>,
     /// Where the stream stands after the last scene that entered the buffer.
-    reached: (u64, usize, [u64; 2]),
+    reached: Place,
     /// The reading thread's scenes (behind a lock only so that the stream can sit in a
     /// learner shared across threads; one thread draws).
-    incoming: Mutex<Receiver<anyhow::Result<Streamed>>>,
+    incoming: Mutex<Receiver<Message>>,
     /// Time the draws spent waiting for the reading thread (the first fill included).
     waited: std::time::Duration,
 }
@@ -118,15 +120,12 @@ impl ShuffleStream {
         }
         let reached = (state.pass, state.position, state.next);
         let (send, incoming) = sync_channel(READ_AHEAD);
-        let reader = Reader { files: files.clone(), tokenizer, options, seed, at: reached };
+        let reader = Reader { files, tokenizer, options, seed, at: reached };
         std::thread::Builder::new()
             .name("nashformer-stream".into())
             .spawn(move || reader.run(&send))
             .context("starting the stream's reading thread")?;
         Ok(Self {
-            files,
-            tokenizer,
-            options,
             capacity,
             rng: XorShift64(state.rng),
             buffer,
@@ -155,9 +154,9 @@ impl ShuffleStream {
         for _ in 0..n {
             while self.buffer.len() < self.capacity {
                 let asked = std::time::Instant::now();
-                let scene = incoming.recv().context("the stream's reading thread stopped")??;
+                let (scene, after) = incoming.recv().context("the stream's reading thread stopped")??;
                 self.waited += asked.elapsed();
-                self.reached = scene.after;
+                self.reached = after;
                 self.buffer.push(scene);
             }
             let pick = (self.rng.next_u64() % self.buffer.len() as u64) as usize;
@@ -172,16 +171,6 @@ impl ShuffleStream {
     /// first fill included: what streaming cost the steps.
     pub fn waited(&self) -> std::time::Duration {
         self.waited
-    }
-
-    /// The stream's files.
-    pub fn files(&self) -> &[PathBuf] {
-        &self.files
-    }
-
-    /// The tokenizer and read options the scenes are read with.
-    pub fn settings(&self) -> (&TokenizerConfig, ReadOptions) {
-        (&self.tokenizer, self.options)
     }
 }
 
@@ -239,7 +228,7 @@ fn read_at(
     let tokens = tokenize(&scenario, tokenizer).with_context(|| {
         format!("{}: record {} (byte {}) from the saved stream state", path.display(), at.index, at.offset)
     })?;
-    Ok(Streamed { at, scenario, tokens, after: (0, 0, [0, 0]) })
+    Ok(Streamed { at, scenario, tokens })
 }
 
 /// The background half of a stream: passes over the files in their seeded orders, from
@@ -249,10 +238,10 @@ struct Reader {
     tokenizer: TokenizerConfig,
     options: ReadOptions,
     seed: u64,
-    at: (u64, usize, [u64; 2]),
+    at: Place,
 }
 
-type Sender = std::sync::mpsc::SyncSender<anyhow::Result<Streamed>>;
+type Sender = std::sync::mpsc::SyncSender<Message>;
 
 impl Reader {
     fn run(mut self, send: &Sender) {
@@ -294,21 +283,17 @@ impl Reader {
             let scenario = scenario?;
             let record = reader.last_record().expect("a scenario was read").clone();
             let after = reader.next_record();
-            let tokens = match tokenize(&scenario, &self.tokenizer) {
-                Ok(t) => t,
-                Err(nashformer_scene::Error::NoTargetPair { .. }) => continue,
-                Err(e) => return Err(anyhow::Error::from(e).context(format!("tokenizing scenario {}", scenario.id))),
-            };
+            let Some(tokens) = tokenized(&scenario, &self.tokenizer)? else { continue };
             let at = RecordAt { file, offset: record.byte_offset, index: record.record_index };
             let after = (self.at.0, self.at.1, [after.byte_offset, after.record_index]);
-            if send.send(Ok(Streamed { at, scenario, tokens, after })).is_err() {
+            if send.send(Ok((Streamed { at, scenario, tokens }, after))).is_err() {
                 return Ok(None);
             }
             sent = true;
         }
         // Said once, on the first pass over the file.
-        if let (0, Some(first)) = (self.at.0, reader.skip_errors().first()) {
-            eprintln!("{}: skipped {} corrupt record(s); first: {first}", path.display(), reader.n_skipped());
+        if self.at.0 == 0 {
+            say_skipped_records(path, &reader);
         }
         Ok(Some(sent))
     }

@@ -60,13 +60,22 @@ pub fn run_baseline(
     scenarios: &[Scenario],
     templates: Option<&Templates>,
 ) -> anyhow::Result<BaselineRun> {
-    let scored: Vec<Option<ScenarioPredictions>> =
-        scenarios.par_iter().map(|s| scenario_predictions(kind, s, templates)).collect::<anyhow::Result<_>>()?;
-    let n_skipped = scored.iter().filter(|s| s.is_none()).count();
-    let predictions: Vec<ScenarioPredictions> = scored.into_iter().flatten().collect();
+    let (predictions, n_skipped) = predict_all(kind, scenarios, templates)?;
     let mut totals = KindTotals::new(kind)?;
     totals.add(&predictions, n_skipped)?;
     Ok(BaselineRun { predictions, score: totals.score() })
+}
+
+/// `kind`'s predictions of `scenarios` (in parallel) and how many had no target pair.
+fn predict_all(
+    kind: BaselineKind,
+    scenarios: &[Scenario],
+    templates: Option<&Templates>,
+) -> anyhow::Result<(Vec<ScenarioPredictions>, usize)> {
+    let scored: Vec<Option<ScenarioPredictions>> =
+        scenarios.par_iter().map(|s| scenario_predictions(kind, s, templates)).collect::<anyhow::Result<_>>()?;
+    let n_skipped = scored.iter().filter(|s| s.is_none()).count();
+    Ok((scored.into_iter().flatten().collect(), n_skipped))
 }
 
 /// One baseline's running metrics.
@@ -125,12 +134,7 @@ impl<'a> BaselineTotals<'a> {
     /// Predicts and scores `scenarios` with every baseline.
     pub fn add(&mut self, scenarios: &[Scenario]) -> anyhow::Result<()> {
         for totals in &mut self.kinds {
-            let scored: Vec<Option<ScenarioPredictions>> = scenarios
-                .par_iter()
-                .map(|s| scenario_predictions(totals.kind, s, Some(self.templates)))
-                .collect::<anyhow::Result<_>>()?;
-            let n_skipped = scored.iter().filter(|s| s.is_none()).count();
-            let predictions: Vec<ScenarioPredictions> = scored.into_iter().flatten().collect();
+            let (predictions, n_skipped) = predict_all(totals.kind, scenarios, Some(self.templates))?;
             totals.add(&predictions, n_skipped)?;
         }
         Ok(())

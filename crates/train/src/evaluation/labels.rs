@@ -90,6 +90,12 @@ impl<'a> Outcomes<'a> {
             .filter_map(|class| self.classes.iter().position(|(c, _)| *c == class).map(|i| i as u32))
             .collect()
     }
+
+    /// [`Outcomes::realised`] of a joint sample at every future step.
+    fn realised_sample(&self, scenario: &Scenario, sample: &JointPath, dt: f32) -> Vec<u32> {
+        let flat = |path: &[[f32; 2]]| -> Vec<f32> { path.iter().flatten().copied().collect() };
+        self.realised(scenario, [&flat(&sample[0]), &flat(&sample[1])], dt)
+    }
 }
 
 /// Outcome recall of chosen joint samples (world frame, every future step, `dt` s apart):
@@ -102,12 +108,8 @@ pub fn scene_recall(
     dt: f32,
 ) -> Option<OutcomeRecall> {
     let outcomes = Outcomes::new(labels);
-    let flat = |path: &[[f32; 2]]| -> Vec<f32> { path.iter().flatten().copied().collect() };
-    let realised: Vec<Option<u32>> = chosen
-        .iter()
-        .flat_map(|sample| outcomes.realised(scenario, [&flat(&sample[0]), &flat(&sample[1])], dt))
-        .map(Some)
-        .collect();
+    let realised: Vec<Option<u32>> =
+        chosen.iter().flat_map(|sample| outcomes.realised_sample(scenario, sample, dt)).map(Some).collect();
     outcome_recall(&outcomes.feasible(), &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
 }
 
@@ -145,9 +147,7 @@ pub fn scene_samples(
     dt: f32,
 ) -> Option<EquilibriumOutcomes> {
     let outcomes = Outcomes::new(labels);
-    let flat = |path: &[[f32; 2]]| -> Vec<f32> { path.iter().flatten().copied().collect() };
-    let realised: Vec<Vec<u32>> =
-        paths.iter().map(|p| outcomes.realised(scenario, [&flat(&p[0]), &flat(&p[1])], dt)).collect();
+    let realised: Vec<Vec<u32>> = paths.iter().map(|p| outcomes.realised_sample(scenario, p, dt)).collect();
     equilibrium_outcomes(&outcomes.feasible(), &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
 }
 

@@ -11,7 +11,7 @@ use nashformer_sampling::Sampler;
 use super::baselines::{resolve_templates, BaselineScore, BaselineTotals, TemplateSource};
 use super::{evaluate_batches, BenchmarkLabels, EvalReport, EvalSettings};
 use crate::config::{GameConfig, DEFAULT_BANDWIDTH};
-use crate::data::{tfrecord_files, SceneStream};
+use crate::data::{corrupt_note, tfrecord_files, SceneStream};
 use crate::game::GameModule;
 use crate::progress::Progress;
 
@@ -120,14 +120,11 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
     if n_scenes == 0 {
         bail!("no scenario with a target pair in {} file(s)", files.len());
     }
-    let mut skipped = match stream.skipped_no_pair() {
+    let no_pair = match stream.skipped_no_pair() {
         0 => String::new(),
         n => format!(", {n} without an interactive target pair skipped"),
     };
-    if stream.skipped_corrupt() > 0 {
-        skipped += &format!(", {} corrupt records skipped", stream.skipped_corrupt());
-    }
-    eprintln!("scored on {n_scenes} scenes{skipped}");
+    eprintln!("scored on {n_scenes} scenes{no_pair}{}", corrupt_note(stream.skipped_corrupt()));
     let baseline_scores = checked_baselines(baselines.scores(), n_scenes)?;
     let out = job.out.clone().unwrap_or_else(|| job.checkpoint.join("eval.json"));
     let json = report_json(step, &report, &baseline_scores, template_origin(&job.templates, &templates))?;
