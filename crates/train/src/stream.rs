@@ -245,8 +245,10 @@ type Sender = std::sync::mpsc::SyncSender<Message>;
 
 impl Reader {
     fn run(mut self, send: &Sender) {
-        // Whether the pass being read has found a scene with a target pair.
+        // Whether the pass being read has found a scene with a target pair; only a pass
+        // read from its start (not one resumed inside) can show that the files have none.
         let mut found = false;
+        let mut whole_pass = self.at.1 == 0 && self.at.2 == [0, 0];
         loop {
             let (pass, position, next) = self.at;
             let file = epoch_order(self.files.len(), self.seed, pass)[position];
@@ -262,13 +264,14 @@ impl Reader {
                 self.at = (pass, position + 1, [0, 0]);
                 continue;
             }
-            if !found {
+            if !found && whole_pass {
                 let n = self.files.len();
                 let _ = send.send(Err(anyhow::anyhow!("no scenario with a target pair in the {n} training file(s)")));
                 return;
             }
             self.at = (pass + 1, 0, [0, 0]);
             found = false;
+            whole_pass = true;
         }
     }
 
