@@ -41,6 +41,16 @@ impl Mlp {
     }
 }
 
+impl Mlp {
+    /// The two layers of a two-layer MLP without norms (what the fused PointNet takes).
+    fn plain_pair(&self) -> Option<[&Linear; 2]> {
+        match (self.layers.as_slice(), self.norms.is_empty()) {
+            ([a, b], true) => Some([a, b]),
+            _ => None,
+        }
+    }
+}
+
 impl Module for Mlp {
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let mut x = x.clone();
@@ -188,7 +198,31 @@ impl PolylineEncoder {
     /// # Shapes
     /// - `points`: `[n_polylines, n_points, in_dim]`; `mask`: `[n_polylines, n_points]`
     /// - returns `[n_polylines, out_dim]` (zero for polylines without valid points)
+    ///
+    /// On the CPU in f32 without norms, both PointNet stages run as one fused node
+    /// ([`crate::pointnet`]); elsewhere as candle's operations ([`Self::forward_composed`]).
     pub fn forward(&self, points: &Tensor, mask: &Tensor) -> Result<Tensor> {
+        let fusable = points.device().is_cpu() && points.dtype() == DType::F32;
+        let (Some([l1, l2]), Some([l3, l4]), true) = (self.pre.plain_pair(), self.post.plain_pair(), fusable) else {
+            return self.forward_composed(points, mask);
+        };
+        let (_, _, c) = points.dims3()?;
+        let widths = crate::pointnet::Widths { c, h: l1.weight().dim(0)? };
+        let parts: Vec<Tensor> = [l1, l2, l3, l4]
+            .iter()
+            .flat_map(|l| [l.weight().flatten_all(), Ok(l.bias().clone())])
+            .collect::<candle_core::Result<_>>()?;
+        let packed = Tensor::cat(&parts, 0)?;
+        let pooled = crate::pointnet::pointnet(points, mask, &packed, widths)?;
+        let any = mask.max_keepdim(D::Minus1)?;
+        Ok(self.out.forward(&pooled)?.broadcast_mul(&any)?)
+    }
+
+    /// [`Self::forward`] as candle's operations (any device, dtype and norms).
+    ///
+    /// # Shapes
+    /// As [`Self::forward`].
+    pub fn forward_composed(&self, points: &Tensor, mask: &Tensor) -> Result<Tensor> {
         let (_, p, _) = points.dims3()?;
         let h = self.pre.forward(points)?;
         let pooled = masked_max(&h, mask)?;

@@ -15,6 +15,7 @@ mod layers;
 mod linear;
 mod model;
 mod norm;
+mod pointnet;
 pub mod reference;
 pub mod rng;
 

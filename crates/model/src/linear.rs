@@ -32,6 +32,18 @@ impl Linear {
     }
 }
 
+impl Linear {
+    /// The weight, `[out, in]`.
+    pub(crate) fn weight(&self) -> &Tensor {
+        &self.weight
+    }
+
+    /// The bias, `[out]`.
+    pub(crate) fn bias(&self) -> &Tensor {
+        &self.bias
+    }
+}
+
 impl Module for Linear {
     /// # Shapes
     /// - `x`: `[..., in]`; returns `[..., out]`

@@ -1,0 +1,428 @@
+//! The polyline encoder's two PointNet stages as one autograd node on the CPU.
+//!
+//! Composed from candle's operations, the stages are about fifteen graph nodes over every
+//! point of every polyline (`[V S P, 64]` floats each: a quarter of a million per view pair
+//! of the `tiny` preset's map), and candle's backward pass adds each node's first gradient
+//! into a fresh zero buffer and forms the max-pools' gradients through equality masks. In
+//! a `tiny` training step the encoders were about a third of the time. Here the stages run
+//! as plain loops over the points around four matrix products each way, keeping only what
+//! the backward pass reads (the ReLU outputs, the first stage's output and the max-pools'
+//! winners), and the backward pass computes the weights' gradients alone (the points are
+//! data).
+//!
+//! The computation, for `x [M = N P, C]` and the point mask:
+//! `a2 = relu(x W1^T + b1) W2^T + b2`, `p1 = maxpool(a2)` over each polyline's valid
+//! points, `a4 = relu([a2, p1] W3^T + b3) W4^T + b4`, `p2 = maxpool(a4)`, zero for
+//! polylines without a valid point. A max-pool's gradient goes to the first point holding
+//! the maximum (candle's composition gives every tied point the whole gradient; the two
+//! differ only on exact ties).
+
+use std::sync::Mutex;
+
+use candle_core::{CpuStorage, CustomOp3, Device, Layout, Shape, Storage, Tensor};
+
+/// Marks a polyline without a valid point in the max-pools' winners.
+const NONE: u32 = u32::MAX;
+
+/// The widths of the stages: `c` input channels, `h` hidden (both stages' output too).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Widths {
+    /// Input channels per point.
+    pub c: usize,
+    /// Hidden width.
+    pub h: usize,
+}
+
+impl Widths {
+    /// The sizes of the packed parameters in order: `W1 [h, c]`, `b1 [h]`, `W2 [h, h]`,
+    /// `b2`, `W3 [h, 2h]`, `b3`, `W4 [h, h]`, `b4`.
+    fn sizes(self) -> [usize; 8] {
+        let (c, h) = (self.c, self.h);
+        [h * c, h, h * h, h, 2 * h * h, h, h * h, h]
+    }
+
+    /// The packed parameters cut into the eight of [`Widths::sizes`].
+    fn split(self, packed: &[f32]) -> [&[f32]; 8] {
+        let mut rest = packed;
+        self.sizes().map(|n| {
+            let (head, tail) = rest.split_at(n);
+            rest = tail;
+            head
+        })
+    }
+
+    /// Floats in the packed parameters.
+    pub fn packed_len(self) -> usize {
+        self.sizes().iter().sum()
+    }
+}
+
+/// What the backward pass reads of a forward pass (the large ones as tensors, read in
+/// place).
+struct Saved {
+    /// `relu(x W1^T + b1)`, `[M, h]`.
+    z1: Tensor,
+    /// The first stage's output, `[M, h]`.
+    a2: Tensor,
+    /// `relu([a2, p1] W3^T + b3)`, `[M, h]`.
+    z3: Tensor,
+    /// The first max-pool, `[N, h]`.
+    p1: Vec<f32>,
+    /// The point of each polyline and channel that won each max-pool, `[N, h]`.
+    won1: Vec<u32>,
+    won2: Vec<u32>,
+}
+
+/// Runs `f` on the values of a contiguous CPU `f32` tensor, in place.
+fn read<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> candle_core::Result<R> {
+    let (storage, layout) = t.storage_and_layout();
+    let (start, end) = layout
+        .contiguous_offsets()
+        .ok_or_else(|| candle_core::Error::Msg("pointnet: a tensor is not contiguous".into()))?;
+    match &*storage {
+        Storage::Cpu(CpuStorage::F32(v)) => Ok(f(&v[start..end])),
+        _ => Err(candle_core::Error::Msg("pointnet: a tensor is not f32 on the CPU".into())),
+    }
+}
+
+/// A `[rows, cols]` tensor of `v` (moved, not copied).
+fn matrix(v: Vec<f32>, rows: usize, cols: usize) -> candle_core::Result<Tensor> {
+    Tensor::from_vec(v, (rows, cols), &Device::Cpu)
+}
+
+/// A `[rows, cols]` tensor of a copy of `v` (the small weight matrices).
+fn small(v: &[f32], rows: usize, cols: usize) -> candle_core::Result<Tensor> {
+    Tensor::from_slice(v, (rows, cols), &Device::Cpu)
+}
+
+/// Column sums of `x [.., h]`.
+fn column_sums(x: &[f32], h: usize) -> Vec<f32> {
+    let mut out = vec![0f32; h];
+    for row in x.chunks_exact(h) {
+        for (o, v) in out.iter_mut().zip(row) {
+            *o += v;
+        }
+    }
+    out
+}
+
+/// `a b^T + bias` for `a [m, k]`, `b [n, k]`, each row's values then through `relu`
+/// when asked: `[m, n]`.
+fn affine(a: &Tensor, b: &Tensor, bias: &[f32], relu: bool) -> candle_core::Result<Tensor> {
+    let y = a.matmul(&b.t()?)?;
+    let (m, n) = y.dims2()?;
+    let out = read(&y, |y| {
+        let mut out = Vec::with_capacity(m * n);
+        for row in y.chunks_exact(n) {
+            out.extend(row.iter().zip(bias).map(|(v, b)| if relu { (v + b).max(0.0) } else { v + b }));
+        }
+        out
+    })?;
+    matrix(out, m, n)
+}
+
+/// The max over each polyline's valid points of `x [N, P, h]`, and the first point
+/// holding it; zero and [`NONE`] for a polyline without a valid point.
+fn max_pool(x: &[f32], valid: &[bool], p: usize, h: usize) -> (Vec<f32>, Vec<u32>) {
+    let n = valid.len() / p;
+    let mut pooled = vec![0f32; n * h];
+    let mut won = vec![NONE; n * h];
+    for line in 0..n {
+        let (best, who) = (&mut pooled[line * h..(line + 1) * h], &mut won[line * h..(line + 1) * h]);
+        for point in (0..p).filter(|&q| valid[line * p + q]) {
+            let row = &x[(line * p + point) * h..(line * p + point + 1) * h];
+            for c in 0..h {
+                if who[c] == NONE || row[c] > best[c] {
+                    best[c] = row[c];
+                    who[c] = point as u32;
+                }
+            }
+        }
+    }
+    (pooled, won)
+}
+
+/// `W3 [h, 2h]` cut into its columns on the points' features and on the pooled ones,
+/// `[h, h]` each.
+fn split_columns(w3: &[f32], h: usize) -> (Vec<f32>, Vec<f32>) {
+    let (mut a, mut b) = (Vec::with_capacity(h * h), Vec::with_capacity(h * h));
+    for row in w3.chunks_exact(2 * h) {
+        a.extend_from_slice(&row[..h]);
+        b.extend_from_slice(&row[h..]);
+    }
+    (a, b)
+}
+
+/// Both stages forward on `x [M, C]`: the second max-pool `[N, h]` and what the
+/// backward pass reads.
+fn forward(x: &Tensor, valid: &[bool], packed: &[f32], p: usize, w: Widths) -> candle_core::Result<(Vec<f32>, Saved)> {
+    let (c, h, m) = (w.c, w.h, valid.len());
+    let n = m / p;
+    let [w1, b1, w2, b2, w3, b3, w4, b4] = w.split(packed);
+    let z1 = affine(x, &small(w1, h, c)?, b1, true)?;
+    let a2 = affine(&z1, &small(w2, h, h)?, b2, false)?;
+    let (p1, won1) = read(&a2, |a2| max_pool(a2, valid, p, h))?;
+    let (w3a, w3b) = split_columns(w3, h);
+    // The pooled half of the concatenation enters once per polyline.
+    let per_line = affine(&small(&p1, n, h)?, &small(&w3b, h, h)?, b3, false)?.flatten_all()?.to_vec1::<f32>()?;
+    let y3 = a2.matmul(&small(&w3a, h, h)?.t()?)?;
+    let z3 = read(&y3, |y3| {
+        let mut out = Vec::with_capacity(m * h);
+        for (r, row) in y3.chunks_exact(h).enumerate() {
+            let q = &per_line[(r / p) * h..(r / p + 1) * h];
+            out.extend(row.iter().zip(q).map(|(v, q)| (v + q).max(0.0)));
+        }
+        out
+    })?;
+    let z3 = matrix(z3, m, h)?;
+    let a4 = affine(&z3, &small(w4, h, h)?, b4, false)?;
+    let (p2, won2) = read(&a4, |a4| max_pool(a4, valid, p, h))?;
+    Ok((p2, Saved { z1, a2, z3, p1, won1, won2 }))
+}
+
+/// `x` where `gate > 0`, else 0 (a ReLU's backward pass), with its column sums.
+fn gated(x: &Tensor, gate: &Tensor, h: usize) -> candle_core::Result<(Tensor, Vec<f32>)> {
+    let m = gate.dim(0)?;
+    let out = read(x, |x| {
+        read(gate, |g| x.iter().zip(g).map(|(v, g)| if *g > 0.0 { *v } else { 0.0 }).collect::<Vec<f32>>())
+    })??;
+    let sums = column_sums(&out, h);
+    Ok((matrix(out, m, h)?, sums))
+}
+
+/// The gradient of the packed parameters from the output's `g [N, h]`.
+fn backward(x: &Tensor, packed: &[f32], s: &Saved, g: &[f32], p: usize, w: Widths) -> candle_core::Result<Vec<f32>> {
+    let (c, h) = (w.c, w.h);
+    let m = s.a2.dim(0)?;
+    let n = m / p;
+    let [_, _, w2, _, w3, _, w4, _] = w.split(packed);
+    let (w3a, w3b) = split_columns(w3, h);
+    let flat = |t: Tensor| t.flatten_all()?.to_vec1::<f32>();
+    // The second max-pool: each output goes to its winning point.
+    let mut d4 = vec![0f32; m * h];
+    scatter_winners(&mut d4, &s.won2, g, p, h);
+    let db4 = column_sums(&d4, h);
+    let d4 = matrix(d4, m, h)?;
+    let dw4 = flat(d4.t()?.matmul(&s.z3)?)?;
+    let (d3, _) = gated(&d4.matmul(&small(w4, h, h)?)?, &s.z3, h)?;
+    let dw3a = flat(d3.t()?.matmul(&s.a2)?)?;
+    let line_sums = read(&d3, |d3| {
+        let mut sums = vec![0f32; n * h];
+        for (r, row) in d3.chunks_exact(h).enumerate() {
+            for (o, v) in sums[(r / p) * h..(r / p + 1) * h].iter_mut().zip(row) {
+                *o += v;
+            }
+        }
+        sums
+    })?;
+    let sums = small(&line_sums, n, h)?;
+    let dw3b = flat(sums.t()?.matmul(&small(&s.p1, n, h)?)?)?;
+    let db3 = column_sums(&line_sums, h);
+    let dp1 = flat(sums.matmul(&small(&w3b, h, h)?)?)?;
+    let mut d2 = flat(d3.matmul(&small(&w3a, h, h)?)?)?;
+    scatter_winners(&mut d2, &s.won1, &dp1, p, h);
+    let db2 = column_sums(&d2, h);
+    let d2 = matrix(d2, m, h)?;
+    let dw2 = flat(d2.t()?.matmul(&s.z1)?)?;
+    let (d1, db1) = gated(&d2.matmul(&small(w2, h, h)?)?, &s.z1, h)?;
+    let dw1 = flat(d1.t()?.matmul(x)?)?;
+    debug_assert_eq!(dw1.len(), h * c);
+    let mut out = Vec::with_capacity(w.packed_len());
+    out.extend_from_slice(&dw1);
+    out.extend_from_slice(&db1);
+    out.extend_from_slice(&dw2);
+    out.extend_from_slice(&db2);
+    for (ra, rb) in dw3a.chunks_exact(h).zip(dw3b.chunks_exact(h)) {
+        out.extend_from_slice(ra);
+        out.extend_from_slice(rb);
+    }
+    out.extend_from_slice(&db3);
+    out.extend_from_slice(&dw4);
+    out.extend_from_slice(&db4);
+    Ok(out)
+}
+
+/// Adds each polyline's `g [N, h]` to the rows of `d [N, P, h]` that won its max-pool.
+fn scatter_winners(d: &mut [f32], won: &[u32], g: &[f32], p: usize, h: usize) {
+    for (i, (&point, &v)) in won.iter().zip(g).enumerate() {
+        if point != NONE {
+            let (line, channel) = (i / h, i % h);
+            d[(line * p + point as usize) * h + channel] += v;
+        }
+    }
+}
+
+/// The op of one forward pass (it keeps what its backward pass reads).
+struct PointNetOp {
+    widths: Widths,
+    points_per_line: usize,
+    saved: Mutex<Option<Saved>>,
+}
+
+/// A contiguous `f32` slice of a storage.
+fn slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Result<&'a [f32]> {
+    let (start, end) = l
+        .contiguous_offsets()
+        .ok_or_else(|| candle_core::Error::Msg(format!("pointnet: the {what} are not contiguous")))?;
+    match s {
+        CpuStorage::F32(v) => Ok(&v[start..end]),
+        _ => Err(candle_core::Error::Msg(format!("pointnet: the {what} are not f32"))),
+    }
+}
+
+impl CustomOp3 for PointNetOp {
+    fn name(&self) -> &'static str {
+        "pointnet"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let valid: Vec<bool> = slice(s2, l2, "mask")?.iter().map(|&v| v > 0.5).collect();
+        let x = small(slice(s1, l1, "points")?, valid.len(), self.widths.c)?;
+        let packed = slice(s3, l3, "parameters")?;
+        let (out, saved) = forward(&x, &valid, packed, self.points_per_line, self.widths)?;
+        *self.saved.lock().map_err(|_| candle_core::Error::Msg("pointnet: a poisoned lock".into()))? = Some(saved);
+        let n = valid.len() / self.points_per_line;
+        Ok((CpuStorage::F32(out), Shape::from((n, self.widths.h))))
+    }
+
+    fn bwd(
+        &self,
+        points: &Tensor,
+        mask: &Tensor,
+        packed: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let x = points.detach().reshape((points.elem_count() / self.widths.c, self.widths.c))?.contiguous()?;
+        let w = packed.flatten_all()?.to_vec1::<f32>()?;
+        let g = grad.flatten_all()?.to_vec1::<f32>()?;
+        let saved = self.saved.lock().map_err(|_| candle_core::Error::Msg("pointnet: a poisoned lock".into()))?.take();
+        let saved = match saved {
+            Some(s) => s,
+            None => {
+                let valid: Vec<bool> = mask.flatten_all()?.to_vec1::<f32>()?.iter().map(|&v| v > 0.5).collect();
+                forward(&x, &valid, &w, self.points_per_line, self.widths)?.1
+            }
+        };
+        let dw = backward(&x, &w, &saved, &g, self.points_per_line, self.widths)?;
+        Ok((None, None, Some(Tensor::from_vec(dw, w.len(), packed.device())?)))
+    }
+}
+
+/// Both PointNet stages of points `[N, P, C]` with mask `[N, P]` (0 / 1) and the packed
+/// parameters (`[Widths::packed_len]`, the order of [`Widths`]'s sizes): `[N, h]`. On the
+/// CPU in f32 only; the points and the mask get no gradient.
+pub(crate) fn pointnet(points: &Tensor, mask: &Tensor, packed: &Tensor, widths: Widths) -> candle_core::Result<Tensor> {
+    let (_, p, _) = points.dims3()?;
+    let op = PointNetOp { widths, points_per_line: p, saved: Mutex::new(None) };
+    points.contiguous()?.apply_op3(&mask.contiguous()?, &packed.contiguous()?, op)
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{DType, Var};
+    use candle_nn::{VarBuilder, VarMap};
+
+    use super::*;
+    use crate::layers::PolylineEncoder;
+
+    /// Values uniform in [-1, 1) from a seed.
+    fn seeded(shape: &[usize], seed: u64, dev: &Device) -> Tensor {
+        let mut rng = crate::rng::XorShift64(seed);
+        let n = shape.iter().product();
+        Tensor::from_vec((0..n).map(|_| (2.0 * rng.uniform_f64() - 1.0) as f32).collect::<Vec<f32>>(), shape, dev)
+            .unwrap()
+    }
+
+    /// Points `[5, 7, 6]` from a fixed seed; polyline 1 has only its first 3 points valid,
+    /// polyline 3 none, the others all. Returns the points and the mask.
+    fn inputs() -> (Tensor, Tensor) {
+        let dev = Device::Cpu;
+        let points = seeded(&[5, 7, 6], 11, &dev);
+        let mut mask = vec![1f32; 35];
+        for q in 3..7 {
+            mask[7 + q] = 0.0;
+        }
+        for q in 0..7 {
+            mask[21 + q] = 0.0;
+        }
+        (points, Tensor::from_vec(mask, (5, 7), &dev).unwrap())
+    }
+
+    /// The fused encoder against candle's composition of the same encoder (random weights,
+    /// a padded and an empty polyline): outputs and every parameter's gradient of
+    /// `sum(out * r)` for a fixed random `r`, within f32 rounding of the two summation
+    /// orders.
+    #[test]
+    fn the_fused_encoder_matches_the_composed_one() {
+        let dev = Device::Cpu;
+        let map = VarMap::new();
+        let encoder = PolylineEncoder::new(6, 16, 12, VarBuilder::from_varmap(&map, DType::F32, &dev)).unwrap();
+        let (points, mask) = inputs();
+        let fused = encoder.forward(&points, &mask).unwrap();
+        let composed = encoder.forward_composed(&points, &mask).unwrap();
+        assert_eq!(fused.dims(), &[5, 12]);
+        let r = seeded(&[5, 12], 3, &dev);
+        let diff = |a: &Tensor, b: &Tensor| -> (f32, f32) {
+            let d = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            let s = b.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            (d, s)
+        };
+        let (d, s) = diff(&fused, &composed);
+        assert!(d <= 1e-5 * s.max(1.0), "outputs differ by {d}");
+        let empty = fused.get(3).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert_eq!(empty, 0.0, "a polyline without valid points encodes to zero");
+        let g_fused = (&fused * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        let g_composed = (&composed * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        let vars = map.all_vars();
+        assert_eq!(vars.len(), 10, "four PointNet layers and the output layer");
+        for var in &vars {
+            let (a, b) = (g_fused.get(var.as_tensor()).unwrap(), g_composed.get(var.as_tensor()).unwrap());
+            let (d, s) = diff(a, b);
+            assert!(d <= 1e-5 * s.max(1.0), "gradient of a {:?} parameter differs by {d} (scale {s})", var.dims());
+        }
+    }
+
+    /// The op's gradient against central differences of its forward pass (steps of 1e-3,
+    /// the loss summed in f64) on every 7th packed parameter, for `sum(out * r)`; the
+    /// empty polyline's `r` is not 0, so a bias gradient that counted it would fail (the
+    /// encoder's test multiplies it away).
+    #[test]
+    fn the_gradient_matches_finite_differences() {
+        let dev = Device::Cpu;
+        let widths = Widths { c: 6, h: 8 };
+        let (points, mask) = inputs();
+        let packed = Var::from_tensor(&seeded(&[widths.packed_len()], 5, &dev).affine(0.4, 0.0).unwrap()).unwrap();
+        let r = seeded(&[5, 8], 9, &dev);
+        let out = pointnet(&points, &mask, packed.as_tensor(), widths).unwrap();
+        let grad = (&out * &r).unwrap().sum_all().unwrap().backward().unwrap();
+        let grad = grad.get(packed.as_tensor()).unwrap().to_vec1::<f32>().unwrap();
+        let x = points.reshape((35, 6)).unwrap();
+        let valid: Vec<bool> = mask.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|&v| v > 0.5).collect();
+        let r = r.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let w0 = packed.as_tensor().to_vec1::<f32>().unwrap();
+        let loss = |w: &[f32]| -> f64 {
+            let (out, _) = forward(&x, &valid, w, 7, widths).unwrap();
+            out.iter().zip(&r).map(|(o, r)| f64::from(*o) * f64::from(*r)).sum()
+        };
+        let eps = 1e-3f32;
+        let mut worst = 0f64;
+        for i in (0..w0.len()).step_by(7) {
+            let (mut up, mut down) = (w0.clone(), w0.clone());
+            up[i] += eps;
+            down[i] -= eps;
+            let numeric = (loss(&up) - loss(&down)) / (2.0 * f64::from(eps));
+            let err = (numeric - f64::from(grad[i])).abs() / numeric.abs().max(1.0);
+            worst = worst.max(err);
+        }
+        assert!(worst < 1e-2, "worst relative difference {worst}");
+    }
+}
