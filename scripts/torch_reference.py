@@ -24,12 +24,12 @@ RUN/checkpoint/weights.safetensors, RUN/checkpoint/config.json and the batch fil
         variable's gradient (and a float64 finite-difference probe of a few).
 
 Where candle's derivatives differ from PyTorch's: its ReLU passes the gradient at
-exactly 0, its max passes the whole gradient to every tied maximum (one tie in the
-map encoder's pooling of an 8-scene batch moves that layer's weight gradient by 2e-3),
-and its softmax is composed of differentiable steps (in float32 more accurate than
-torch.softmax's fused backward where the scores' gradient nearly cancels). `check`
-reproduces all three (`CANDLE_OPS`); `time` uses F.relu, amax and torch.softmax unless
-`--candle-ops`. Gradients that are 0 in exact arithmetic (`structurally_zero`) are
+exactly 0, and its softmax is composed of differentiable steps (in float32 more accurate
+than torch.softmax's fused backward where the scores' gradient nearly cancels). The
+polyline encoders' max-pools (the model's fused PointNet op on the CPU,
+crates/model/src/pointnet.rs) pass a tie's gradient to the first point holding the
+maximum, as torch's max(dim) does; amax would split it. `check` reproduces these
+(`CANDLE_OPS`); `time` uses F.relu, amax and torch.softmax unless `--candle-ops`. Gradients that are 0 in exact arithmetic (`structurally_zero`) are
 compared against the largest gradient of all, and a gradient whose float32 rounding
 error in candle itself (against this model in float64) reaches the tolerance is
 reported as at float32's floor rather than failed.
@@ -74,7 +74,7 @@ MC_X, MC_Y, MC_Z, MC_TYPE_ID, MC_PREV_X, MC_PREV_Y, MAP_CHANNELS = 0, 1, 2, 8, 9
 N_MAP_TYPES = 21
 
 # True: candle's derivative conventions where they differ from PyTorch's on a set of
-# measure zero (ReLU'(0) = 1; every tied maximum gets the whole gradient).
+# measure zero (ReLU'(0) = 1; a max-pool's tie passes the gradient to its first point).
 CANDLE_OPS = True
 
 
@@ -148,9 +148,8 @@ def masked_max(x, mask):
     x [..., P, C], mask [..., P] -> [..., C]."""
     xm = x + ((1.0 - mask) * NEG).unsqueeze(-1)
     any_valid = mask.amax(dim=-1, keepdim=True)
-    if CANDLE_OPS:  # value max, gradient to every element equal to it (candle's max backward)
-        top = xm.amax(dim=-2, keepdim=True).detach()
-        pooled = (top + ((xm - top) * (xm == top).to(x.dtype)).sum(dim=-2, keepdim=True)).squeeze(-2)
+    if CANDLE_OPS:  # gradient to the first point holding the maximum (the fused PointNet op)
+        pooled = xm.max(dim=-2).values
     else:
         pooled = xm.amax(dim=-2)
     return pooled * any_valid

@@ -13,9 +13,17 @@
 //! The computation, for `x [M = N P, C]` and the point mask:
 //! `a2 = relu(x W1^T + b1) W2^T + b2`, `p1 = maxpool(a2)` over each polyline's valid
 //! points, `a4 = relu([a2, p1] W3^T + b3) W4^T + b4`, `p2 = maxpool(a4)`, zero for
-//! polylines without a valid point. A max-pool's gradient goes to the first point holding
-//! the maximum (candle's composition gives every tied point the whole gradient; the two
-//! differ only on exact ties).
+//! polylines without a valid point.
+//!
+//! Where a derivative is a choice, this op's differs from candle's composition: a
+//! max-pool passes its gradient to the first point holding the maximum (as PyTorch's
+//! `max(dim)`), where candle's `max` passes the whole gradient to every tied point. Exact
+//! ties in float32 arise from rounding coincidences (4 in the first pool of a `tiny`
+//! batch of 8 scenes, none in float64) and from repeated points; doubling the gradient
+//! there moved a weight gradient of the map encoder 3e-3 (relative) away from the float64
+//! value, the first point's rule 1e-4 (scripts/torch_reference.py, which follows this op).
+//! ReLU's derivative at exactly 0 is 0 here and 1 in candle; such pre-activations do not
+//! occur in practice.
 
 use std::sync::Mutex;
 
@@ -66,11 +74,10 @@ struct Saved {
     a2: Tensor,
     /// `relu([a2, p1] W3^T + b3)`, `[M, h]`.
     z3: Tensor,
-    /// The first max-pool, `[N, h]`.
-    p1: Vec<f32>,
-    /// The point of each polyline and channel that won each max-pool, `[N, h]`.
-    won1: Vec<u32>,
-    won2: Vec<u32>,
+    /// The first max-pool.
+    pool1: Pool,
+    /// The points holding the second max-pool's maxima (its values are the output).
+    won2: Pool,
 }
 
 /// Runs `f` on the values of a contiguous CPU `f32` tensor, in place.
@@ -121,25 +128,33 @@ fn affine(a: &Tensor, b: &Tensor, bias: &[f32], relu: bool) -> candle_core::Resu
     matrix(out, m, n)
 }
 
-/// The max over each polyline's valid points of `x [N, P, h]`, and the first point
-/// holding it; zero and [`NONE`] for a polyline without a valid point.
-fn max_pool(x: &[f32], valid: &[bool], p: usize, h: usize) -> (Vec<f32>, Vec<u32>) {
+/// A max-pool's result and the points that hold each maximum.
+struct Pool {
+    /// The maxima, `[N, h]` (zero for a polyline without a valid point).
+    values: Vec<f32>,
+    /// The first point holding each maximum, `[N, h]` ([`NONE`] without a valid point):
+    /// the one its gradient goes to.
+    won: Vec<u32>,
+}
+
+/// The max over each polyline's valid points of `x [N, P, h]`.
+fn max_pool(x: &[f32], valid: &[bool], p: usize, h: usize) -> Pool {
     let n = valid.len() / p;
-    let mut pooled = vec![0f32; n * h];
-    let mut won = vec![NONE; n * h];
+    let mut pool = Pool { values: vec![0f32; n * h], won: vec![NONE; n * h] };
     for line in 0..n {
-        let (best, who) = (&mut pooled[line * h..(line + 1) * h], &mut won[line * h..(line + 1) * h]);
+        let best = &mut pool.values[line * h..(line + 1) * h];
+        let who = &mut pool.won[line * h..(line + 1) * h];
+        let row = |q: usize| &x[(line * p + q) * h..(line * p + q + 1) * h];
         for point in (0..p).filter(|&q| valid[line * p + q]) {
-            let row = &x[(line * p + point) * h..(line * p + point + 1) * h];
-            for c in 0..h {
-                if who[c] == NONE || row[c] > best[c] {
-                    best[c] = row[c];
+            for (c, &v) in row(point).iter().enumerate() {
+                if who[c] == NONE || v > best[c] {
+                    best[c] = v;
                     who[c] = point as u32;
                 }
             }
         }
     }
-    (pooled, won)
+    pool
 }
 
 /// `W3 [h, 2h]` cut into its columns on the points' features and on the pooled ones,
@@ -161,10 +176,11 @@ fn forward(x: &Tensor, valid: &[bool], packed: &[f32], p: usize, w: Widths) -> c
     let [w1, b1, w2, b2, w3, b3, w4, b4] = w.split(packed);
     let z1 = affine(x, &small(w1, h, c)?, b1, true)?;
     let a2 = affine(&z1, &small(w2, h, h)?, b2, false)?;
-    let (p1, won1) = read(&a2, |a2| max_pool(a2, valid, p, h))?;
+    let pool1 = read(&a2, |a2| max_pool(a2, valid, p, h))?;
+    let p1 = &pool1.values;
     let (w3a, w3b) = split_columns(w3, h);
     // The pooled half of the concatenation enters once per polyline.
-    let per_line = affine(&small(&p1, n, h)?, &small(&w3b, h, h)?, b3, false)?.flatten_all()?.to_vec1::<f32>()?;
+    let per_line = affine(&small(p1, n, h)?, &small(&w3b, h, h)?, b3, false)?.flatten_all()?.to_vec1::<f32>()?;
     let y3 = a2.matmul(&small(&w3a, h, h)?.t()?)?;
     let z3 = read(&y3, |y3| {
         let mut out = Vec::with_capacity(m * h);
@@ -176,8 +192,9 @@ fn forward(x: &Tensor, valid: &[bool], packed: &[f32], p: usize, w: Widths) -> c
     })?;
     let z3 = matrix(z3, m, h)?;
     let a4 = affine(&z3, &small(w4, h, h)?, b4, false)?;
-    let (p2, won2) = read(&a4, |a4| max_pool(a4, valid, p, h))?;
-    Ok((p2, Saved { z1, a2, z3, p1, won1, won2 }))
+    let mut won2 = read(&a4, |a4| max_pool(a4, valid, p, h))?;
+    let p2 = std::mem::take(&mut won2.values);
+    Ok((p2, Saved { z1, a2, z3, pool1, won2 }))
 }
 
 /// `x` where `gate > 0`, else 0 (a ReLU's backward pass), with its column sums.
@@ -216,11 +233,11 @@ fn backward(x: &Tensor, packed: &[f32], s: &Saved, g: &[f32], p: usize, w: Width
         sums
     })?;
     let sums = small(&line_sums, n, h)?;
-    let dw3b = flat(sums.t()?.matmul(&small(&s.p1, n, h)?)?)?;
+    let dw3b = flat(sums.t()?.matmul(&small(&s.pool1.values, n, h)?)?)?;
     let db3 = column_sums(&line_sums, h);
     let dp1 = flat(sums.matmul(&small(&w3b, h, h)?)?)?;
     let mut d2 = flat(d3.matmul(&small(&w3a, h, h)?)?)?;
-    scatter_winners(&mut d2, &s.won1, &dp1, p, h);
+    scatter_winners(&mut d2, &s.pool1, &dp1, p, h);
     let db2 = column_sums(&d2, h);
     let d2 = matrix(d2, m, h)?;
     let dw2 = flat(d2.t()?.matmul(&s.z1)?)?;
@@ -243,15 +260,17 @@ fn backward(x: &Tensor, packed: &[f32], s: &Saved, g: &[f32], p: usize, w: Width
 }
 
 /// Adds each polyline's `g [N, h]` to the rows of `d [N, P, h]` that won its max-pool.
-fn scatter_winners(d: &mut [f32], won: &[u32], g: &[f32], p: usize, h: usize) {
-    for (i, (&point, &v)) in won.iter().zip(g).enumerate() {
+fn scatter_winners(d: &mut [f32], pool: &Pool, g: &[f32], p: usize, h: usize) {
+    let mut add = |i: usize, point: u32| {
+        let (line, channel) = (i / h, i % h);
+        d[(line * p + point as usize) * h + channel] += g[i];
+    };
+    for (i, &point) in pool.won.iter().enumerate() {
         if point != NONE {
-            let (line, channel) = (i / h, i % h);
-            d[(line * p + point as usize) * h + channel] += v;
+            add(i, point);
         }
     }
 }
-
 /// The op of one forward pass (it keeps what its backward pass reads).
 struct PointNetOp {
     widths: Widths,
@@ -343,10 +362,16 @@ mod tests {
     }
 
     /// Points `[5, 7, 6]` from a fixed seed; polyline 1 has only its first 3 points valid,
-    /// polyline 3 none, the others all. Returns the points and the mask.
-    fn inputs() -> (Tensor, Tensor) {
+    /// polyline 3 none, the others all; when `closed`, polyline 0's last point repeats its
+    /// first (a closed polygon: where that point holds a maximum, it ties). Returns the
+    /// points and the mask.
+    fn inputs(closed: bool) -> (Tensor, Tensor) {
         let dev = Device::Cpu;
-        let points = seeded(&[5, 7, 6], 11, &dev);
+        let mut values = seeded(&[5, 7, 6], 11, &dev).flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        if closed {
+            values.copy_within(0..6, 36);
+        }
+        let points = Tensor::from_vec(values, (5, 7, 6), &dev).unwrap();
         let mut mask = vec![1f32; 35];
         for q in 3..7 {
             mask[7 + q] = 0.0;
@@ -366,7 +391,7 @@ mod tests {
         let dev = Device::Cpu;
         let map = VarMap::new();
         let encoder = PolylineEncoder::new(6, 16, 12, VarBuilder::from_varmap(&map, DType::F32, &dev)).unwrap();
-        let (points, mask) = inputs();
+        let (points, mask) = inputs(false);
         let fused = encoder.forward(&points, &mask).unwrap();
         let composed = encoder.forward_composed(&points, &mask).unwrap();
         assert_eq!(fused.dims(), &[5, 12]);
@@ -391,6 +416,44 @@ mod tests {
         }
     }
 
+    /// A tie's gradient goes to the first point holding the maximum: polyline 0 closed and
+    /// cut to its first and (repeated) last point, so that every channel of both pools
+    /// ties, gives the output and every gradient of the same polyline with the repeated
+    /// point masked out, to the bit.
+    #[test]
+    fn a_tie_passes_the_gradient_to_the_first_point() {
+        let dev = Device::Cpu;
+        let widths = Widths { c: 6, h: 8 };
+        let (points, mask) = inputs(true);
+        let mut two = mask.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        two[1..6].fill(0.0);
+        let mut open = two.clone();
+        open[6] = 0.0;
+        let mask = Tensor::from_vec(two, (5, 7), &dev).unwrap();
+        let open = Tensor::from_vec(open, (5, 7), &dev).unwrap();
+        let packed = Var::from_tensor(&seeded(&[widths.packed_len()], 5, &dev)).unwrap();
+        let r = seeded(&[5, 8], 9, &dev);
+        let run = |mask: &Tensor| {
+            let out = pointnet(&points, mask, packed.as_tensor(), widths).unwrap();
+            let grads = (&out * &r).unwrap().sum_all().unwrap().backward().unwrap();
+            (
+                out.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+                grads.get(packed.as_tensor()).unwrap().to_vec1::<f32>().unwrap(),
+            )
+        };
+        // The repeated point holds a maximum of the first pool in some channel (a tie).
+        let valid: Vec<bool> = mask.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|&v| v > 0.5).collect();
+        let w = packed.as_tensor().to_vec1::<f32>().unwrap();
+        let (_, saved) = forward(&points.reshape((35, 6)).unwrap(), &valid, &w, 7, widths).unwrap();
+        let a2 = saved.a2.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let tied = (0..8).filter(|&c| a2[6 * 8 + c] == saved.pool1.values[c]).count();
+        assert_eq!(tied, 8, "every channel ties at the repeated point");
+        let (closed, open) = (run(&mask), run(&open));
+        assert_eq!(closed.0, open.0, "outputs");
+        assert_eq!(closed.1, open.1, "gradients");
+        // The composed encoder doubles the tied points' share instead (the reason this test exists).
+    }
+
     /// The op's gradient against central differences of its forward pass (steps of 1e-3,
     /// the loss summed in f64) on every 7th packed parameter, for `sum(out * r)`; the
     /// empty polyline's `r` is not 0, so a bias gradient that counted it would fail (the
@@ -399,7 +462,8 @@ mod tests {
     fn the_gradient_matches_finite_differences() {
         let dev = Device::Cpu;
         let widths = Widths { c: 6, h: 8 };
-        let (points, mask) = inputs();
+        // No ties: at a tie the forward pass's derivative is one point's, not their sum.
+        let (points, mask) = inputs(false);
         let packed = Var::from_tensor(&seeded(&[widths.packed_len()], 5, &dev).affine(0.4, 0.0).unwrap()).unwrap();
         let r = seeded(&[5, 8], 9, &dev);
         let out = pointnet(&points, &mask, packed.as_tensor(), widths).unwrap();
