@@ -90,6 +90,11 @@ pub struct UtilityModel {
     log_cell: f64,
 }
 
+/// Rows of the action grid's product scored at a time by
+/// [`UtilityModel::advantage_values`]: 128 rows of a 441-point grid are 226 KB, within a
+/// core's L2.
+const GRID_BLOCK_ROWS: usize = 128;
+
 impl UtilityModel {
     /// Builds the model from `vb` (fresh weights or a checkpoint); the config must pass
     /// [`UtilityConfig::check`].
@@ -168,11 +173,16 @@ impl UtilityModel {
     pub fn advantage_values(&self, states: &Tensor, actions: &Tensor) -> candle_core::Result<Vec<f32>> {
         let g = self.state_out.forward(&self.state_hidden(states)?)?;
         let q = (&g * self.action_values(actions)?)?.sum(D::Minus1)?.to_vec1::<f32>()?;
-        let grid = g.matmul(&self.action_values(&self.grid)?.t()?)?;
-        let width = grid.dim(1)?;
-        let grid = grid.flatten_all()?.to_vec1::<f32>()?;
+        let grid_actions = self.action_values(&self.grid)?.t()?;
+        // The grid product and its log-sum-exp by blocks of rows: each block's `[rows, G]`
+        // values stay in cache and are read in place, instead of one `[N, G]` tensor
+        // (18 MB for a scene's 10,240 rows) written, copied and read again.
         let mut value = vec![0f32; q.len()];
-        plain::log_sum_exp_rows(&grid, width, &mut value);
+        for (b, out) in value.chunks_mut(GRID_BLOCK_ROWS).enumerate() {
+            let block = g.narrow(0, b * GRID_BLOCK_ROWS, out.len())?.matmul(&grid_actions)?;
+            let width = block.dim(1)?;
+            plain::with_values(&block, |cells| plain::log_sum_exp_rows(cells, width, out))?;
+        }
         let log_cell = self.log_cell as f32;
         Ok(q.iter().zip(&value).map(|(q, v)| q - (v + log_cell)).collect())
     }

@@ -8,7 +8,21 @@
 //! - the action network's `tanh`, from the same exponential (the library `tanhf` is a
 //!   scalar call per value).
 
+use candle_core::{CpuStorage, Storage, Tensor};
+
 use crate::exp::exp_nonpositive;
+
+/// Runs `f` on the values of `t` (row-major): in place for a contiguous `f32` tensor on
+/// the CPU, on a copy otherwise.
+pub(crate) fn with_values<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> candle_core::Result<R> {
+    {
+        let (storage, layout) = t.storage_and_layout();
+        if let (Storage::Cpu(CpuStorage::F32(v)), Some((start, end))) = (&*storage, layout.contiguous_offsets()) {
+            return Ok(f(&v[start..end]));
+        }
+    }
+    Ok(f(&t.flatten_all()?.to_dtype(candle_core::DType::F32)?.to_vec1::<f32>()?))
+}
 
 /// Values per step of the loops: one 512-bit vector, two 256-bit ones.
 const LANES: usize = 16;
