@@ -55,7 +55,7 @@ fn one() -> usize {
 }
 
 impl Plan {
-    /// `nashformer demo`: about 9 minutes on 2 CPU cores (8 min 40 s measured, docs/results.md); `--seeds 3` about three times that.
+    /// `nashformer demo`: about 10 minutes on 2 CPU cores (9 min 40 s measured, docs/results.md); `--seeds 3` about three times that.
     pub fn demo() -> Self {
         Self {
             name: "demo".into(),
@@ -66,7 +66,7 @@ impl Plan {
             test_scenes: 300,
             seed: 0,
             utility_steps: 300,
-            predictor_steps: 1500,
+            predictor_steps: 2000,
             batch_size: 8,
             learning_rate: 3e-3,
             gamma: DEFAULT_GAMMA,
