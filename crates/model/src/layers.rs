@@ -202,11 +202,11 @@ impl PolylineEncoder {
     /// On the CPU in f32 without norms, both PointNet stages run as one fused node
     /// ([`crate::pointnet`]); elsewhere as candle's operations ([`Self::forward_composed`]).
     pub fn forward(&self, points: &Tensor, mask: &Tensor) -> Result<Tensor> {
-        let fusable = points.device().is_cpu() && points.dtype() == DType::F32;
+        let (n, p, c) = points.dims3()?;
+        let fusable = points.device().is_cpu() && points.dtype() == DType::F32 && n > 0 && p > 0;
         let (Some([l1, l2]), Some([l3, l4]), true) = (self.pre.plain_pair(), self.post.plain_pair(), fusable) else {
             return self.forward_composed(points, mask);
         };
-        let (_, _, c) = points.dims3()?;
         let widths = crate::pointnet::Widths { c, h: l1.weight().dim(0)? };
         let parts: Vec<Tensor> = [l1, l2, l3, l4]
             .iter()

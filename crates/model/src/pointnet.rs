@@ -261,16 +261,14 @@ fn backward(x: &Tensor, packed: &[f32], s: &Saved, g: &[f32], p: usize, w: Width
 
 /// Adds each polyline's `g [N, h]` to the rows of `d [N, P, h]` that won its max-pool.
 fn scatter_winners(d: &mut [f32], pool: &Pool, g: &[f32], p: usize, h: usize) {
-    let mut add = |i: usize, point: u32| {
-        let (line, channel) = (i / h, i % h);
-        d[(line * p + point as usize) * h + channel] += g[i];
-    };
-    for (i, &point) in pool.won.iter().enumerate() {
+    for (i, (&point, &v)) in pool.won.iter().zip(g).enumerate() {
         if point != NONE {
-            add(i, point);
+            let (line, channel) = (i / h, i % h);
+            d[(line * p + point as usize) * h + channel] += v;
         }
     }
 }
+
 /// The op of one forward pass (it keeps what its backward pass reads).
 struct PointNetOp {
     widths: Widths,
