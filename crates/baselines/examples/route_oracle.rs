@@ -12,7 +12,7 @@ use nashformer_scene::{read_scenarios, target_pair};
 
 fn main() {
     let params = LaneTemplateParams::default();
-    let (mut n, mut lat, mut grid3, mut rich, mut nroutes, mut straight_first) = (0usize, 0.0, 0.0, 0.0, 0usize, 0.0);
+    let (mut n, mut lat, mut grid3, mut rich, mut nroutes) = (0usize, 0.0, 0.0, 0.0, 0usize);
     let mut by_rank = [0usize; 8];
     for file in std::env::args().skip(1) {
         for scenario in read_scenarios(&file).expect("read") {
@@ -60,9 +60,6 @@ fn main() {
                     }
                 }
                 by_rank[best_route.min(7)] += 1;
-                if best_route == 0 {
-                    straight_first += 1.0;
-                }
                 lat += best_lat;
                 grid3 += b3;
                 rich += br;
@@ -71,6 +68,6 @@ fn main() {
         }
     }
     let n_f = n as f64;
-    println!("agents {n}: routes/agent {:.2}; min over routes of mean distance to route {:.3} m; ADE 3 profiles {:.3}; ADE 25 profiles {:.3}; best route rank {:?}; rank0 share {:.2}",
-        nroutes as f64 / n_f, lat / n_f, grid3 / n_f, rich / n_f, by_rank, straight_first / n_f);
+    println!("agents {n}: routes/agent {:.2}; min over routes of mean distance to route {:.3} m; ADE 3 profiles {:.3}; ADE 25 profiles {:.3}; best route rank {:?}",
+        nroutes as f64 / n_f, lat / n_f, grid3 / n_f, rich / n_f, by_rank);
 }

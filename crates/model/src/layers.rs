@@ -39,9 +39,7 @@ impl Mlp {
             .collect::<Result<_>>()?;
         Ok(mlp)
     }
-}
 
-impl Mlp {
     /// The two layers of a two-layer MLP without norms (what the fused PointNet takes).
     fn plain_pair(&self) -> Option<[&Linear; 2]> {
         match (self.layers.as_slice(), self.norms.is_empty()) {

@@ -30,9 +30,7 @@ impl Linear {
             bias: vb.get_with_hints(out_dim, "bias", Init::Uniform { lo: -bound, up: bound })?,
         })
     }
-}
 
-impl Linear {
     /// The weight, `[out, in]`.
     pub(crate) fn weight(&self) -> &Tensor {
         &self.weight

@@ -77,7 +77,7 @@ struct Saved {
     /// The first max-pool.
     pool1: Pool,
     /// The points holding the second max-pool's maxima (its values are the output).
-    won2: Pool,
+    won2: Vec<u32>,
 }
 
 /// Runs `f` on the values of a contiguous CPU `f32` tensor, in place.
@@ -192,19 +192,13 @@ fn forward(x: &Tensor, valid: &[bool], packed: &[f32], p: usize, w: Widths) -> c
     })?;
     let z3 = matrix(z3, m, h)?;
     let a4 = affine(&z3, &small(w4, h, h)?, b4, false)?;
-    let mut won2 = read(&a4, |a4| max_pool(a4, valid, p, h))?;
-    let p2 = std::mem::take(&mut won2.values);
-    Ok((p2, Saved { z1, a2, z3, pool1, won2 }))
+    let pool2 = read(&a4, |a4| max_pool(a4, valid, p, h))?;
+    Ok((pool2.values, Saved { z1, a2, z3, pool1, won2: pool2.won }))
 }
 
-/// `x` where `gate > 0`, else 0 (a ReLU's backward pass), with its column sums.
-fn gated(x: &Tensor, gate: &Tensor, h: usize) -> candle_core::Result<(Tensor, Vec<f32>)> {
-    let m = gate.dim(0)?;
-    let out = read(x, |x| {
-        read(gate, |g| x.iter().zip(g).map(|(v, g)| if *g > 0.0 { *v } else { 0.0 }).collect::<Vec<f32>>())
-    })??;
-    let sums = column_sums(&out, h);
-    Ok((matrix(out, m, h)?, sums))
+/// `x` where `gate > 0`, else 0 (a ReLU's backward pass), `[m, h]` as `gate`.
+fn gated(x: &Tensor, gate: &Tensor) -> candle_core::Result<Vec<f32>> {
+    read(x, |x| read(gate, |g| x.iter().zip(g).map(|(v, g)| if *g > 0.0 { *v } else { 0.0 }).collect()))?
 }
 
 /// The gradient of the packed parameters from the output's `g [N, h]`.
@@ -221,7 +215,7 @@ fn backward(x: &Tensor, packed: &[f32], s: &Saved, g: &[f32], p: usize, w: Width
     let db4 = column_sums(&d4, h);
     let d4 = matrix(d4, m, h)?;
     let dw4 = flat(d4.t()?.matmul(&s.z3)?)?;
-    let (d3, _) = gated(&d4.matmul(&small(w4, h, h)?)?, &s.z3, h)?;
+    let d3 = matrix(gated(&d4.matmul(&small(w4, h, h)?)?, &s.z3)?, m, h)?;
     let dw3a = flat(d3.t()?.matmul(&s.a2)?)?;
     let line_sums = read(&d3, |d3| {
         let mut sums = vec![0f32; n * h];
@@ -237,11 +231,13 @@ fn backward(x: &Tensor, packed: &[f32], s: &Saved, g: &[f32], p: usize, w: Width
     let db3 = column_sums(&line_sums, h);
     let dp1 = flat(sums.matmul(&small(&w3b, h, h)?)?)?;
     let mut d2 = flat(d3.matmul(&small(&w3a, h, h)?)?)?;
-    scatter_winners(&mut d2, &s.pool1, &dp1, p, h);
+    scatter_winners(&mut d2, &s.pool1.won, &dp1, p, h);
     let db2 = column_sums(&d2, h);
     let d2 = matrix(d2, m, h)?;
     let dw2 = flat(d2.t()?.matmul(&s.z1)?)?;
-    let (d1, db1) = gated(&d2.matmul(&small(w2, h, h)?)?, &s.z1, h)?;
+    let d1 = gated(&d2.matmul(&small(w2, h, h)?)?, &s.z1)?;
+    let db1 = column_sums(&d1, h);
+    let d1 = matrix(d1, m, h)?;
     let dw1 = flat(d1.t()?.matmul(x)?)?;
     debug_assert_eq!(dw1.len(), h * c);
     let mut out = Vec::with_capacity(w.packed_len());
@@ -259,9 +255,10 @@ fn backward(x: &Tensor, packed: &[f32], s: &Saved, g: &[f32], p: usize, w: Width
     Ok(out)
 }
 
-/// Adds each polyline's `g [N, h]` to the rows of `d [N, P, h]` that won its max-pool.
-fn scatter_winners(d: &mut [f32], pool: &Pool, g: &[f32], p: usize, h: usize) {
-    for (i, (&point, &v)) in pool.won.iter().zip(g).enumerate() {
+/// Adds each polyline's `g [N, h]` to the rows of `d [N, P, h]` that won its max-pool
+/// (`won`, [`Pool::won`]).
+fn scatter_winners(d: &mut [f32], won: &[u32], g: &[f32], p: usize, h: usize) {
+    for (i, (&point, &v)) in won.iter().zip(g).enumerate() {
         if point != NONE {
             let (line, channel) = (i / h, i % h);
             d[(line * p + point as usize) * h + channel] += v;
