@@ -1,0 +1,120 @@
+//! NumPy arrays in and out: inputs checked for shape and finiteness with errors that name
+//! the argument, outputs handed to NumPy without a copy.
+
+use std::borrow::Cow;
+
+use numpy::ndarray::{ArrayD, IxDyn};
+use numpy::{AllowTypeChange, Element, IntoPyArray, PyArrayDyn, PyArrayLikeDyn, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+
+use crate::errors::value_error;
+
+/// A float32 input: any array-like NumPy can cast to float32.
+pub type Floats<'py> = PyArrayLikeDyn<'py, f32, AllowTypeChange>;
+/// An integer input (cast to int64).
+pub type Ints<'py> = PyArrayLikeDyn<'py, i64, AllowTypeChange>;
+
+/// An input's shape and its values in row-major order: NumPy's own memory where the
+/// array is C-contiguous (no copy), else a copy.
+pub struct Checked<'a, T: Clone> {
+    /// The shape.
+    pub shape: Vec<usize>,
+    /// The values, row-major.
+    pub values: Cow<'a, [T]>,
+}
+
+/// `name`'s values after checking that it has `ndim` dimensions (`layout` names them in
+/// the error, e.g. `[K, I, T, 2]`) and, for floats, that every value is finite.
+pub fn checked<'a, T: Element + Copy + Finite>(
+    name: &str,
+    array: &'a PyArrayLikeDyn<'_, T, AllowTypeChange>,
+    layout: &str,
+) -> PyResult<Checked<'a, T>> {
+    let out = values_of(name, array, layout)?;
+    if let Some(at) = out.values.iter().position(|v| !v.finite()) {
+        let index = unravel(at, &out.shape);
+        return Err(value_error(format!("{name}{index:?}: is not a finite number")));
+    }
+    Ok(out)
+}
+
+/// `name`'s values after checking its number of dimensions only (any values).
+pub fn values_of<'a, T: Element + Copy>(
+    name: &str,
+    array: &'a PyArrayLikeDyn<'_, T, AllowTypeChange>,
+    layout: &str,
+) -> PyResult<Checked<'a, T>> {
+    let shape = array.shape().to_vec();
+    let ndim = layout.split(',').count();
+    if shape.len() != ndim {
+        return Err(value_error(format!("{name}: has shape {shape:?}, expected {layout}")));
+    }
+    let values = match array.as_slice() {
+        Ok(contiguous) => Cow::Borrowed(contiguous),
+        Err(_) => Cow::Owned(array.as_array().iter().copied().collect()),
+    };
+    Ok(Checked { shape, values })
+}
+
+/// Requires that dimension `dim` of `name` (of shape `shape`) is `expected`.
+pub fn require_dim(name: &str, shape: &[usize], dim: usize, expected: usize, layout: &str) -> PyResult<()> {
+    if shape[dim] != expected {
+        return Err(value_error(format!(
+            "{name}: has shape {shape:?}, expected {layout} with {expected} at axis {dim}"
+        )));
+    }
+    Ok(())
+}
+
+/// A flat index as a multi-index of `shape`.
+fn unravel(mut flat: usize, shape: &[usize]) -> Vec<usize> {
+    let mut index = vec![0; shape.len()];
+    for (d, &n) in shape.iter().enumerate().rev() {
+        if n > 0 {
+            index[d] = flat % n;
+            flat /= n;
+        }
+    }
+    index
+}
+
+/// Whether a value is finite (always, for integers).
+pub trait Finite {
+    /// True unless NaN or infinite.
+    fn finite(&self) -> bool;
+}
+
+impl Finite for f32 {
+    fn finite(&self) -> bool {
+        self.is_finite()
+    }
+}
+
+impl Finite for f64 {
+    fn finite(&self) -> bool {
+        self.is_finite()
+    }
+}
+
+impl Finite for bool {
+    fn finite(&self) -> bool {
+        true
+    }
+}
+
+impl Finite for i64 {
+    fn finite(&self) -> bool {
+        true
+    }
+}
+
+/// `values` as a NumPy array of `shape`, without copying.
+pub fn to_numpy<'py, T: Element>(
+    py: Python<'py>,
+    shape: &[usize],
+    values: Vec<T>,
+) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
+    let array = ArrayD::from_shape_vec(IxDyn(shape), values)
+        .map_err(|e| value_error(format!("internal: an output of shape {shape:?}: {e}")))?;
+    Ok(array.into_pyarray(py))
+}

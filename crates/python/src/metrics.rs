@@ -1,0 +1,287 @@
+//! `womd_metrics`: the official WOMD joint metrics (minADE, minFDE, miss rate, overlap
+//! rate, mAP, soft mAP) of arrays in the official metrics op's layout, or of a
+//! predictions file against scenario files: the dict `nashformer metrics` prints.
+
+use std::path::PathBuf;
+
+use nashformer_metrics::womd::{
+    JointMode, JointPrediction, MetricsAccumulator, MotionMetricsConfig, ObjectTrack, ObjectType, ScenarioPredictions,
+    TrackState,
+};
+use numpy::{AllowTypeChange, PyArrayLikeDyn};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::arrays::{checked, require_dim, values_of, Floats, Ints};
+use crate::errors::{app_error, value_error};
+use crate::json::{from_py_json, to_py, to_value};
+use crate::scenario::PathsArg;
+
+/// The challenge config with the keys of `config` replaced (unknown keys named).
+fn metrics_config(config: Option<&Bound<'_, PyDict>>) -> PyResult<MotionMetricsConfig> {
+    match config {
+        None => Ok(MotionMetricsConfig::default()),
+        Some(c) => {
+            serde_json::from_value(from_py_json(c.as_any(), "config")?).map_err(|e| value_error(format!("config: {e}")))
+        }
+    }
+}
+
+fn womd_type(code: i64, at: [usize; 2]) -> Result<ObjectType, String> {
+    Ok(match code {
+        0 => ObjectType::Unset,
+        1 => ObjectType::Vehicle,
+        2 => ObjectType::Pedestrian,
+        3 => ObjectType::Cyclist,
+        4 => ObjectType::Other,
+        _ => return Err(format!("object_type{at:?}: {code} is not a WOMD type code (0 to 4)")),
+    })
+}
+
+/// The report of an accumulator as Python objects.
+fn report<'py>(py: Python<'py>, acc: &MetricsAccumulator) -> PyResult<Bound<'py, PyAny>> {
+    to_py(py, &to_value(&acc.report())?)
+}
+
+/// The WOMD joint metrics of a batch in the official metrics op's layout (B scenarios,
+/// M joint predictions of N agents each, K modes, T prediction steps at 2 Hz, A ground-
+/// truth agents over the 91 track steps). Returns the dict `nashformer metrics` prints:
+/// `breakdown` (object type x measurement step) and `mean`.
+#[pyfunction]
+#[pyo3(signature = (
+    prediction_trajectory, prediction_score, ground_truth_trajectory, ground_truth_is_valid,
+    prediction_ground_truth_indices, object_type, *, prediction_ground_truth_indices_mask = None,
+    object_id = None, scenario_id = None, config = None,
+))]
+#[allow(clippy::too_many_arguments)]
+pub fn womd_metrics<'py>(
+    py: Python<'py>,
+    prediction_trajectory: Floats<'py>,
+    prediction_score: Floats<'py>,
+    ground_truth_trajectory: Floats<'py>,
+    ground_truth_is_valid: PyArrayLikeDyn<'py, bool, AllowTypeChange>,
+    prediction_ground_truth_indices: Ints<'py>,
+    object_type: Ints<'py>,
+    prediction_ground_truth_indices_mask: Option<PyArrayLikeDyn<'py, bool, AllowTypeChange>>,
+    object_id: Option<Ints<'py>>,
+    scenario_id: Option<Vec<String>>,
+    config: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let cfg = metrics_config(config)?;
+    let traj = checked("prediction_trajectory", &prediction_trajectory, "[B, M, K, N, T, 2]")?;
+    let [b, m, k, n, t, _] = traj.shape[..] else { unreachable!("six axes checked") };
+    require_dim("prediction_trajectory", &traj.shape, 5, 2, "[B, M, K, N, T, 2]")?;
+    let score = checked("prediction_score", &prediction_score, "[B, M, K]")?;
+    if score.shape != [b, m, k] {
+        return Err(value_error(format!(
+            "prediction_score: has shape {:?}, expected [B, M, K] = {:?}",
+            score.shape,
+            [b, m, k]
+        )));
+    }
+    // Invalid states may hold anything (NaN padding too); the metrics check valid ones.
+    let gt = values_of("ground_truth_trajectory", &ground_truth_trajectory, "[B, A, T_gt, 7]")?;
+    let [gb, a, t_gt, seven] = gt.shape[..] else { unreachable!("four axes checked") };
+    if gb != b || seven != 7 {
+        return Err(value_error(format!(
+            "ground_truth_trajectory: has shape {:?}, expected [B, A, T_gt, 7] with B = {b} (x, y, length, width, heading, vx, vy)",
+            gt.shape
+        )));
+    }
+    let valid = values_of("ground_truth_is_valid", &ground_truth_is_valid, "[B, A, T_gt]")?;
+    if valid.shape != [b, a, t_gt] {
+        return Err(value_error(format!(
+            "ground_truth_is_valid: has shape {:?}, expected [B, A, T_gt] = {:?}",
+            valid.shape,
+            [b, a, t_gt]
+        )));
+    }
+    let indices = checked("prediction_ground_truth_indices", &prediction_ground_truth_indices, "[B, M, N]")?;
+    if indices.shape != [b, m, n] {
+        return Err(value_error(format!(
+            "prediction_ground_truth_indices: has shape {:?}, expected [B, M, N] = {:?}",
+            indices.shape,
+            [b, m, n]
+        )));
+    }
+    let mask = match &prediction_ground_truth_indices_mask {
+        None => None,
+        Some(mask) => {
+            let mask = values_of("prediction_ground_truth_indices_mask", mask, "[B, M, N]")?;
+            if mask.shape != [b, m, n] {
+                return Err(value_error(format!(
+                    "prediction_ground_truth_indices_mask: has shape {:?}, expected [B, M, N] = {:?}",
+                    mask.shape,
+                    [b, m, n]
+                )));
+            }
+            Some(mask.values)
+        }
+    };
+    let types = checked("object_type", &object_type, "[B, A]")?;
+    if types.shape != [b, a] {
+        return Err(value_error(format!("object_type: has shape {:?}, expected [B, A] = {:?}", types.shape, [b, a])));
+    }
+    let ids = match &object_id {
+        None => None,
+        Some(ids) => {
+            let ids = checked("object_id", ids, "[B, A]")?;
+            if ids.shape != [b, a] {
+                return Err(value_error(format!(
+                    "object_id: has shape {:?}, expected [B, A] = {:?}",
+                    ids.shape,
+                    [b, a]
+                )));
+            }
+            Some(ids.values)
+        }
+    };
+    if let Some(names) = &scenario_id {
+        if names.len() != b {
+            return Err(value_error(format!("scenario_id: has {} ids for B = {b} scenarios", names.len())));
+        }
+    }
+    let inputs = Batch {
+        dims: Dims { m, k, n, t, a, t_gt },
+        trajectories: &traj.values,
+        scores: &score.values,
+        ground_truth: &gt.values,
+        valid: &valid.values,
+        indices: &indices.values,
+        mask: mask.as_deref(),
+        types: &types.values,
+        ids: ids.as_deref(),
+        scenario_id: scenario_id.as_deref(),
+    };
+    // Scenes are built in parallel from NumPy's memory, with the interpreter held so that
+    // no Python code can change it meanwhile; then scored in order without it, as
+    // `nashformer metrics` scores them, so that the numbers are the CLI's to the bit.
+    let scenarios: Vec<ScenarioPredictions> = {
+        use rayon::prelude::*;
+        (0..b).into_par_iter().map(|s| inputs.scene(s)).collect::<Result<_, String>>().map_err(value_error)?
+    };
+    let acc = py
+        .detach(|| -> nashformer_metrics::Result<MetricsAccumulator> {
+            let mut acc = MetricsAccumulator::new(cfg)?;
+            for scenario in &scenarios {
+                acc.add(scenario)?;
+            }
+            Ok(acc)
+        })
+        .map_err(|e| value_error(e.to_string()))?;
+    report(py, &acc)
+}
+
+/// The WOMD joint metrics of a predictions file (`nashformer predict`'s JSON lines, or
+/// any model's in that format) against the scenario files holding the ground truth:
+/// `nashformer metrics --predictions FILE --scenarios PATH...`.
+#[pyfunction]
+#[pyo3(signature = (predictions, scenarios, config = None))]
+pub fn womd_metrics_from_files<'py>(
+    py: Python<'py>,
+    predictions: PathBuf,
+    scenarios: PathsArg,
+    config: Option<&Bound<'py, PyDict>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let cfg = metrics_config(config)?;
+    let scored = py
+        .detach(|| nashformer_train::predict::score::score_predictions(&predictions, &scenarios.0, cfg))
+        .map_err(|e| app_error(py, &e))?;
+    to_py(py, &to_value(&scored.report)?)
+}
+
+/// The batch's sizes: M joint predictions of N agents with K modes of T steps; A agents
+/// over T_gt track steps.
+#[derive(Clone, Copy)]
+struct Dims {
+    m: usize,
+    k: usize,
+    n: usize,
+    t: usize,
+    a: usize,
+    t_gt: usize,
+}
+
+/// The checked arrays of a batch, row-major.
+struct Batch<'a> {
+    dims: Dims,
+    trajectories: &'a [f32],
+    scores: &'a [f32],
+    ground_truth: &'a [f32],
+    valid: &'a [bool],
+    indices: &'a [i64],
+    mask: Option<&'a [bool]>,
+    types: &'a [i64],
+    ids: Option<&'a [i64]>,
+    scenario_id: Option<&'a [String]>,
+}
+
+impl Batch<'_> {
+    /// Scene `s` as the metrics read it. Agents never valid and in none of its joint
+    /// predictions (the padding of a batch) are left out: they are nobody's obstacle.
+    fn scene(&self, s: usize) -> Result<ScenarioPredictions, String> {
+        let Dims { m, k, n, t, a, t_gt } = self.dims;
+        let id_of = |agent: usize| self.ids.map_or(agent as i64, |ids| ids[s * a + agent]);
+        let chosen = |p: usize| -> Vec<usize> {
+            (0..n).filter(|&j| self.mask.is_none_or(|mask| mask[(s * m + p) * n + j])).collect()
+        };
+        let mut predicted = vec![false; a];
+        let mut predictions = Vec::with_capacity(m);
+        for p in 0..m {
+            let agents = chosen(p);
+            if agents.is_empty() {
+                continue;
+            }
+            let mut object_ids = Vec::with_capacity(agents.len());
+            for &j in &agents {
+                let index = self.indices[(s * m + p) * n + j];
+                if index < 0 || index as usize >= a {
+                    return Err(format!(
+                        "prediction_ground_truth_indices[{s}, {p}, {j}]: {index} is not an agent index (A = {a})"
+                    ));
+                }
+                predicted[index as usize] = true;
+                object_ids.push(id_of(index as usize));
+            }
+            let modes = (0..k)
+                .map(|mode| JointMode {
+                    confidence: self.scores[(s * m + p) * k + mode],
+                    trajectories: agents
+                        .iter()
+                        .map(|&j| {
+                            let base = ((((s * m + p) * k + mode) * n + j) * t) * 2;
+                            self.trajectories[base..base + 2 * t].chunks(2).map(|xy| [xy[0], xy[1]]).collect()
+                        })
+                        .collect(),
+                })
+                .collect();
+            predictions.push(JointPrediction { object_ids, modes });
+        }
+        let mut objects = Vec::with_capacity(a);
+        for (agent, &is_predicted) in predicted.iter().enumerate() {
+            let valid = &self.valid[(s * a + agent) * t_gt..][..t_gt];
+            if !is_predicted && !valid.contains(&true) {
+                continue;
+            }
+            let rows = &self.ground_truth[(s * a + agent) * t_gt * 7..][..t_gt * 7];
+            let states = rows
+                .chunks(7)
+                .zip(valid)
+                .map(|(row, &valid)| TrackState {
+                    x: row[0],
+                    y: row[1],
+                    length: row[2],
+                    width: row[3],
+                    heading: row[4],
+                    vx: row[5],
+                    vy: row[6],
+                    valid,
+                })
+                .collect();
+            let object_type = womd_type(self.types[s * a + agent], [s, agent])?;
+            objects.push(ObjectTrack { object_id: id_of(agent), object_type, states });
+        }
+        let scenario_id = self.scenario_id.map_or_else(|| s.to_string(), |names| names[s].clone());
+        Ok(ScenarioPredictions { scenario_id, objects, predictions })
+    }
+}

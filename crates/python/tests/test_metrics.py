@@ -1,0 +1,207 @@
+"""womd_metrics against `nashformer metrics`: the same predictions as the official op's
+arrays and as the CLI's JSON input (from `nashformer baseline`), and a predictions file
+against its scenario files, must give the same dict, number for number."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import nashformer
+
+TYPE_CODES = {"unset": 0, "vehicle": 1, "pedestrian": 2, "cyclist": 3, "other": 4}
+
+
+@pytest.fixture(scope="module")
+def baseline_input(cli, generated, tmp_path_factory):
+    """The metrics input JSON `nashformer baseline --kind cv-braking` writes, parsed."""
+    out = tmp_path_factory.mktemp("baseline") / "cv_braking.json"
+    cli("baseline", "--kind", "cv-braking", "--data", generated, "--out", out)
+    return out, json.loads(out.read_text())
+
+
+def to_arrays(doc):
+    """The metrics input as the official op's arrays (every scenario's objects padded
+    to the largest count with invalid states)."""
+    scenes = doc["scenarios"]
+    b = len(scenes)
+    a = max(len(s["objects"]) for s in scenes)
+    t_gt = len(scenes[0]["objects"][0]["states"])
+    m = max(len(s["predictions"]) for s in scenes)
+    k = max(len(p["joint"]) for s in scenes for p in s["predictions"])
+    n = len(scenes[0]["predictions"][0]["object_ids"])
+    t = len(scenes[0]["predictions"][0]["joint"][0]["trajectories"][0])
+    gt = np.zeros((b, a, t_gt, 7), np.float32)
+    valid = np.zeros((b, a, t_gt), bool)
+    types = np.zeros((b, a), np.int64)
+    ids = np.full((b, a), -1, np.int64)
+    traj = np.zeros((b, m, k, n, t, 2), np.float32)
+    score = np.zeros((b, m, k), np.float32)
+    index = np.zeros((b, m, n), np.int64)
+    for i, s in enumerate(scenes):
+        for j, o in enumerate(s["objects"]):
+            rows = np.array([[float(v) for v in row] for row in o["states"]])
+            gt[i, j] = rows[:, :7]
+            valid[i, j] = rows[:, 7] == 1.0
+            types[i, j] = TYPE_CODES[o["object_type"]]
+            ids[i, j] = o["object_id"]
+        for j in range(len(s["objects"]), a):
+            ids[i, j] = -(j + 1)  # padding: unique ids, never valid
+        for p, pred in enumerate(s["predictions"]):
+            order = [list(ids[i]).index(oid) for oid in pred["object_ids"]]
+            index[i, p] = order
+            for c, mode in enumerate(pred["joint"]):
+                score[i, p, c] = mode["confidence"]
+                traj[i, p, c] = np.array(mode["trajectories"], np.float32)
+    return dict(
+        prediction_trajectory=traj,
+        prediction_score=score,
+        ground_truth_trajectory=gt,
+        ground_truth_is_valid=valid,
+        prediction_ground_truth_indices=index,
+        object_type=types,
+        object_id=ids,
+        scenario_id=[s["scenario_id"] for s in scenes],
+    )
+
+
+def test_arrays_give_the_cli_report(cli, baseline_input):
+    path, doc = baseline_input
+    expected = cli("metrics", "--input", path, parse_json=True)
+    got = nashformer.womd_metrics(**to_arrays(doc))
+    assert got == expected
+    assert set(got["mean"]) == {"min_ade", "min_fde", "miss_rate", "overlap_rate", "map", "soft_map"}
+
+
+def test_float64_inputs_and_a_config_override(cli, baseline_input, tmp_path):
+    path, doc = baseline_input
+    arrays = to_arrays(doc)
+    arrays = {k: (v.astype(np.float64) if isinstance(v, np.ndarray) and v.dtype == np.float32 else v) for k, v in arrays.items()}
+    config = {"max_predictions": 3, "step_configurations": [{"measurement_step": 15, "lateral_miss_threshold": 3.0, "longitudinal_miss_threshold": 6.0}]}
+    doc = dict(doc, config=config)
+    override = tmp_path / "override.json"
+    override.write_text(json.dumps(doc))
+    expected = cli("metrics", "--input", override, parse_json=True)
+    got = nashformer.womd_metrics(**arrays, config=config)
+    assert got == expected
+    assert len(got["breakdown"]) == 3
+
+
+def _predictions_file(scenarios, path):
+    """A predictions file (predict's JSON lines) of 6 joint modes per scene: both targets
+    at their current velocity scaled by 1.0, 0.8, ... (at track steps 11..90)."""
+    lines = []
+    for s in scenarios:
+        pair = s.target_pair
+        now = s.current_time_index
+        modes = []
+        for c, scale in enumerate([1.0, 0.8, 0.6, 0.4, 0.2, 0.0]):
+            trajectories = []
+            for i in pair:
+                x, y, vx, vy = s.tracks[i, now, [0, 1, 7, 8]]
+                steps = np.arange(1, 81) * 0.1 * scale
+                trajectories.append(np.stack([x + vx * steps, y + vy * steps], -1).astype(np.float32).tolist())
+            confidence = [0.3, 0.2, 0.2, 0.1, 0.1, 0.1][c]
+            modes.append({"confidence": confidence, "weight": confidence, "sample": c, "trajectories": trajectories})
+        ids = [int(s.track_ids[i]) for i in pair]
+        lines.append(json.dumps({"scenario_id": s.id, "object_ids": ids, "sampling": "cv", "modes": modes}))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_a_predictions_file_gives_the_cli_report(cli, generated, tmp_path):
+    scenarios = list(nashformer.read_scenarios(generated))
+    predictions = tmp_path / "predictions.jsonl"
+    _predictions_file(scenarios, predictions)
+    expected = cli("metrics", "--predictions", predictions, "--scenarios", generated, parse_json=True)
+    assert nashformer.womd_metrics_from_files(predictions, generated) == expected
+    assert nashformer.womd_metrics_from_files(str(predictions), [str(generated)]) == expected
+
+
+def test_the_array_path_equals_the_file_path(generated, tmp_path):
+    """The same predictions through both entry points: scenario tracks as the ground
+    truth arrays, the file's 80 steps subsampled to the challenge's 16 (steps 15..90)."""
+    scenarios = list(nashformer.read_scenarios(generated))
+    predictions = tmp_path / "predictions.jsonl"
+    _predictions_file(scenarios, predictions)
+    records = [json.loads(line) for line in predictions.read_text().splitlines()]
+    a = max(s.track_ids.size for s in scenarios)
+    b = len(scenarios)
+    gt = np.zeros((b, a, 91, 7), np.float32)
+    valid = np.zeros((b, a, 91), bool)
+    types = np.zeros((b, a), np.int64)
+    ids = np.zeros((b, a), np.int64)
+    traj = np.zeros((b, 1, 6, 2, 16, 2), np.float32)
+    score = np.zeros((b, 1, 6), np.float32)
+    index = np.zeros((b, 1, 2), np.int64)
+    for i, (s, r) in enumerate(zip(scenarios, records)):
+        n = s.track_ids.size
+        gt[i, :n] = s.tracks[..., [0, 1, 3, 4, 6, 7, 8]]
+        valid[i, :n] = s.valid
+        types[i, :n] = s.object_types
+        ids[i, :n] = s.track_ids
+        ids[i, n:] = -1 - np.arange(a - n)
+        index[i, 0] = s.target_pair
+        for c, mode in enumerate(r["modes"]):
+            score[i, 0, c] = mode["confidence"]
+            traj[i, 0, c] = np.array(mode["trajectories"], np.float32)[:, 4::5]
+    got = nashformer.womd_metrics(traj, score, gt, valid, index, types, object_id=ids)
+    expected = nashformer.womd_metrics_from_files(predictions, generated)
+    assert got == expected
+
+
+def test_the_mask_drops_agents_and_default_ids_are_indices(baseline_input):
+    _, doc = baseline_input
+    arrays = to_arrays(doc)
+    full = nashformer.womd_metrics(**arrays)
+    arrays.pop("object_id")
+    arrays.pop("scenario_id")
+    mask = np.ones(arrays["prediction_ground_truth_indices"].shape, bool)
+    assert nashformer.womd_metrics(**arrays, prediction_ground_truth_indices_mask=mask) == full
+    mask[:, :, 1] = False  # single-agent predictions now: the numbers change
+    assert nashformer.womd_metrics(**arrays, prediction_ground_truth_indices_mask=mask) != full
+
+
+@pytest.mark.parametrize(
+    "field, change, message",
+    [
+        ("prediction_trajectory", lambda a: a[..., :1], r"prediction_trajectory: has shape .* expected \[B, M, K, N, T, 2\]"),
+        ("prediction_score", lambda a: a[:, :, :2], r"prediction_score: has shape"),
+        ("ground_truth_trajectory", lambda a: a[..., :6], r"ground_truth_trajectory: has shape"),
+        ("ground_truth_is_valid", lambda a: a[:, :, :5], r"ground_truth_is_valid: has shape"),
+        ("prediction_ground_truth_indices", lambda a: a + 10_000, r"prediction_ground_truth_indices\[0, 0, 0\]: .* not an agent index"),
+        ("object_type", lambda a: a + 7, r"object_type\[0, 0\]: .* not a WOMD type code"),
+    ],
+)
+def test_bad_arrays_are_named(baseline_input, field, change, message):
+    arrays = to_arrays(baseline_input[1])
+    arrays[field] = change(arrays[field])
+    with pytest.raises(ValueError, match=message):
+        nashformer.womd_metrics(**arrays)
+
+
+def test_nan_is_named_where_it_matters(baseline_input):
+    arrays = to_arrays(baseline_input[1])
+    traj = arrays["prediction_trajectory"].copy()
+    traj[1, 0, 2, 1, 3, 0] = math.nan
+    with pytest.raises(ValueError, match=r"prediction_trajectory\[1, 0, 2, 1, 3, 0\]: is not a finite number"):
+        nashformer.womd_metrics(**dict(arrays, prediction_trajectory=traj))
+    gt = arrays["ground_truth_trajectory"].copy()
+    gt[~arrays["ground_truth_is_valid"]] = math.nan  # NaN in invalid states carries nothing
+    assert nashformer.womd_metrics(**dict(arrays, ground_truth_trajectory=gt)) == nashformer.womd_metrics(**arrays)
+    valid_at = np.argwhere(arrays["ground_truth_is_valid"])[0]
+    gt[tuple(valid_at)] = math.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        nashformer.womd_metrics(**dict(arrays, ground_truth_trajectory=gt))
+
+
+def test_bad_config_and_missing_files_are_named(baseline_input, generated, tmp_path):
+    arrays = to_arrays(baseline_input[1])
+    with pytest.raises(ValueError, match="max_prediction"):
+        nashformer.womd_metrics(**arrays, config={"max_prediction": 3})
+    with pytest.raises(FileNotFoundError, match="absent.jsonl"):
+        nashformer.womd_metrics_from_files(tmp_path / "absent.jsonl", generated)
+    broken = tmp_path / "broken.jsonl"
+    broken.write_text('{"scenario_id": "x"\n')
+    with pytest.raises(ValueError, match="broken.jsonl"):
+        nashformer.womd_metrics_from_files(broken, generated)

@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""Throughput of `nashformer.womd_metrics` on arrays in the official metrics op's layout.
+
+Generates a split of the built-in benchmark (or reads `--data` files), predicts it with the `cv-braking` baseline
+(6 joint modes of both targets), turns the baseline's metrics input into the op's arrays
+(B scenes, every scene's tracks as ground truth) and times womd_metrics over all of them,
+best of 5. Checks that the result equals `nashformer metrics --input` on the same input.
+
+Needs numpy and the package (`pip install ./crates/python`) in the interpreter that runs
+it, and the `nashformer` command (`cargo build --release`):
+
+    python scripts/python_metrics_speed.py [--scenes 500] [--bin target/release/nashformer]
+"""
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import nashformer
+
+TYPE_CODES = {"unset": 0, "vehicle": 1, "pedestrian": 2, "cyclist": 3, "other": 4}
+
+
+def arrays(doc):
+    """The metrics input's scenarios as the op's arrays, objects padded with invalid rows."""
+    scenes = doc["scenarios"]
+    b, a = len(scenes), max(len(s["objects"]) for s in scenes)
+    k, t = 6, 16
+    gt = np.zeros((b, a, 91, 7), np.float32)
+    valid = np.zeros((b, a, 91), bool)
+    types = np.zeros((b, a), np.int64)
+    ids = np.zeros((b, a), np.int64)
+    traj = np.zeros((b, 1, k, 2, t, 2), np.float32)
+    score = np.zeros((b, 1, k), np.float32)
+    index = np.zeros((b, 1, 2), np.int64)
+    for i, s in enumerate(scenes):
+        for j, o in enumerate(s["objects"]):
+            rows = np.array([[float(v) for v in row] for row in o["states"]])
+            gt[i, j], valid[i, j] = rows[:, :7], rows[:, 7] == 1.0
+            types[i, j], ids[i, j] = TYPE_CODES[o["object_type"]], o["object_id"]
+        ids[i, len(s["objects"]):] = -1 - np.arange(a - len(s["objects"]))
+        (pred,) = s["predictions"]
+        index[i, 0] = [list(ids[i]).index(o) for o in pred["object_ids"]]
+        for c, mode in enumerate(pred["joint"]):
+            score[i, 0, c] = mode["confidence"]
+            traj[i, 0, c] = np.array(mode["trajectories"], np.float32)
+    return dict(prediction_trajectory=traj, prediction_score=score, ground_truth_trajectory=gt,
+                ground_truth_is_valid=valid, prediction_ground_truth_indices=index, object_type=types,
+                object_id=ids, scenario_id=[s["scenario_id"] for s in scenes])
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=500)
+    parser.add_argument("--bin", default="target/release/nashformer")
+    parser.add_argument("--data", help="score these scenario files (e.g. real WOMD) instead of generated scenes")
+    parser.add_argument("--repeat", type=int, default=1, help="score the scenes this many times in one call")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        data, predictions = Path(tmp) / "data", Path(tmp) / "cv.json"
+        if args.data:
+            data = Path(args.data)
+        else:
+            subprocess.run([args.bin, "generate", "--scenes", str(args.scenes), "--seed", "3", "--out", str(data)], check=True, capture_output=True)
+        subprocess.run([args.bin, "baseline", "--kind", "cv-braking", "--data", str(data), "--out", str(predictions)], check=True, capture_output=True)
+        doc = json.loads(predictions.read_text())
+        start = time.perf_counter()
+        expected = json.loads(subprocess.run([args.bin, "metrics", "--input", str(predictions)], check=True, capture_output=True, text=True).stdout)
+        cli_s = time.perf_counter() - start
+    inputs = arrays(doc)
+    if args.repeat > 1:  # the same scenes again, under new ids: a larger batch
+        inputs = {k: (v * args.repeat if k == "scenario_id" else np.concatenate([v] * args.repeat)) for k, v in inputs.items()}
+        inputs["scenario_id"] = [f"{i}" for i in range(len(inputs["scenario_id"]))]
+    b = inputs["prediction_trajectory"].shape[0]
+    times = []
+    for _ in range(5):
+        start = time.perf_counter()
+        got = nashformer.womd_metrics(**inputs)
+        times.append(time.perf_counter() - start)
+    if args.repeat == 1 and got != expected:
+        sys.exit("womd_metrics differs from `nashformer metrics --input` on the same input")
+    best = min(times)
+    print(f"{b} scenes, {inputs['ground_truth_trajectory'].shape[1]} agent slots each: "
+          f"womd_metrics {best * 1e3:.1f} ms = {b / best:,.0f} scenes/s (best of 5); "
+          f"`nashformer metrics --input` {cli_s:.2f} s with its JSON parse; equal results")
+    print(json.dumps({"scenes": b, "womd_metrics_scenes_per_s": round(b / best), "cli_seconds": round(cli_s, 3)}))
+
+
+if __name__ == "__main__":
+    main()
