@@ -4,7 +4,7 @@
 Generates a split of the built-in benchmark (or reads `--data` files), predicts it with the `cv-braking` baseline
 (6 joint modes of both targets), turns the baseline's metrics input into the op's arrays
 (B scenes, every scene's tracks as ground truth) and times womd_metrics over all of them,
-best of 5. Checks that the result equals `nashformer metrics --input` on the same input.
+best of 20. Checks that the result equals `nashformer metrics --input` on the same input.
 
 Needs numpy and the package (`pip install ./crates/python`) in the interpreter that runs
 it, and the `nashformer` command (`cargo build --release`):
@@ -79,7 +79,7 @@ def main():
         inputs["scenario_id"] = [f"{i}" for i in range(len(inputs["scenario_id"]))]
     b = inputs["prediction_trajectory"].shape[0]
     times = []
-    for _ in range(5):
+    for _ in range(20):
         start = time.perf_counter()
         got = nashformer.womd_metrics(**inputs)
         times.append(time.perf_counter() - start)
@@ -87,7 +87,7 @@ def main():
         sys.exit("womd_metrics differs from `nashformer metrics --input` on the same input")
     best = min(times)
     print(f"{b} scenes, {inputs['ground_truth_trajectory'].shape[1]} agent slots each: "
-          f"womd_metrics {best * 1e3:.1f} ms = {b / best:,.0f} scenes/s (best of 5); "
+          f"womd_metrics {best * 1e3:.1f} ms = {b / best:,.0f} scenes/s (best of 20); "
           f"`nashformer metrics --input` {cli_s:.2f} s with its JSON parse; equal results")
     print(json.dumps({"scenes": b, "womd_metrics_scenes_per_s": round(b / best), "cli_seconds": round(cli_s, 3)}))
 

@@ -154,21 +154,14 @@ pub fn womd_metrics<'py>(
         scenario_id: scenario_id.as_deref(),
     };
     // Scenes are built in parallel from NumPy's memory, with the interpreter held so that
-    // no Python code can change it meanwhile; then scored in order without it, as
-    // `nashformer metrics` scores them, so that the numbers are the CLI's to the bit.
+    // no Python code can change it meanwhile.
     let scenarios: Vec<ScenarioPredictions> = {
         use rayon::prelude::*;
-        (0..b).into_par_iter().map(|s| inputs.scene(s)).collect::<Result<_, String>>().map_err(value_error)?
+        let built: Vec<Result<ScenarioPredictions, String>> = (0..b).into_par_iter().map(|s| inputs.scene(s)).collect();
+        // The first bad scene in order is the one named, as one after the other would.
+        built.into_iter().collect::<Result<_, String>>().map_err(value_error)?
     };
-    let acc = py
-        .detach(|| -> nashformer_metrics::Result<MetricsAccumulator> {
-            let mut acc = MetricsAccumulator::new(cfg)?;
-            for scenario in &scenarios {
-                acc.add(scenario)?;
-            }
-            Ok(acc)
-        })
-        .map_err(|e| value_error(e.to_string()))?;
+    let acc = py.detach(|| score_in_order(&cfg, &scenarios, m)).map_err(|e| value_error(e.to_string()))?;
     report(py, &acc)
 }
 
@@ -188,6 +181,39 @@ pub fn womd_metrics_from_files<'py>(
         .detach(|| nashformer_train::predict::score::score_predictions(&predictions, &scenarios.0, cfg))
         .map_err(|e| app_error(py, &e))?;
     to_py(py, &to_value(&scored.report)?)
+}
+
+/// The scenarios' metrics, to the bit what scoring them one after the other in this
+/// order gives (as `nashformer metrics` does). With at most one joint prediction per
+/// scenario (WOMD's interactive challenge), each scenario adds at most one value to each
+/// of a breakdown's sums, so scenarios are scored in parallel, each on its own, and the
+/// accumulators merged in order: every sum is then formed in the same order as one after
+/// the other. With more, they are scored one after the other.
+fn score_in_order(
+    cfg: &MotionMetricsConfig,
+    scenarios: &[ScenarioPredictions],
+    m: usize,
+) -> nashformer_metrics::Result<MetricsAccumulator> {
+    use rayon::prelude::*;
+    let mut acc = MetricsAccumulator::new(cfg.clone())?;
+    if m > 1 {
+        for scenario in scenarios {
+            acc.add(scenario)?;
+        }
+        return Ok(acc);
+    }
+    let each: Vec<nashformer_metrics::Result<MetricsAccumulator>> = scenarios
+        .par_iter()
+        .map(|scenario| {
+            let mut one = MetricsAccumulator::new(cfg.clone())?;
+            one.add(scenario)?;
+            Ok(one)
+        })
+        .collect();
+    for one in each {
+        acc.merge(&one?);
+    }
+    Ok(acc)
 }
 
 /// The batch's sizes: M joint predictions of N agents with K modes of T steps; A agents
