@@ -205,3 +205,19 @@ def test_bad_config_and_missing_files_are_named(baseline_input, generated, tmp_p
     broken.write_text('{"scenario_id": "x"\n')
     with pytest.raises(ValueError, match="broken.jsonl"):
         nashformer.womd_metrics_from_files(broken, generated)
+
+
+def test_several_joint_predictions_per_scene_give_the_cli_report(cli, baseline_input, tmp_path):
+    """M = 2 (each scene's joint prediction twice, the second with its modes reversed):
+    scored one after the other, as the CLI does."""
+    _, doc = baseline_input
+    doc = json.loads(json.dumps(doc))
+    for s in doc["scenarios"]:
+        (p,) = s["predictions"]
+        s["predictions"] = [p, {"object_ids": p["object_ids"], "joint": p["joint"][::-1]}]
+    path = tmp_path / "two.json"
+    path.write_text(json.dumps(doc))
+    expected = cli("metrics", "--input", path, parse_json=True)
+    arrays = to_arrays(doc)
+    assert arrays["prediction_trajectory"].shape[1] == 2
+    assert nashformer.womd_metrics(**arrays) == expected
