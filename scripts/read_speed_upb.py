@@ -100,27 +100,9 @@ PI32 = float(np.float32(np.pi))  # pi rounded to float32, the bound of the nativ
 # payload, uint32 LE masked CRC32C of the payload.
 
 
-def _crc32c_table():
-    """The byte table of CRC-32C (Castagnoli, reflected polynomial 0x82F63B78)."""
-    table = []
-    for byte in range(256):
-        crc = byte
-        for _ in range(8):
-            crc = (crc >> 1) ^ 0x82F63B78 if crc & 1 else crc >> 1
-        table.append(crc)
-    return table
-
-
-CRC_TABLE = _crc32c_table()
-
-
-def masked_crc32c(data):
-    """CRC-32C of `data`, masked as TFRecord stores it (rotate right 15, add a constant)."""
-    crc = 0xFFFFFFFF
-    for byte in data:
-        crc = CRC_TABLE[(crc ^ byte) & 0xFF] ^ (crc >> 8)
-    crc ^= 0xFFFFFFFF
-    return ((((crc >> 15) | (crc << 17)) & 0xFFFFFFFF) + 0xA282EAD8) & 0xFFFFFFFF
+# The masked CRC32C of scripts/womd_summary.py (this directory's standard-library reader).
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from womd_summary import masked_crc32c  # noqa: E402
 
 
 def records(path, check_payload_crc=False):

@@ -66,6 +66,15 @@ pub fn require_dim(name: &str, shape: &[usize], dim: usize, expected: usize, lay
     Ok(())
 }
 
+/// Requires that `name` (laid out as `layout`, e.g. `[B, M, K]`) has exactly the shape
+/// `expected`.
+pub fn require_shape(name: &str, layout: &str, got: &[usize], expected: &[usize]) -> PyResult<()> {
+    if got != expected {
+        return Err(value_error(format!("{name}: has shape {got:?}, expected {layout} = {expected:?}")));
+    }
+    Ok(())
+}
+
 /// A flat index as a multi-index of `shape`.
 fn unravel(mut flat: usize, shape: &[usize]) -> Vec<usize> {
     let mut index = vec![0; shape.len()];

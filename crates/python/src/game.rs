@@ -9,7 +9,7 @@ use nashformer_game::{KernelWeights, MeanShift, Mode, PredictedHistogram};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 
-use crate::arrays::{checked, to_numpy, Floats, Ints};
+use crate::arrays::{checked, require_shape, to_numpy, Floats, Ints};
 use crate::errors::{app_error, value_error};
 use crate::scenario::Scenario;
 
@@ -311,9 +311,7 @@ pub fn coverage_loss<'py>(
         return Err(value_error(format!("logits: has shape {:?}, expected [B, K] with B, K >= 1", z.shape)));
     }
     let l = checked("labels", &labels, "[B, K]")?;
-    if l.shape != [b, k] {
-        return Err(value_error(format!("labels: has shape {:?}, expected [B, K] = {:?}", l.shape, [b, k])));
-    }
+    require_shape("labels", "[B, K]", &l.shape, &[b, k])?;
     if q_star.len() != b {
         return Err(value_error(format!("q_star: has {} histograms for B = {b} scenes", q_star.len())));
     }

@@ -12,7 +12,7 @@ use numpy::{AllowTypeChange, PyArrayLikeDyn};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::arrays::{checked, require_dim, values_of, Floats, Ints};
+use crate::arrays::{checked, require_dim, require_shape, values_of, Floats, Ints};
 use crate::errors::{app_error, value_error};
 use crate::json::{from_py_json, to_py, to_value};
 use crate::scenario::PathsArg;
@@ -72,13 +72,7 @@ pub fn womd_metrics<'py>(
     let [b, m, k, n, t, _] = traj.shape[..] else { unreachable!("six axes checked") };
     require_dim("prediction_trajectory", &traj.shape, 5, 2, "[B, M, K, N, T, 2]")?;
     let score = checked("prediction_score", &prediction_score, "[B, M, K]")?;
-    if score.shape != [b, m, k] {
-        return Err(value_error(format!(
-            "prediction_score: has shape {:?}, expected [B, M, K] = {:?}",
-            score.shape,
-            [b, m, k]
-        )));
-    }
+    require_shape("prediction_score", "[B, M, K]", &score.shape, &[b, m, k])?;
     // Invalid states may hold anything (NaN padding too); the metrics check valid ones.
     let gt = values_of("ground_truth_trajectory", &ground_truth_trajectory, "[B, A, T_gt, 7]")?;
     let [gb, a, t_gt, seven] = gt.shape[..] else { unreachable!("four axes checked") };
@@ -89,50 +83,24 @@ pub fn womd_metrics<'py>(
         )));
     }
     let valid = values_of("ground_truth_is_valid", &ground_truth_is_valid, "[B, A, T_gt]")?;
-    if valid.shape != [b, a, t_gt] {
-        return Err(value_error(format!(
-            "ground_truth_is_valid: has shape {:?}, expected [B, A, T_gt] = {:?}",
-            valid.shape,
-            [b, a, t_gt]
-        )));
-    }
+    require_shape("ground_truth_is_valid", "[B, A, T_gt]", &valid.shape, &[b, a, t_gt])?;
     let indices = checked("prediction_ground_truth_indices", &prediction_ground_truth_indices, "[B, M, N]")?;
-    if indices.shape != [b, m, n] {
-        return Err(value_error(format!(
-            "prediction_ground_truth_indices: has shape {:?}, expected [B, M, N] = {:?}",
-            indices.shape,
-            [b, m, n]
-        )));
-    }
+    require_shape("prediction_ground_truth_indices", "[B, M, N]", &indices.shape, &[b, m, n])?;
     let mask = match &prediction_ground_truth_indices_mask {
         None => None,
         Some(mask) => {
             let mask = values_of("prediction_ground_truth_indices_mask", mask, "[B, M, N]")?;
-            if mask.shape != [b, m, n] {
-                return Err(value_error(format!(
-                    "prediction_ground_truth_indices_mask: has shape {:?}, expected [B, M, N] = {:?}",
-                    mask.shape,
-                    [b, m, n]
-                )));
-            }
+            require_shape("prediction_ground_truth_indices_mask", "[B, M, N]", &mask.shape, &[b, m, n])?;
             Some(mask.values)
         }
     };
     let types = checked("object_type", &object_type, "[B, A]")?;
-    if types.shape != [b, a] {
-        return Err(value_error(format!("object_type: has shape {:?}, expected [B, A] = {:?}", types.shape, [b, a])));
-    }
+    require_shape("object_type", "[B, A]", &types.shape, &[b, a])?;
     let ids = match &object_id {
         None => None,
         Some(ids) => {
             let ids = checked("object_id", ids, "[B, A]")?;
-            if ids.shape != [b, a] {
-                return Err(value_error(format!(
-                    "object_id: has shape {:?}, expected [B, A] = {:?}",
-                    ids.shape,
-                    [b, a]
-                )));
-            }
+            require_shape("object_id", "[B, A]", &ids.shape, &[b, a])?;
             Some(ids.values)
         }
     };
