@@ -255,3 +255,44 @@ def test_arrays_are_fresh_and_writable(shard):
     a = s.tracks
     a[:] = 0
     assert s.tracks.any(), "each read builds a new array"
+
+
+def _read_safetensors(path):
+    """A safetensors file's float32 and uint8 tensors by name, read by hand (an 8-byte
+    little-endian header length, a JSON header of dtype / shape / offsets, the data)."""
+    import json
+
+    raw = path.read_bytes()
+    (n,) = struct.unpack_from("<Q", raw)
+    header = json.loads(raw[8 : 8 + n])
+    dtypes = {"F32": np.float32, "U8": np.uint8, "I64": np.int64, "U32": np.uint32, "F64": np.float64}
+    out = {}
+    for name, t in header.items():
+        if name == "__metadata__" or t["dtype"] not in dtypes:
+            continue
+        start, end = t["data_offsets"]
+        out[name] = np.frombuffer(raw[8 + n + start : 8 + n + end], dtype=dtypes[t["dtype"]]).reshape(t["shape"])
+    return out
+
+
+def test_tokenize_equals_the_inputs_export_batch_writes(cli, generated, tmp_path):
+    """A one-step tiny run's exported batch (`nashformer export-batch`, 2 scenes, two
+    views each, padded) holds tokenize's arrays under the run's tokenizer config."""
+    import json
+
+    run = tmp_path / "run"
+    cli("train", "--preset", "tiny", "--data", generated, "--out", run, "--steps", 1, "--batch-size", 2)
+    batch = tmp_path / "batch.safetensors"
+    cli("export-batch", "--checkpoint", run, "--data", generated, "--scenes", 2, "--out", batch)
+    exported = _read_safetensors(batch)
+    config = json.loads((run / "config.json").read_text())["model"]["tokenizer"]
+    scenarios = list(nashformer.read_scenarios(generated))[:2]
+    for i, s in enumerate(scenarios):
+        for v, view in enumerate(nashformer.tokenize(s, config)["views"]):
+            row = 2 * i + v
+            a, segments = view["agents"].shape[0], view["map"].shape[0]
+            np.testing.assert_array_equal(exported["input.agents"][row, :a], view["agents"])
+            np.testing.assert_array_equal(exported["input.agents_valid"][row, :a].astype(bool), view["agents_valid"])
+            assert not exported["input.agents_valid"][row, a:].any(), "padding after the view's agents"
+            np.testing.assert_array_equal(exported["input.map"][row, :segments], view["map"])
+            np.testing.assert_array_equal(exported["input.map_valid"][row, :segments].astype(bool), view["map_valid"])
