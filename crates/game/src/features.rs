@@ -75,13 +75,23 @@ impl LaneIndex {
     }
 
     /// The point nearest to `(x, y)` (ties: the earlier point), searched ring by ring of
-    /// cells around the query's cell until no nearer point can remain.
+    /// cells around the query's cell until no nearer point can remain. A query far outside
+    /// the indexed cells (where the rings up to the first point would visit more cells
+    /// than there are points, or cell numbers would not fit an `i32`) scans every point:
+    /// the same answer, in bounded time.
     pub fn nearest(&self, x: f32, y: f32) -> Option<[f32; 3]> {
         if self.points.is_empty() {
             return None;
         }
-        let (cx, cy) = Self::cell(x, y);
         let [x0, y0, x1, y1] = self.bounds;
+        let (fx, fy) = (x / LANE_CELL, y / LANE_CELL);
+        let outside = (x0 as f32 - fx).max(fx - x1 as f32).max(y0 as f32 - fy).max(fy - y1 as f32);
+        let rings_worth_it = (self.points.len() as f32 / 8.0).max(4.0);
+        // NaN (a non-finite query) compares false: scanned too.
+        if outside.partial_cmp(&rings_worth_it) != Some(std::cmp::Ordering::Less) {
+            return self.nearest_by_scan(x, y);
+        }
+        let (cx, cy) = Self::cell(x, y);
         // Rings before `first` and after `last` hold no occupied cell.
         let first = (x0 - cx).max(cx - x1).max(y0 - cy).max(cy - y1).max(0);
         let last = (cx - x0).max(x1 - cx).max(cy - y0).max(y1 - cy);
@@ -108,6 +118,18 @@ impl LaneIndex {
             }
         }
         best.map(|(_, i)| self.points[i as usize])
+    }
+
+    /// [`LaneIndex::nearest`] by looking at every point.
+    fn nearest_by_scan(&self, x: f32, y: f32) -> Option<[f32; 3]> {
+        let mut best: Option<(f32, usize)> = None;
+        for (i, p) in self.points.iter().enumerate() {
+            let d = (p[0] - x).powi(2) + (p[1] - y).powi(2);
+            if best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, i));
+            }
+        }
+        best.map(|(_, i)| self.points[i])
     }
 }
 
@@ -261,5 +283,24 @@ mod tests {
         // point straight along ring 65 is 524 m away.
         let (corner, straight) = ([508.0, 508.0, 0.0], [524.0, 4.0, 1.0]);
         assert_eq!(LaneIndex::new(vec![corner, straight]).nearest(4.0, 4.0), Some(straight));
+    }
+
+    #[test]
+    fn far_queries_are_answered_at_once() {
+        // A query 1e6 m (or 1e30 m) away used to walk every empty ring of 8 m cells up to
+        // the map: minutes for one point. Now a scan: the nearest point, at once.
+        let points: Vec<[f32; 3]> = (0..200).map(|i| [i as f32 * 3.0, (i % 7) as f32, 0.0]).collect();
+        let index = LaneIndex::new(points.clone());
+        let start = std::time::Instant::now();
+        for (x, y) in [(1e6, 0.0), (-1e6, 5e5), (1e30, -1e30), (0.0, f32::MAX)] {
+            let brute = points
+                .iter()
+                .min_by(|a, b| {
+                    ((a[0] - x).powi(2) + (a[1] - y).powi(2)).total_cmp(&((b[0] - x).powi(2) + (b[1] - y).powi(2)))
+                })
+                .copied();
+            assert_eq!(index.nearest(x, y), brute, "query ({x}, {y})");
+        }
+        assert!(start.elapsed().as_secs_f64() < 1.0, "{:?}", start.elapsed());
     }
 }

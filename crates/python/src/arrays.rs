@@ -11,8 +11,34 @@ use crate::errors::value_error;
 
 /// A float32 input: any array-like NumPy can cast to float32.
 pub type Floats<'py> = PyArrayLikeDyn<'py, f32, AllowTypeChange>;
-/// An integer input (cast to int64).
-pub type Ints<'py> = PyArrayLikeDyn<'py, i64, AllowTypeChange>;
+/// An integer input: any array-like of integers (or bools), as int64. Floats are refused,
+/// not truncated.
+pub struct Ints<'py>(PyArrayLikeDyn<'py, i64, AllowTypeChange>);
+
+impl<'py> std::ops::Deref for Ints<'py> {
+    type Target = PyArrayLikeDyn<'py, i64, AllowTypeChange>;
+
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Ints<'py> {
+    type Error = PyErr;
+
+    fn extract(object: pyo3::Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let py = object.py();
+        let array = py.import("numpy")?.getattr("asarray")?.call1((object,))?;
+        let kind: String = array.getattr("dtype")?.getattr("kind")?.extract()?;
+        let size: usize = array.getattr("size")?.extract()?;
+        // An empty list is float64 to NumPy; it holds no value to truncate.
+        if size > 0 && !matches!(kind.as_str(), "i" | "u" | "b") {
+            let dtype = array.getattr("dtype")?.str()?.to_string();
+            return Err(pyo3::exceptions::PyTypeError::new_err(format!("must hold integers, got dtype {dtype}")));
+        }
+        Ok(Ints(array.extract()?))
+    }
+}
 
 /// An input's shape and its values in row-major order: NumPy's own memory where the
 /// array is C-contiguous (no copy), else a copy.
@@ -102,12 +128,6 @@ impl Finite for f32 {
 impl Finite for f64 {
     fn finite(&self) -> bool {
         self.is_finite()
-    }
-}
-
-impl Finite for bool {
-    fn finite(&self) -> bool {
-        true
     }
 }
 

@@ -43,19 +43,29 @@ fn scenario_exception(py: Python<'_>, message: String, at: Option<&RecordLocatio
     err
 }
 
-/// The matching Python exception of an OS error, with this message.
-fn os_exception(kind: std::io::ErrorKind, message: String) -> PyErr {
-    match kind {
-        std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err(message),
-        std::io::ErrorKind::PermissionDenied => PyPermissionError::new_err(message),
-        _ => PyOSError::new_err(message),
+/// The matching Python exception of an OS error: `errno`, `strerror` (this message) and
+/// `filename` set where they are known.
+fn os_exception(error: &std::io::Error, message: String, path: Option<&std::path::Path>) -> PyErr {
+    macro_rules! raise {
+        ($kind:ty) => {
+            match (error.raw_os_error(), path) {
+                (Some(errno), Some(path)) => <$kind>::new_err((errno, message, path.display().to_string())),
+                (Some(errno), None) => <$kind>::new_err((errno, message)),
+                _ => <$kind>::new_err(message),
+            }
+        };
+    }
+    match error.kind() {
+        std::io::ErrorKind::NotFound => raise!(PyFileNotFoundError),
+        std::io::ErrorKind::PermissionDenied => raise!(PyPermissionError),
+        _ => raise!(PyOSError),
     }
 }
 
 /// A scene-crate error as a Python exception (see the module doc).
 pub fn scene_error(py: Python<'_>, error: &SceneError) -> PyErr {
     match error {
-        SceneError::Io { source, .. } => os_exception(source.kind(), error.to_string()),
+        SceneError::Io { source, path } => os_exception(source, source.to_string(), Some(path)),
         _ => scenario_exception(py, error.to_string(), location(error)),
     }
 }
@@ -68,12 +78,12 @@ pub fn app_error(py: Python<'_>, error: &anyhow::Error) -> PyErr {
     for cause in error.chain() {
         if let Some(scene) = cause.downcast_ref::<SceneError>() {
             return match scene {
-                SceneError::Io { source, .. } => os_exception(source.kind(), message),
+                SceneError::Io { source, path } => os_exception(source, message, Some(path)),
                 _ => scenario_exception(py, message, location(scene)),
             };
         }
         if let Some(io) = cause.downcast_ref::<std::io::Error>() {
-            return os_exception(io.kind(), message);
+            return os_exception(io, message, None);
         }
     }
     value_error(message)

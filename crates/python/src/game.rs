@@ -275,6 +275,9 @@ pub fn predicted_histogram<'py>(
     weights: Floats<'py>,
     n_modes: usize,
 ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
+    if n_modes == 0 {
+        return Err(value_error("n_modes: must be at least 1"));
+    }
     let w = checked("weights", &weights, "[K]")?;
     if let Some(i) = w.values.iter().position(|&x| x < 0.0) {
         return Err(value_error(format!("weights[{i}]: {} is negative", w.values[i])));
@@ -325,6 +328,10 @@ pub fn coverage_loss<'py>(
         if let Some(i) = q.iter().position(|&x| x < 0.0) {
             return Err(value_error(format!("q_star[{s}][{i}]: {} is negative", q[i])));
         }
+        let total: f32 = q.iter().sum();
+        if (total - 1.0).abs() > 1e-3 {
+            return Err(value_error(format!("q_star[{s}]: sums to {total}, not 1 (a histogram over the equilibria)")));
+        }
         let row: Vec<usize> = l.values[s * k..(s + 1) * k]
             .iter()
             .enumerate()
@@ -340,9 +347,12 @@ pub fn coverage_loss<'py>(
         targets.push(q);
     }
     let internal = |e: candle_core::Error| value_error(format!("coverage_loss: {e}"));
+    // A copy: the logits may be a live parameter that another thread changes once the
+    // interpreter is released.
+    let logits = z.values.into_owned();
     let (value, grad) = py
         .detach(|| -> candle_core::Result<(f64, Vec<f64>)> {
-            let var = Var::from_slice(&z.values, (b, k), &Device::Cpu)?;
+            let var = Var::from_vec(logits, (b, k), &Device::Cpu)?;
             let loss = nashformer_game::coverage_loss(var.as_tensor(), &scene_labels, &targets, variant)?;
             let grads = loss.backward()?;
             let grad = match grads.get(var.as_tensor()) {
@@ -399,16 +409,7 @@ impl UtilityModel {
             return Err(value_error(format!("dt: {dt} must be a finite number of seconds > 0")));
         }
         let s = &scenario.inner;
-        let pair = match pair {
-            Some((a, b)) => [a, b],
-            None => nashformer_scene::target_pair(s).map_err(|e| crate::errors::scene_error(py, &e))?,
-        };
-        let now = s.current_time_index;
-        for i in pair {
-            if !s.tracks.get(i).and_then(|tr| tr.states.get(now)).is_some_and(|st| st.valid) {
-                return Err(value_error(format!("pair: track {i} is missing or not valid at the current step {now}")));
-            }
-        }
+        let pair = crate::tokens::pair_of(py, s, pair)?;
         let rows: Vec<[Vec<[f32; 2]>; 2]> = (0..t.k)
             .map(|c| {
                 let agent = |a: usize| -> Vec<[f32; 2]> {

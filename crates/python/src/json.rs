@@ -56,6 +56,15 @@ pub fn from_py_json(object: &Bound<'_, PyAny>, what: &str) -> PyResult<Value> {
         let i: i64 = object.extract().map_err(|_| value_error(format!("{what}: an integer beyond 64 bits")))?;
         return Ok(Value::from(i));
     }
+    // NumPy's scalars: np.bool_ (not a Python bool) and integers (through `__index__`).
+    if object.get_type().name()?.to_string().starts_with("bool") {
+        return Ok(Value::Bool(object.is_truthy()?));
+    }
+    if !object.is_instance_of::<PyFloat>() && object.hasattr("__index__")? {
+        if let Ok(i) = object.extract::<i64>() {
+            return Ok(Value::from(i));
+        }
+    }
     if let Ok(f) = object.extract::<f64>() {
         return serde_json::Number::from_f64(f)
             .map(Value::Number)

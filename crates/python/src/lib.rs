@@ -23,6 +23,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<game::MeanShiftResult>()?;
     m.add_class::<game::UtilityModel>()?;
     m.add_function(wrap_pyfunction!(scenario::read_scenarios, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario::_scenario_from_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(tokens::tokenize, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::womd_metrics, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::womd_metrics_from_files, m)?)?;

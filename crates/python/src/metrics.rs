@@ -59,10 +59,11 @@ pub fn womd_metrics<'py>(
     prediction_trajectory: Floats<'py>,
     prediction_score: Floats<'py>,
     ground_truth_trajectory: Floats<'py>,
-    ground_truth_is_valid: PyArrayLikeDyn<'py, bool, AllowTypeChange>,
+    // Read as bytes (0 false, anything else true): a NumPy bool byte is not always 0 or 1.
+    ground_truth_is_valid: PyArrayLikeDyn<'py, u8, AllowTypeChange>,
     prediction_ground_truth_indices: Ints<'py>,
     object_type: Ints<'py>,
-    prediction_ground_truth_indices_mask: Option<PyArrayLikeDyn<'py, bool, AllowTypeChange>>,
+    prediction_ground_truth_indices_mask: Option<PyArrayLikeDyn<'py, u8, AllowTypeChange>>,
     object_id: Option<Ints<'py>>,
     scenario_id: Option<Vec<String>>,
     config: Option<&Bound<'py, PyDict>>,
@@ -202,9 +203,9 @@ struct Batch<'a> {
     trajectories: &'a [f32],
     scores: &'a [f32],
     ground_truth: &'a [f32],
-    valid: &'a [bool],
+    valid: &'a [u8],
     indices: &'a [i64],
-    mask: Option<&'a [bool]>,
+    mask: Option<&'a [u8]>,
     types: &'a [i64],
     ids: Option<&'a [i64]>,
     scenario_id: Option<&'a [String]>,
@@ -217,7 +218,7 @@ impl Batch<'_> {
         let Dims { m, k, n, t, a, t_gt } = self.dims;
         let id_of = |agent: usize| self.ids.map_or(agent as i64, |ids| ids[s * a + agent]);
         let chosen = |p: usize| -> Vec<usize> {
-            (0..n).filter(|&j| self.mask.is_none_or(|mask| mask[(s * m + p) * n + j])).collect()
+            (0..n).filter(|&j| self.mask.is_none_or(|mask| mask[(s * m + p) * n + j] != 0)).collect()
         };
         let mut predicted = vec![false; a];
         let mut predictions = Vec::with_capacity(m);
@@ -252,16 +253,32 @@ impl Batch<'_> {
             predictions.push(JointPrediction { object_ids, modes });
         }
         let mut objects = Vec::with_capacity(a);
+        let mut kept: Vec<(usize, i64)> = Vec::new();
         for (agent, &is_predicted) in predicted.iter().enumerate() {
             let valid = &self.valid[(s * a + agent) * t_gt..][..t_gt];
-            if !is_predicted && !valid.contains(&true) {
+            if !is_predicted && valid.iter().all(|&v| v == 0) {
                 continue;
             }
             let rows = &self.ground_truth[(s * a + agent) * t_gt * 7..][..t_gt * 7];
+            // Named here, by the arrays' indices (the metrics would count kept objects only).
+            if let Some(step) = (0..t_gt).find(|&t| valid[t] != 0 && rows[t * 7..][..7].iter().any(|v| !v.is_finite()))
+            {
+                return Err(format!(
+                    "ground_truth_trajectory[{s}, {agent}, {step}]: a valid state has a non-finite value"
+                ));
+            }
+            let id = id_of(agent);
+            if let Some(earlier) = kept.iter().find(|&&(_, other)| other == id) {
+                return Err(format!(
+                    "object_id[{s}, {agent}]: {id} is also the id of agent {} of the scene",
+                    earlier.0
+                ));
+            }
+            kept.push((agent, id));
             let states = rows
                 .chunks(7)
-                .zip(valid)
-                .map(|(row, &valid)| TrackState {
+                .zip(valid.iter().copied())
+                .map(|(row, valid)| TrackState {
                     x: row[0],
                     y: row[1],
                     length: row[2],
@@ -269,11 +286,11 @@ impl Batch<'_> {
                     heading: row[4],
                     vx: row[5],
                     vy: row[6],
-                    valid,
+                    valid: valid != 0,
                 })
                 .collect();
             let object_type = womd_type(self.types[s * a + agent], [s, agent])?;
-            objects.push(ObjectTrack { object_id: id_of(agent), object_type, states });
+            objects.push(ObjectTrack { object_id: id, object_type, states });
         }
         let scenario_id = self.scenario_id.map_or_else(|| s.to_string(), |names| names[s].clone());
         Ok(ScenarioPredictions { scenario_id, objects, predictions })

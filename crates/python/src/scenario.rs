@@ -3,10 +3,13 @@
 
 use std::path::PathBuf;
 
-use nashformer_scene::{MapFeatureKind, ReadOptions, Scenario as RustScenario, ScenarioReader};
+use nashformer_scene::{
+    decode_scenario, encode_scenario, MapFeatureKind, ReadOptions, RecordLocation, Scenario as RustScenario,
+    ScenarioReader,
+};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 
 use crate::arrays::to_numpy;
 use crate::errors::{app_error, scene_error};
@@ -210,6 +213,12 @@ impl Scenario {
         Py::new(py, lights)
     }
 
+    /// Pickling: the scenario as `Scenario` proto bytes (for `DataLoader` workers).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let rebuild = py.import("nashformer._native")?.getattr("_scenario_from_bytes")?;
+        Ok((rebuild, (PyBytes::new(py, &encode_scenario(&self.inner)),)))
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Scenario(id={:?}, tracks={}, steps={}, map_features={})",
@@ -219,6 +228,13 @@ impl Scenario {
             self.inner.map_features.len()
         )
     }
+}
+
+/// A scenario from `Scenario` proto bytes (what pickling a `Scenario` stores).
+#[pyfunction]
+pub fn _scenario_from_bytes(py: Python<'_>, data: &[u8]) -> PyResult<Scenario> {
+    let at = RecordLocation { path: "<pickle>".into(), record_index: 0, byte_offset: 0 };
+    decode_scenario(data, &at).map(|inner| Scenario { inner }).map_err(|e| scene_error(py, &e))
 }
 
 /// The scenarios of TFRecord files, one at a time, file after file.
@@ -241,7 +257,14 @@ impl ScenarioIterator {
         loop {
             if self.current.is_none() {
                 let Some(file) = self.files.next() else { return Ok(None) };
-                self.current = Some(ScenarioReader::open(&file, self.options).map_err(|e| scene_error(py, &e))?);
+                match ScenarioReader::open(&file, self.options) {
+                    Ok(reader) => self.current = Some(reader),
+                    Err(e) => {
+                        // An error ends the iteration, whichever file it is in.
+                        self.files = Vec::new().into_iter();
+                        return Err(scene_error(py, &e));
+                    }
+                }
             }
             let reader = self.current.as_mut().expect("a reader");
             // Decoding needs no interpreter: other Python threads run meanwhile.
@@ -249,6 +272,8 @@ impl ScenarioIterator {
             match next {
                 Some(Ok(inner)) => return Ok(Some(Scenario { inner })),
                 Some(Err(e)) => {
+                    self.n_skipped += reader.n_skipped();
+                    self.skip_messages.extend(reader.skip_errors().iter().map(ToString::to_string));
                     self.current = None;
                     self.files = Vec::new().into_iter();
                     return Err(scene_error(py, &e));
@@ -268,7 +293,7 @@ impl ScenarioIterator {
         self.n_skipped + self.current.as_ref().map_or(0, ScenarioReader::n_skipped)
     }
 
-    /// Why the first skipped records of each finished file were skipped (at most 64 per file).
+    /// Why the first skipped records of each file read so far were skipped (at most 64 per file).
     #[getter]
     fn skip_errors(&self) -> Vec<String> {
         let mut all = self.skip_messages.clone();

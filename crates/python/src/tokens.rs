@@ -31,6 +31,29 @@ pub fn tokenizer_config(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Token
     serde_json::from_value(value).map_err(|e| value_error(format!("config: {e}")))
 }
 
+/// The target pair: `pair` checked (two distinct tracks, both valid at the current step;
+/// a `ValueError` naming `pair` otherwise), or the scenario's own (`ScenarioError` when it
+/// has none).
+pub fn pair_of(py: Python<'_>, s: &nashformer_scene::Scenario, pair: Option<(usize, usize)>) -> PyResult<[usize; 2]> {
+    let Some((a, b)) = pair else {
+        return nashformer_scene::target_pair(s).map_err(|e| scene_error(py, &e));
+    };
+    let now = s.current_time_index;
+    for i in [a, b] {
+        if !s.tracks.get(i).and_then(|t| t.states.get(now)).is_some_and(|st| st.valid) {
+            return Err(value_error(format!(
+                "pair: track {i} is {} ({} tracks)",
+                if i < s.tracks.len() { format!("not valid at the current step {now}") } else { "out of range".into() },
+                s.tracks.len()
+            )));
+        }
+    }
+    if a == b {
+        return Err(value_error(format!("pair: both targets are track {a}")));
+    }
+    Ok([a, b])
+}
+
 /// One target's view as a dict of arrays.
 fn view_dict<'py>(py: Python<'py>, v: &TargetView, cfg: &TokenizerConfig) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
@@ -68,13 +91,7 @@ pub fn tokenize<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let cfg = tokenizer_config(config)?;
     let s = &scenario.inner;
-    let pair = match pair {
-        Some((a, b)) => [a, b],
-        None => nashformer_scene::target_pair(s).map_err(|e| scene_error(py, &e))?,
-    };
-    if let Some(&bad) = pair.iter().find(|&&t| t >= s.tracks.len()) {
-        return Err(value_error(format!("pair: track index {bad} is out of range ({} tracks)", s.tracks.len())));
-    }
+    let pair = pair_of(py, s, pair)?;
     let tokens = py.detach(|| tokenize_pair(s, pair, &cfg)).map_err(|e| scene_error(py, &e))?;
     let out = PyDict::new(py);
     out.set_item("scenario_id", &tokens.scenario_id)?;

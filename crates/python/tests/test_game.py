@@ -210,6 +210,15 @@ def test_the_utility_model_scores_as_analyze_does(cli, generated, tmp_path):
         np.testing.assert_array_equal(got, f32(expected["scores"]))
     with pytest.raises(FileNotFoundError, match="config.json"):
         nashformer.UtilityModel.load(tmp_path / "nothing_here")
+    # Candidates a thousand kilometres off the map are scored, at once.
+    import time
+
+    start = time.perf_counter()
+    far = model.cumulative_advantages(s, rows + np.float32(1e6))
+    assert far.shape == (4,) and time.perf_counter() - start < 10.0
+    a, _ = s.target_pair
+    with pytest.raises(ValueError, match="pair: both targets"):
+        model.cumulative_advantages(s, rows, pair=(a, a))
 
 
 @pytest.mark.parametrize(
@@ -232,3 +241,12 @@ def test_the_utility_model_scores_as_analyze_does(cli, generated, tmp_path):
 def test_bad_input_is_named(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+def test_histogram_inputs_are_checked():
+    with pytest.raises(ValueError, match=r"q_star\[0\]: sums to"):
+        nashformer.coverage_loss(np.zeros((1, 2)), [[0, 1]], [np.array([0.2, 0.2])])
+    with pytest.raises(ValueError, match="n_modes: must be at least 1"):
+        nashformer.predicted_histogram([], [], 0)
+    with pytest.raises(TypeError, match="(?s)must hold integers.*labels"):
+        nashformer.nes_select(np.zeros((2, 2, 4, 2)), np.ones(2), [0.0, 1.5])

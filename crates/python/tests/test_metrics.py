@@ -150,7 +150,7 @@ def test_the_array_path_equals_the_file_path(generated, tmp_path):
     assert got == expected
 
 
-def test_the_mask_drops_agents_and_default_ids_are_indices(baseline_input):
+def test_an_all_true_mask_and_default_ids_change_nothing(baseline_input):
     _, doc = baseline_input
     arrays = to_arrays(doc)
     full = nashformer.womd_metrics(**arrays)
@@ -158,8 +158,6 @@ def test_the_mask_drops_agents_and_default_ids_are_indices(baseline_input):
     arrays.pop("scenario_id")
     mask = np.ones(arrays["prediction_ground_truth_indices"].shape, bool)
     assert nashformer.womd_metrics(**arrays, prediction_ground_truth_indices_mask=mask) == full
-    mask[:, :, 1] = False  # single-agent predictions now: the numbers change
-    assert nashformer.womd_metrics(**arrays, prediction_ground_truth_indices_mask=mask) != full
 
 
 @pytest.mark.parametrize(
@@ -221,3 +219,71 @@ def test_several_joint_predictions_per_scene_give_the_cli_report(cli, baseline_i
     arrays = to_arrays(doc)
     assert arrays["prediction_trajectory"].shape[1] == 2
     assert nashformer.womd_metrics(**arrays) == expected
+
+
+def test_real_scenes_give_the_cli_report(cli, shared_file, tmp_path):
+    """The cv-braking baseline on the real scenes of real_extra.tfrecord."""
+    out = tmp_path / "real.json"
+    cli("baseline", "--kind", "cv-braking", "--data", shared_file("womd/real_extra.tfrecord"), "--out", out)
+    doc = json.loads(out.read_text())
+    assert len(doc["scenarios"]) > 30
+    assert nashformer.womd_metrics(**to_arrays(doc)) == cli("metrics", "--input", out, parse_json=True)
+
+
+def test_ground_truth_from_scenarios(generated, tmp_path):
+    scenarios = list(nashformer.read_scenarios(generated))
+    predictions = tmp_path / "predictions.jsonl"
+    _predictions_file(scenarios, predictions)
+    records = [json.loads(line) for line in predictions.read_text().splitlines()]
+    traj = np.array([[[m["trajectories"] for m in r["modes"]]] for r in records], np.float32)[..., 4::5, :]
+    score = np.array([[[m["confidence"] for m in r["modes"]]] for r in records], np.float32)
+    pairs = np.array([[s.target_pair] for s in scenarios])
+    gt = nashformer.ground_truth(scenarios)
+    got = nashformer.womd_metrics(prediction_trajectory=traj, prediction_score=score, prediction_ground_truth_indices=pairs, **gt)
+    assert got == nashformer.womd_metrics_from_files(predictions, generated)
+
+
+def test_a_masked_agent_is_a_smaller_joint_prediction(cli, baseline_input, tmp_path):
+    """Masking the second agent scores each prediction as its first agent alone: the CLI's
+    numbers for the same input with one-agent predictions."""
+    _, doc = baseline_input
+    arrays = to_arrays(doc)
+    mask = np.ones(arrays["prediction_ground_truth_indices"].shape, bool)
+    mask[:, :, 1] = False
+    single = json.loads(json.dumps(doc))
+    for s in single["scenarios"]:
+        for p in s["predictions"]:
+            p["object_ids"] = p["object_ids"][:1]
+            for mode in p["joint"]:
+                mode["trajectories"] = mode["trajectories"][:1]
+    path = tmp_path / "single.json"
+    path.write_text(json.dumps(single))
+    expected = cli("metrics", "--input", path, parse_json=True)
+    assert nashformer.womd_metrics(**arrays, prediction_ground_truth_indices_mask=mask) == expected
+
+
+def test_bool_bytes_other_than_one_are_true(baseline_input):
+    arrays = to_arrays(baseline_input[1])
+    bytes_ = arrays["ground_truth_is_valid"].astype(np.uint8) * 2
+    assert nashformer.womd_metrics(**dict(arrays, ground_truth_is_valid=bytes_.view(np.bool_))) == nashformer.womd_metrics(**arrays)
+
+
+def test_floats_are_not_indices(baseline_input):
+    arrays = to_arrays(baseline_input[1])
+    with pytest.raises(TypeError, match="(?s)must hold integers, got dtype float64.*prediction_ground_truth_indices"):
+        nashformer.womd_metrics(**dict(arrays, prediction_ground_truth_indices=arrays["prediction_ground_truth_indices"] + 0.5))
+
+
+def test_bad_values_are_named_by_the_arrays_indices(baseline_input):
+    arrays = to_arrays(baseline_input[1])
+    valid = arrays["ground_truth_is_valid"]
+    b, agent, t = np.argwhere(valid[:, 2:, :])[0] + [0, 2, 0]
+    gt = arrays["ground_truth_trajectory"].copy()
+    gt[b, agent, t, 3] = math.nan
+    with pytest.raises(ValueError, match=rf"ground_truth_trajectory\[{b}, {agent}, {t}\]: a valid state has a non-finite value"):
+        nashformer.womd_metrics(**dict(arrays, ground_truth_trajectory=gt))
+    ids = arrays["object_id"].copy()
+    first, second = np.flatnonzero(valid[0].any(axis=1))[:2]
+    ids[0, second] = ids[0, first]
+    with pytest.raises(ValueError, match=rf"object_id\[0, {second}\]: .* also the id of agent {first}"):
+        nashformer.womd_metrics(**dict(arrays, object_id=ids))

@@ -296,3 +296,59 @@ def test_tokenize_equals_the_inputs_export_batch_writes(cli, generated, tmp_path
             assert not exported["input.agents_valid"][row, a:].any(), "padding after the view's agents"
             np.testing.assert_array_equal(exported["input.map"][row, :segments], view["map"])
             np.testing.assert_array_equal(exported["input.map_valid"][row, :segments].astype(bool), view["map_valid"])
+
+
+@pytest.mark.parametrize("relative", ["womd/real_extra.tfrecord", "womd/motion_data_one_example.tfrecord"])
+def test_tokenize_real_scenes_in_each_targets_frame(shared_file, relative):
+    """The frame check above on real scenes (every one with a target pair)."""
+    n = 0
+    for s in nashformer.read_scenarios(shared_file(relative)):
+        if s.target_pair is None:
+            continue
+        n += 1
+        now = s.current_time_index
+        for v, (me, other) in zip(nashformer.tokenize(s)["views"], [s.target_pair, s.target_pair[::-1]]):
+            x0, y0, _, heading = v["frame"]
+            c, sn = math.cos(heading), math.sin(heading)
+            future = s.tracks[[me, other], now + 1 : now + 81]
+            seen = future[..., 9] == 1.0
+            d = future[..., :2] - np.array([x0, y0])
+            in_frame = np.stack([c * d[..., 0] + sn * d[..., 1], -sn * d[..., 0] + c * d[..., 1]], axis=-1)
+            np.testing.assert_array_equal(v["future_valid"], seen)
+            np.testing.assert_allclose(v["future"][..., :2][seen], in_frame[seen], atol=5e-3)
+            assert v["agent_track_indices"][0] == me
+    assert n > 0
+
+
+@pytest.mark.parametrize("relative", ["womd/motion_data_one_scenario.tfrecord", "womd/motion_data_one_example.tfrecord"])
+def test_scenarios_pickle(shared_file, relative):
+    import pickle
+
+    (s,) = list(nashformer.read_scenarios(shared_file(relative)))
+    back = pickle.loads(pickle.dumps(s))
+    assert back.id == s.id and summary(back) == summary(s)
+    np.testing.assert_array_equal(back.tracks, s.tracks)
+    for kind in s.map_polylines:
+        np.testing.assert_array_equal(back.map_polylines[kind].points, s.map_polylines[kind].points)
+    np.testing.assert_array_equal(back.traffic_lights.state, s.traffic_lights.state)
+
+
+def test_os_errors_carry_errno_and_filename():
+    with pytest.raises(FileNotFoundError) as caught:
+        list(nashformer.read_scenarios("/nonexistent/no_such_file.tfrecord"))
+    assert caught.value.errno == 2 and caught.value.filename == "/nonexistent/no_such_file.tfrecord"
+
+
+def test_a_given_pair_is_checked(shard):
+    s = next(iter(nashformer.read_scenarios(shard)))
+    a, _ = s.target_pair
+    with pytest.raises(ValueError, match="pair: both targets are track"):
+        nashformer.tokenize(s, pair=(a, a))
+    with pytest.raises(ValueError, match="out of range"):
+        nashformer.tokenize(s, pair=(a, 10_000))
+
+
+def test_numpy_scalars_in_a_config(shard):
+    s = next(iter(nashformer.read_scenarios(shard)))
+    tokens = nashformer.tokenize(s, {"max_agents": np.int64(3), "agent_futures": np.bool_(True), "map_center_ahead": np.float32(10.0)})
+    assert tokens["views"][0]["agents"].shape[0] <= 3 and "agents_future" in tokens["views"][0]

@@ -193,3 +193,6 @@ class UtilityModel:
         """A(tau) (eq. 11) of candidates [K, 2, T, 2] (world positions after now): [K]."""
     @property
     def config(self) -> dict: ...
+
+def _scenario_from_bytes(data: bytes) -> Scenario:
+    """A scenario from Scenario proto bytes (what pickling a Scenario stores)."""
