@@ -253,7 +253,7 @@ impl Batch<'_> {
             predictions.push(JointPrediction { object_ids, modes });
         }
         let mut objects = Vec::with_capacity(a);
-        let mut kept: Vec<(usize, i64)> = Vec::new();
+        let mut kept: Vec<(i64, usize)> = Vec::new();
         for (agent, &is_predicted) in predicted.iter().enumerate() {
             let valid = &self.valid[(s * a + agent) * t_gt..][..t_gt];
             if !is_predicted && valid.iter().all(|&v| v == 0) {
@@ -268,13 +268,7 @@ impl Batch<'_> {
                 ));
             }
             let id = id_of(agent);
-            if let Some(earlier) = kept.iter().find(|&&(_, other)| other == id) {
-                return Err(format!(
-                    "object_id[{s}, {agent}]: {id} is also the id of agent {} of the scene",
-                    earlier.0
-                ));
-            }
-            kept.push((agent, id));
+            kept.push((id, agent));
             let states = rows
                 .chunks(7)
                 .zip(valid.iter().copied())
@@ -291,6 +285,13 @@ impl Batch<'_> {
                 .collect();
             let object_type = womd_type(self.types[s * a + agent], [s, agent])?;
             objects.push(ObjectTrack { object_id: id, object_type, states });
+        }
+        // Ids must be unique among the agents kept: named at the first agent (in order)
+        // whose id an earlier one has.
+        kept.sort_unstable();
+        let repeat = kept.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| (w[1].1, w[0].1, w[0].0)).min();
+        if let Some((agent, earlier, id)) = repeat {
+            return Err(format!("object_id[{s}, {agent}]: {id} is also the id of agent {earlier} of the scene"));
         }
         let scenario_id = self.scenario_id.map_or_else(|| s.to_string(), |names| names[s].clone());
         Ok(ScenarioPredictions { scenario_id, objects, predictions })
