@@ -130,7 +130,11 @@ pub fn womd_metrics<'py>(
         // The first bad scene in order is the one named, as one after the other would.
         built.into_iter().collect::<Result<_, String>>().map_err(value_error)?
     };
-    let acc = py.detach(|| score_in_order(&cfg, &scenarios, m)).map_err(|e| value_error(e.to_string()))?;
+    let acc = py.detach(|| score_in_order(&cfg, &scenarios, m)).map_err(|(scene, e)| {
+        // The metrics name kept objects by their position among those kept; name the
+        // arrays' indices instead where the reason is one found here.
+        value_error(scene.and_then(|s| inputs.explain(s)).unwrap_or_else(|| e.to_string()))
+    })?;
     report(py, &acc)
 }
 
@@ -158,16 +162,17 @@ pub fn womd_metrics_from_files<'py>(
 /// of a breakdown's sums, so scenarios are scored in parallel, each on its own, and the
 /// accumulators merged in order: every sum is then formed in the same order as one after
 /// the other. With more, they are scored one after the other.
+/// An error names the first scenario (in order) that the metrics refused.
 fn score_in_order(
     cfg: &MotionMetricsConfig,
     scenarios: &[ScenarioPredictions],
     m: usize,
-) -> nashformer_metrics::Result<MetricsAccumulator> {
+) -> Result<MetricsAccumulator, (Option<usize>, nashformer_metrics::Error)> {
     use rayon::prelude::*;
-    let mut acc = MetricsAccumulator::new(cfg.clone())?;
+    let mut acc = MetricsAccumulator::new(cfg.clone()).map_err(|e| (None, e))?;
     if m > 1 {
-        for scenario in scenarios {
-            acc.add(scenario)?;
+        for (s, scenario) in scenarios.iter().enumerate() {
+            acc.add(scenario).map_err(|e| (Some(s), e))?;
         }
         return Ok(acc);
     }
@@ -179,8 +184,8 @@ fn score_in_order(
             Ok(one)
         })
         .collect();
-    for one in each {
-        acc.merge(&one?);
+    for (s, one) in each.into_iter().enumerate() {
+        acc.merge(&one.map_err(|e| (Some(s), e))?);
     }
     Ok(acc)
 }
@@ -212,6 +217,31 @@ struct Batch<'a> {
 }
 
 impl Batch<'_> {
+    /// Why the metrics refuse scene `s`, by the arrays' indices, where it is a non-finite
+    /// valid ground-truth state or a repeated object id (`None` for anything else).
+    fn explain(&self, s: usize) -> Option<String> {
+        let Dims { a, t_gt, .. } = self.dims;
+        let mut ids: Vec<(i64, usize)> = Vec::new();
+        for agent in 0..a {
+            let valid = &self.valid[(s * a + agent) * t_gt..][..t_gt];
+            let rows = &self.ground_truth[(s * a + agent) * t_gt * 7..][..t_gt * 7];
+            let bad = (0..t_gt).find(|&t| valid[t] != 0 && rows[t * 7..][..7].iter().any(|v| !v.is_finite()));
+            if let Some(step) = bad {
+                return Some(format!(
+                    "ground_truth_trajectory[{s}, {agent}, {step}]: a valid state has a non-finite value"
+                ));
+            }
+            if valid.iter().any(|&v| v != 0) {
+                ids.push((self.ids.map_or(agent as i64, |ids| ids[s * a + agent]), agent));
+            }
+        }
+        ids.sort_unstable();
+        let repeat = ids.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| (w[1].1, w[0].1, w[0].0)).min();
+        repeat.map(|(agent, earlier, id)| {
+            format!("object_id[{s}, {agent}]: {id} is also the id of agent {earlier} of the scene")
+        })
+    }
+
     /// Scene `s` as the metrics read it. Agents never valid and in none of its joint
     /// predictions (the padding of a batch) are left out: they are nobody's obstacle.
     fn scene(&self, s: usize) -> Result<ScenarioPredictions, String> {
@@ -253,22 +283,13 @@ impl Batch<'_> {
             predictions.push(JointPrediction { object_ids, modes });
         }
         let mut objects = Vec::with_capacity(a);
-        let mut kept: Vec<(i64, usize)> = Vec::new();
         for (agent, &is_predicted) in predicted.iter().enumerate() {
             let valid = &self.valid[(s * a + agent) * t_gt..][..t_gt];
             if !is_predicted && valid.iter().all(|&v| v == 0) {
                 continue;
             }
             let rows = &self.ground_truth[(s * a + agent) * t_gt * 7..][..t_gt * 7];
-            // Named here, by the arrays' indices (the metrics would count kept objects only).
-            if let Some(step) = (0..t_gt).find(|&t| valid[t] != 0 && rows[t * 7..][..7].iter().any(|v| !v.is_finite()))
-            {
-                return Err(format!(
-                    "ground_truth_trajectory[{s}, {agent}, {step}]: a valid state has a non-finite value"
-                ));
-            }
             let id = id_of(agent);
-            kept.push((id, agent));
             let states = rows
                 .chunks(7)
                 .zip(valid.iter().copied())
@@ -285,13 +306,6 @@ impl Batch<'_> {
                 .collect();
             let object_type = womd_type(self.types[s * a + agent], [s, agent])?;
             objects.push(ObjectTrack { object_id: id, object_type, states });
-        }
-        // Ids must be unique among the agents kept: named at the first agent (in order)
-        // whose id an earlier one has.
-        kept.sort_unstable();
-        let repeat = kept.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| (w[1].1, w[0].1, w[0].0)).min();
-        if let Some((agent, earlier, id)) = repeat {
-            return Err(format!("object_id[{s}, {agent}]: {id} is also the id of agent {earlier} of the scene"));
         }
         let scenario_id = self.scenario_id.map_or_else(|| s.to_string(), |names| names[s].clone());
         Ok(ScenarioPredictions { scenario_id, objects, predictions })
