@@ -10,6 +10,10 @@ Needs numpy and the package (`pip install ./crates/python`) in the interpreter t
 it, and the `nashformer` command (`cargo build --release`):
 
     python scripts/python_metrics_speed.py [--scenes 500] [--bin target/release/nashformer]
+
+With `--tf-op`, also times the Waymo toolkit's TensorFlow op (`motion_metrics`) on the
+same arrays in the same run: run it with the interpreter of scripts/womd_metrics_check.py's
+virtual environment (its top says how to make it) with the package installed there too.
 """
 
 import argparse
@@ -61,6 +65,7 @@ def main():
     parser.add_argument("--bin", default="target/release/nashformer")
     parser.add_argument("--data", help="score these scenario files (e.g. real WOMD) instead of generated scenes")
     parser.add_argument("--repeat", type=int, default=1, help="score the scenes this many times in one call")
+    parser.add_argument("--tf-op", action="store_true", help="also time the toolkit's TF op on the same arrays")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         data, predictions = Path(tmp) / "data", Path(tmp) / "cv.json"
@@ -89,7 +94,38 @@ def main():
     print(f"{b} scenes, {inputs['ground_truth_trajectory'].shape[1]} agent slots each: "
           f"womd_metrics {best * 1e3:.1f} ms = {b / best:,.0f} scenes/s (best of 20); "
           f"`nashformer metrics --input` {cli_s:.2f} s with its JSON parse; equal results")
-    print(json.dumps({"scenes": b, "womd_metrics_scenes_per_s": round(b / best), "cli_seconds": round(cli_s, 3)}))
+    line = {"scenes": b, "womd_metrics_scenes_per_s": round(b / best), "cli_seconds": round(cli_s, 3)}
+    if args.tf_op:
+        op_best = time_tf_op(inputs)
+        print(f"the toolkit's TF op on the same arrays: {op_best * 1e3:.1f} ms = {b / op_best:,.0f} scenes/s "
+              f"(best of 5); womd_metrics is {op_best / best:.0f}x faster")
+        line.update({"tf_op_scenes_per_s": round(b / op_best, 1), "speedup": round(op_best / best, 1)})
+    print(json.dumps(line))
+
+
+def time_tf_op(inputs):
+    """The best of 5 times of the toolkit's `motion_metrics` op on the same arrays."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from womd_metrics_check import toolkit
+
+    tk, why = toolkit()
+    if tk is None:
+        sys.exit(f"--tf-op: the toolkit is not importable here ({why}); see scripts/womd_metrics_check.py")
+    py_metrics_ops, _, config = tk
+    arguments = dict(
+        prediction_trajectory=inputs["prediction_trajectory"], prediction_score=inputs["prediction_score"],
+        ground_truth_trajectory=inputs["ground_truth_trajectory"], ground_truth_is_valid=inputs["ground_truth_is_valid"],
+        prediction_ground_truth_indices=inputs["prediction_ground_truth_indices"],
+        prediction_ground_truth_indices_mask=np.ones(inputs["prediction_ground_truth_indices"].shape, bool),
+        object_type=inputs["object_type"], object_id=inputs["object_id"],
+        scenario_id=np.asarray(inputs["scenario_id"]), config=config.SerializeToString())
+    times = []
+    for _ in range(5):
+        start = time.perf_counter()
+        values = py_metrics_ops.motion_metrics(**arguments)
+        [v.numpy() for v in values]
+        times.append(time.perf_counter() - start)
+    return min(times)
 
 
 if __name__ == "__main__":
