@@ -12,8 +12,8 @@ cd "$(dirname "$0")/.."
 cargo test --workspace
 
 under_ci() { [[ "$(echo "${CI:-}" | tr '[:upper:]' '[:lower:]')" =~ ^(true|1|yes)$ ]]; }
-if ! command -v python3 > /dev/null || ! python3 -c 'import sys, venv; sys.exit(sys.version_info < (3, 9))' 2> /dev/null; then
-    echo "SKIPPED: the Python package's tests need python3 >= 3.9 with venv"
+if ! command -v python3 > /dev/null || ! python3 -c 'import sys, venv, ensurepip; sys.exit(sys.version_info < (3, 9))' 2> /dev/null; then
+    echo "SKIPPED: the Python package's tests need python3 >= 3.9 with venv and ensurepip (Debian: python3-venv)"
     if under_ci; then exit 1; fi
     exit 0
 fi
