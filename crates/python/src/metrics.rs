@@ -121,6 +121,10 @@ pub fn womd_metrics<'py>(
         types: &types.values,
         ids: ids.as_deref(),
         scenario_id: scenario_id.as_deref(),
+        obstacle_steps: std::iter::once(cfg.track_history_samples)
+            .chain((0..cfg.n_prediction_steps()).map(|p| cfg.track_step(p)))
+            .filter(|&ts| ts < t_gt)
+            .collect(),
     };
     // Scenes are built in parallel from NumPy's memory, with the interpreter held so that
     // no Python code can change it meanwhile.
@@ -130,11 +134,7 @@ pub fn womd_metrics<'py>(
         // The first bad scene in order is the one named, as one after the other would.
         built.into_iter().collect::<Result<_, String>>().map_err(value_error)?
     };
-    let acc = py.detach(|| score_in_order(&cfg, &scenarios, m)).map_err(|(scene, e)| {
-        // The metrics name kept objects by their position among those kept; name the
-        // arrays' indices instead where the reason is one found here.
-        value_error(scene.and_then(|s| inputs.explain(s)).unwrap_or_else(|| e.to_string()))
-    })?;
+    let acc = py.detach(|| score_in_order(&cfg, &scenarios, m)).map_err(|(_, e)| value_error(e.to_string()))?;
     report(py, &acc)
 }
 
@@ -214,36 +214,16 @@ struct Batch<'a> {
     types: &'a [i64],
     ids: Option<&'a [i64]>,
     scenario_id: Option<&'a [String]>,
+    /// The track steps the metrics read of an obstacle: the current one first, then each
+    /// prediction step's.
+    obstacle_steps: Vec<usize>,
 }
 
 impl Batch<'_> {
-    /// Why the metrics refuse scene `s`, by the arrays' indices, where it is a non-finite
-    /// valid ground-truth state or a repeated object id (`None` for anything else).
-    fn explain(&self, s: usize) -> Option<String> {
-        let Dims { a, t_gt, .. } = self.dims;
-        let mut ids: Vec<(i64, usize)> = Vec::new();
-        for agent in 0..a {
-            let valid = &self.valid[(s * a + agent) * t_gt..][..t_gt];
-            let rows = &self.ground_truth[(s * a + agent) * t_gt * 7..][..t_gt * 7];
-            let bad = (0..t_gt).find(|&t| valid[t] != 0 && rows[t * 7..][..7].iter().any(|v| !v.is_finite()));
-            if let Some(step) = bad {
-                return Some(format!(
-                    "ground_truth_trajectory[{s}, {agent}, {step}]: a valid state has a non-finite value"
-                ));
-            }
-            if valid.iter().any(|&v| v != 0) {
-                ids.push((self.ids.map_or(agent as i64, |ids| ids[s * a + agent]), agent));
-            }
-        }
-        ids.sort_unstable();
-        let repeat = ids.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| (w[1].1, w[0].1, w[0].0)).min();
-        repeat.map(|(agent, earlier, id)| {
-            format!("object_id[{s}, {agent}]: {id} is also the id of agent {earlier} of the scene")
-        })
-    }
-
-    /// Scene `s` as the metrics read it. Agents never valid and in none of its joint
-    /// predictions (the padding of a batch) are left out: they are nobody's obstacle.
+    /// Scene `s` as the metrics read it, with only what they read: the agents of its joint
+    /// predictions whole, the others valid at the current step (obstacles) at the current
+    /// and the predicted steps, the rest (never an obstacle; a batch's padding) left out.
+    /// The numbers are those of every agent given whole.
     fn scene(&self, s: usize) -> Result<ScenarioPredictions, String> {
         let Dims { m, k, n, t, a, t_gt } = self.dims;
         let id_of = |agent: usize| self.ids.map_or(agent as i64, |ids| ids[s * a + agent]);
@@ -282,30 +262,54 @@ impl Batch<'_> {
                 .collect();
             predictions.push(JointPrediction { object_ids, modes });
         }
+        let state = |row: &[f32], valid: bool| TrackState {
+            x: row[0],
+            y: row[1],
+            length: row[2],
+            width: row[3],
+            heading: row[4],
+            vx: row[5],
+            vy: row[6],
+            valid,
+        };
         let mut objects = Vec::with_capacity(a);
+        let mut ids: Vec<(i64, usize)> = Vec::with_capacity(a);
         for (agent, &is_predicted) in predicted.iter().enumerate() {
             let valid = &self.valid[(s * a + agent) * t_gt..][..t_gt];
-            if !is_predicted && valid.iter().all(|&v| v == 0) {
-                continue;
-            }
             let rows = &self.ground_truth[(s * a + agent) * t_gt * 7..][..t_gt * 7];
+            // The metrics' own rule, checked here for every agent (also those left out
+            // below) and named by the arrays' indices.
+            let bad = (0..t_gt).find(|&t| valid[t] != 0 && rows[t * 7..][..7].iter().any(|v| !v.is_finite()));
+            if let Some(step) = bad {
+                return Err(format!(
+                    "ground_truth_trajectory[{s}, {agent}, {step}]: a valid state has a non-finite value"
+                ));
+            }
             let id = id_of(agent);
-            let states = rows
-                .chunks(7)
-                .zip(valid.iter().copied())
-                .map(|(row, valid)| TrackState {
-                    x: row[0],
-                    y: row[1],
-                    length: row[2],
-                    width: row[3],
-                    heading: row[4],
-                    vx: row[5],
-                    vy: row[6],
-                    valid: valid != 0,
-                })
-                .collect();
+            if is_predicted || valid.iter().any(|&v| v != 0) {
+                ids.push((id, agent));
+            }
+            let states: Vec<TrackState> = if is_predicted {
+                rows.chunks(7).zip(valid).map(|(row, &v)| state(row, v != 0)).collect()
+            } else if self.obstacle_steps.first().is_some_and(|&now| valid[now] != 0) {
+                // An obstacle: the metrics read it at the current step and the predicted
+                // steps only; its other states stay invalid (never read).
+                let mut states = vec![TrackState::default(); t_gt];
+                for &ts in &self.obstacle_steps {
+                    states[ts] = state(&rows[ts * 7..][..7], valid[ts] != 0);
+                }
+                states
+            } else {
+                // Not valid now and in no prediction: nobody's obstacle, never scored.
+                continue;
+            };
             let object_type = womd_type(self.types[s * a + agent], [s, agent])?;
             objects.push(ObjectTrack { object_id: id, object_type, states });
+        }
+        ids.sort_unstable();
+        let repeat = ids.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| (w[1].1, w[0].1, w[0].0)).min();
+        if let Some((agent, earlier, id)) = repeat {
+            return Err(format!("object_id[{s}, {agent}]: {id} is also the id of agent {earlier} of the scene"));
         }
         let scenario_id = self.scenario_id.map_or_else(|| s.to_string(), |names| names[s].clone());
         Ok(ScenarioPredictions { scenario_id, objects, predictions })
