@@ -32,28 +32,35 @@ TYPE_CODES = {"unset": 0, "vehicle": 1, "pedestrian": 2, "cyclist": 3, "other": 
 
 
 def arrays(doc):
-    """The metrics input's scenarios as the op's arrays, objects padded with invalid rows."""
+    """A `nashformer metrics --input` document as the op's arrays: B scenarios, M joint
+    predictions of N agents with K modes of T steps, every scenario's objects padded to
+    the most (A) with never-valid rows and unique negative ids. The tests use it too."""
     scenes = doc["scenarios"]
-    b, a = len(scenes), max(len(s["objects"]) for s in scenes)
-    k, t = 6, 16
-    gt = np.zeros((b, a, 91, 7), np.float32)
-    valid = np.zeros((b, a, 91), bool)
+    b = len(scenes)
+    a = max(len(s["objects"]) for s in scenes)
+    t_gt = len(scenes[0]["objects"][0]["states"])
+    m = max(len(s["predictions"]) for s in scenes)
+    k = max(len(p["joint"]) for s in scenes for p in s["predictions"])
+    n = len(scenes[0]["predictions"][0]["object_ids"])
+    t = len(scenes[0]["predictions"][0]["joint"][0]["trajectories"][0])
+    gt = np.zeros((b, a, t_gt, 7), np.float32)
+    valid = np.zeros((b, a, t_gt), bool)
     types = np.zeros((b, a), np.int64)
     ids = np.zeros((b, a), np.int64)
-    traj = np.zeros((b, 1, k, 2, t, 2), np.float32)
-    score = np.zeros((b, 1, k), np.float32)
-    index = np.zeros((b, 1, 2), np.int64)
+    traj = np.zeros((b, m, k, n, t, 2), np.float32)
+    score = np.zeros((b, m, k), np.float32)
+    index = np.zeros((b, m, n), np.int64)
     for i, s in enumerate(scenes):
         for j, o in enumerate(s["objects"]):
             rows = np.array([[float(v) for v in row] for row in o["states"]])
             gt[i, j], valid[i, j] = rows[:, :7], rows[:, 7] == 1.0
             types[i, j], ids[i, j] = TYPE_CODES[o["object_type"]], o["object_id"]
         ids[i, len(s["objects"]):] = -1 - np.arange(a - len(s["objects"]))
-        (pred,) = s["predictions"]
-        index[i, 0] = [list(ids[i]).index(o) for o in pred["object_ids"]]
-        for c, mode in enumerate(pred["joint"]):
-            score[i, 0, c] = mode["confidence"]
-            traj[i, 0, c] = np.array(mode["trajectories"], np.float32)
+        for p, pred in enumerate(s["predictions"]):
+            index[i, p] = [list(ids[i]).index(o) for o in pred["object_ids"]]
+            for c, mode in enumerate(pred["joint"]):
+                score[i, p, c] = mode["confidence"]
+                traj[i, p, c] = np.array(mode["trajectories"], np.float32)
     return dict(prediction_trajectory=traj, prediction_score=score, ground_truth_trajectory=gt,
                 ground_truth_is_valid=valid, prediction_ground_truth_indices=index, object_type=types,
                 object_id=ids, scenario_id=[s["scenario_id"] for s in scenes])

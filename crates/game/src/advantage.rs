@@ -35,6 +35,13 @@ fn path_states(start: &Kinematic, path: &[[f32; 2]], dt: f32) -> Vec<Kinematic> 
     out
 }
 
+/// Joint candidates given flat, `[K, 2, T, 2]` row-major, as [`cumulative_advantages`]
+/// takes them: `[K][2][T]` positions.
+pub fn joint_candidates(flat: &[f32], n_steps: usize) -> Vec<[Vec<[f32; 2]>; 2]> {
+    let agent = |rows: &[f32]| -> Vec<[f32; 2]> { rows.chunks_exact(2).map(|p| [p[0], p[1]]).collect() };
+    flat.chunks_exact(2 * n_steps * 2).map(|c| [agent(&c[..n_steps * 2]), agent(&c[n_steps * 2..])]).collect()
+}
+
 /// Cumulative advantages of K candidates for the target pair of `scenario`.
 ///
 /// # Shapes

@@ -28,7 +28,7 @@ mod mean_shift;
 mod reference;
 mod utility;
 
-pub use advantage::cumulative_advantages;
+pub use advantage::{cumulative_advantages, joint_candidates};
 pub use coverage_loss::coverage_loss;
 pub use error::{Error, Result};
 pub use labels::{nearest_modes, predicted_histogram, target_histogram, AdvantageScale, PredictedHistogram};

@@ -11,6 +11,8 @@ use crate::errors::value_error;
 
 /// A float32 input: any array-like NumPy can cast to float32.
 pub type Floats<'py> = PyArrayLikeDyn<'py, f32, AllowTypeChange>;
+/// A float64 input.
+pub type Doubles<'py> = PyArrayLikeDyn<'py, f64, AllowTypeChange>;
 /// An integer input: any array-like of integers (or bools), as int64. Floats are refused,
 /// not truncated.
 pub struct Ints<'py>(PyArrayLikeDyn<'py, i64, AllowTypeChange>);
@@ -128,12 +130,6 @@ impl Finite for f32 {
 impl Finite for f64 {
     fn finite(&self) -> bool {
         self.is_finite()
-    }
-}
-
-impl Finite for i64 {
-    fn finite(&self) -> bool {
-        true
     }
 }
 

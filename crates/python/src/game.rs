@@ -9,8 +9,9 @@ use nashformer_game::{KernelWeights, MeanShift, Mode, PredictedHistogram};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 
-use crate::arrays::{checked, require_shape, to_numpy, Floats, Ints};
+use crate::arrays::{checked, require_shape, to_numpy, values_of, Doubles, Floats, Ints};
 use crate::errors::{app_error, value_error};
+use crate::json::option;
 use crate::scenario::Scenario;
 
 /// `[K, I, T, 2]` trajectories checked, with their sizes.
@@ -46,7 +47,7 @@ pub fn per_sample(name: &str, array: &Floats<'_>, k: usize) -> PyResult<Vec<f32>
 
 /// `[K]` labels named `name`, each below `n_modes` when given.
 pub fn labels(name: &str, array: &Ints<'_>, k: usize, n_modes: Option<usize>) -> PyResult<Vec<usize>> {
-    let c = checked(name, array, "[K]")?;
+    let c = values_of(name, array, "[K]")?;
     if c.shape[0] != k {
         return Err(value_error(format!("{name}: has {} labels for K = {k} trajectories", c.shape[0])));
     }
@@ -125,15 +126,6 @@ impl MeanShiftResult {
     }
 }
 
-fn kernel_weights(kernel: &str) -> PyResult<KernelWeights> {
-    match kernel {
-        "advantages" => Ok(KernelWeights::Advantages),
-        "standardized" => Ok(KernelWeights::Standardized),
-        "flat" => Ok(KernelWeights::Flat),
-        _ => Err(value_error(format!("kernel: {kernel:?} is not one of \"advantages\", \"standardized\", \"flat\""))),
-    }
-}
-
 /// Mean Shift over K joint candidates (paper eq. 12): every candidate seeds a walker that
 /// moves to the weighted mean of the candidates whose endpoints lie within `bandwidth`
 /// (m, mean over agents of the endpoint distance) until it stops; converged points closer
@@ -155,7 +147,7 @@ pub fn mean_shift(
 ) -> PyResult<MeanShiftResult> {
     let t = self::trajectories("trajectories", &trajectories)?;
     let scores = per_sample("scores", &scores, t.k)?;
-    let weights = kernel_weights(kernel)?;
+    let weights: KernelWeights = option("kernel", kernel)?;
     let mut params = MeanShift::params(bandwidth).max_iters(max_iters).tol(tol);
     if let Some(r) = merge_radius {
         params = params.merge_radius(r);
@@ -256,12 +248,7 @@ pub fn target_histogram<'py>(
     if !rho.is_finite() {
         return Err(value_error(format!("rho: {rho} is not finite")));
     }
-    let scaled = match scale {
-        "raw" => nashformer_game::AdvantageScale::Raw,
-        "standardized" => nashformer_game::AdvantageScale::Standardized,
-        _ => return Err(value_error(format!("scale: {scale:?} is not \"raw\" or \"standardized\""))),
-    }
-    .apply(&c.values);
+    let scaled = option::<nashformer_game::AdvantageScale>("scale", scale)?.apply(&c.values);
     let q = nashformer_game::target_histogram(&scaled, rho);
     to_numpy(py, &[q.len()], q)
 }
@@ -287,14 +274,6 @@ pub fn predicted_histogram<'py>(
     to_numpy(py, &[q.len()], q)
 }
 
-fn predicted_variant(variant: &str) -> PyResult<PredictedHistogram> {
-    match variant {
-        "summed_probabilities" => Ok(PredictedHistogram::SummedProbabilities),
-        "summed_logits" => Ok(PredictedHistogram::SummedLogits),
-        _ => Err(value_error(format!("variant: {variant:?} is not \"summed_probabilities\" or \"summed_logits\""))),
-    }
-}
-
 /// The coverage loss `L_cov = mean_b KL(q_b || q*_b)` (paper eq. 17) and its gradient with
 /// respect to the logits, in float64: `(value, grad [B, K])`. `labels[b, k]` is candidate
 /// k's equilibrium, `q_star[b]` scene b's target histogram `[M_b]`.
@@ -302,18 +281,18 @@ fn predicted_variant(variant: &str) -> PyResult<PredictedHistogram> {
 #[pyo3(signature = (logits, labels, q_star, variant = "summed_probabilities"))]
 pub fn coverage_loss<'py>(
     py: Python<'py>,
-    logits: PyArrayLikeDynF64<'py>,
+    logits: Doubles<'py>,
     labels: Ints<'py>,
     q_star: Vec<Floats<'py>>,
     variant: &str,
 ) -> PyResult<(f64, Bound<'py, PyArrayDyn<f64>>)> {
-    let variant = predicted_variant(variant)?;
+    let variant: PredictedHistogram = option("variant", variant)?;
     let z = checked("logits", &logits, "[B, K]")?;
     let [b, k] = z.shape[..] else { unreachable!("two axes checked") };
     if b == 0 || k == 0 {
         return Err(value_error(format!("logits: has shape {:?}, expected [B, K] with B, K >= 1", z.shape)));
     }
-    let l = checked("labels", &labels, "[B, K]")?;
+    let l = values_of("labels", &labels, "[B, K]")?;
     require_shape("labels", "[B, K]", &l.shape, &[b, k])?;
     if q_star.len() != b {
         return Err(value_error(format!("q_star: has {} histograms for B = {b} scenes", q_star.len())));
@@ -365,9 +344,6 @@ pub fn coverage_loss<'py>(
     Ok((value, to_numpy(py, &[b, k], grad)?))
 }
 
-/// A float64 input.
-pub type PyArrayLikeDynF64<'py> = numpy::PyArrayLikeDyn<'py, f64, numpy::AllowTypeChange>;
-
 /// A trained utility model (the game module's advantage model, paper eq. 10).
 #[pyclass(module = "nashformer", frozen)]
 pub struct UtilityModel {
@@ -410,15 +386,7 @@ impl UtilityModel {
         }
         let s = &scenario.inner;
         let pair = crate::tokens::pair_of(py, s, pair)?;
-        let rows: Vec<[Vec<[f32; 2]>; 2]> = (0..t.k)
-            .map(|c| {
-                let agent = |a: usize| -> Vec<[f32; 2]> {
-                    let base = (c * 2 + a) * t.steps * 2;
-                    t.values[base..base + t.steps * 2].chunks(2).map(|p| [p[0], p[1]]).collect()
-                };
-                [agent(0), agent(1)]
-            })
-            .collect();
+        let rows = nashformer_game::joint_candidates(&t.values, t.steps);
         let scores = py
             .detach(|| nashformer_game::cumulative_advantages(&self.model, s, pair, &rows, dt, &Device::Cpu))
             .map_err(|e| value_error(format!("cumulative_advantages: {e}")))?;

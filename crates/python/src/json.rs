@@ -15,6 +15,12 @@ pub fn to_value(value: &impl serde::Serialize) -> PyResult<Value> {
     serde_json::from_str(&text).map_err(|e| value_error(format!("internal: {e}")))
 }
 
+/// One of the project's enum options by the name its configs use (`"flat"`,
+/// `"summed_logits"`, ...); `what` names the argument in the error, which lists the names.
+pub fn option<T: serde::de::DeserializeOwned>(what: &str, name: &str) -> PyResult<T> {
+    serde_json::from_value(Value::String(name.to_string())).map_err(|e| value_error(format!("{what}: {e}")))
+}
+
 /// A JSON value as Python objects (`null` as `None`).
 pub fn to_py<'py>(py: Python<'py>, value: &Value) -> PyResult<Bound<'py, PyAny>> {
     Ok(match value {

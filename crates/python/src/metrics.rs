@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 
 use nashformer_metrics::womd::{
-    JointMode, JointPrediction, MetricsAccumulator, MotionMetricsConfig, ObjectTrack, ObjectType, ScenarioPredictions,
-    TrackState,
+    JointMode, JointPrediction, MetricsAccumulator, MetricsReport, MotionMetricsConfig, ObjectTrack, ObjectType,
+    ScenarioPredictions, TrackState,
 };
 use numpy::{AllowTypeChange, PyArrayLikeDyn};
 use pyo3::prelude::*;
@@ -38,9 +38,9 @@ fn womd_type(code: i64, at: [usize; 2]) -> Result<ObjectType, String> {
     })
 }
 
-/// The report of an accumulator as Python objects.
-fn report<'py>(py: Python<'py>, acc: &MetricsAccumulator) -> PyResult<Bound<'py, PyAny>> {
-    to_py(py, &to_value(&acc.report())?)
+/// A report as Python objects, as the CLI prints it.
+fn report<'py>(py: Python<'py>, report: &MetricsReport) -> PyResult<Bound<'py, PyAny>> {
+    to_py(py, &to_value(report)?)
 }
 
 /// The WOMD joint metrics of a batch in the official metrics op's layout (B scenarios,
@@ -85,7 +85,7 @@ pub fn womd_metrics<'py>(
     }
     let valid = values_of("ground_truth_is_valid", &ground_truth_is_valid, "[B, A, T_gt]")?;
     require_shape("ground_truth_is_valid", "[B, A, T_gt]", &valid.shape, &[b, a, t_gt])?;
-    let indices = checked("prediction_ground_truth_indices", &prediction_ground_truth_indices, "[B, M, N]")?;
+    let indices = values_of("prediction_ground_truth_indices", &prediction_ground_truth_indices, "[B, M, N]")?;
     require_shape("prediction_ground_truth_indices", "[B, M, N]", &indices.shape, &[b, m, n])?;
     let mask = match &prediction_ground_truth_indices_mask {
         None => None,
@@ -95,12 +95,12 @@ pub fn womd_metrics<'py>(
             Some(mask.values)
         }
     };
-    let types = checked("object_type", &object_type, "[B, A]")?;
+    let types = values_of("object_type", &object_type, "[B, A]")?;
     require_shape("object_type", "[B, A]", &types.shape, &[b, a])?;
     let ids = match &object_id {
         None => None,
         Some(ids) => {
-            let ids = checked("object_id", ids, "[B, A]")?;
+            let ids = values_of("object_id", ids, "[B, A]")?;
             require_shape("object_id", "[B, A]", &ids.shape, &[b, a])?;
             Some(ids.values)
         }
@@ -134,8 +134,8 @@ pub fn womd_metrics<'py>(
         // The first bad scene in order is the one named, as one after the other would.
         built.into_iter().collect::<Result<_, String>>().map_err(value_error)?
     };
-    let acc = py.detach(|| score_in_order(&cfg, &scenarios, m)).map_err(|(_, e)| value_error(e.to_string()))?;
-    report(py, &acc)
+    let acc = py.detach(|| score_in_order(&cfg, &scenarios, m)).map_err(|e| value_error(e.to_string()))?;
+    report(py, &acc.report())
 }
 
 /// The WOMD joint metrics of a predictions file (`nashformer predict`'s JSON lines, or
@@ -153,7 +153,7 @@ pub fn womd_metrics_from_files<'py>(
     let scored = py
         .detach(|| nashformer_train::predict::score::score_predictions(&predictions, &scenarios.0, cfg))
         .map_err(|e| app_error(py, &e))?;
-    to_py(py, &to_value(&scored.report)?)
+    report(py, &scored.report)
 }
 
 /// The scenarios' metrics, to the bit what scoring them one after the other in this
@@ -161,18 +161,18 @@ pub fn womd_metrics_from_files<'py>(
 /// scenario (WOMD's interactive challenge), each scenario adds at most one value to each
 /// of a breakdown's sums, so scenarios are scored in parallel, each on its own, and the
 /// accumulators merged in order: every sum is then formed in the same order as one after
-/// the other. With more, they are scored one after the other.
-/// An error names the first scenario (in order) that the metrics refused.
+/// the other. With more, they are scored one after the other. An error is the first
+/// refused scenario's (in order); its message names the scenario.
 fn score_in_order(
     cfg: &MotionMetricsConfig,
     scenarios: &[ScenarioPredictions],
     m: usize,
-) -> Result<MetricsAccumulator, (Option<usize>, nashformer_metrics::Error)> {
+) -> nashformer_metrics::Result<MetricsAccumulator> {
     use rayon::prelude::*;
-    let mut acc = MetricsAccumulator::new(cfg.clone()).map_err(|e| (None, e))?;
+    let mut acc = MetricsAccumulator::new(cfg.clone())?;
     if m > 1 {
-        for (s, scenario) in scenarios.iter().enumerate() {
-            acc.add(scenario).map_err(|e| (Some(s), e))?;
+        for scenario in scenarios {
+            acc.add(scenario)?;
         }
         return Ok(acc);
     }
@@ -184,8 +184,8 @@ fn score_in_order(
             Ok(one)
         })
         .collect();
-    for (s, one) in each.into_iter().enumerate() {
-        acc.merge(&one.map_err(|e| (Some(s), e))?);
+    for one in each {
+        acc.merge(&one?);
     }
     Ok(acc)
 }

@@ -272,22 +272,16 @@ impl ScenarioIterator {
             match next {
                 Some(Ok(inner)) => return Ok(Some(Scenario { inner })),
                 Some(Err(e)) => {
-                    self.n_skipped += reader.n_skipped();
-                    self.skip_messages.extend(reader.skip_errors().iter().map(ToString::to_string));
-                    self.current = None;
+                    self.finish_file();
                     self.files = Vec::new().into_iter();
                     return Err(scene_error(py, &e));
                 }
-                None => {
-                    self.n_skipped += reader.n_skipped();
-                    self.skip_messages.extend(reader.skip_errors().iter().map(ToString::to_string));
-                    self.current = None;
-                }
+                None => self.finish_file(),
             }
         }
     }
 
-    /// Records skipped as corrupt so far (with `skip_corrupt=True`), in the files finished.
+    /// Records skipped as corrupt so far (with `skip_corrupt=True`).
     #[getter]
     fn n_skipped(&self) -> u64 {
         self.n_skipped + self.current.as_ref().map_or(0, ScenarioReader::n_skipped)
@@ -301,6 +295,16 @@ impl ScenarioIterator {
             all.extend(r.skip_errors().iter().map(ToString::to_string));
         }
         all
+    }
+}
+
+impl ScenarioIterator {
+    /// Keeps the current file's skip counts and closes it.
+    fn finish_file(&mut self) {
+        if let Some(reader) = self.current.take() {
+            self.n_skipped += reader.n_skipped();
+            self.skip_messages.extend(reader.skip_errors().iter().map(ToString::to_string));
+        }
     }
 }
 

@@ -6,18 +6,22 @@ use pyo3::prelude::*;
 
 use crate::arrays::{to_numpy, Floats, Ints};
 use crate::errors::value_error;
-use crate::game::{labels, per_sample, trajectories};
+use crate::game::{per_sample, trajectories};
 
-fn indices<'py>(
+/// The indices a sampler chooses among the checked `[K, I, T, 2]` samples and their
+/// `[K]` weights, int64 in the order chosen.
+fn choose<'py>(
     py: Python<'py>,
-    chosen: nashformer_sampling::Result<Selection>,
+    trajectories: &Floats<'py>,
+    weights: &Floats<'py>,
+    sampler: impl FnOnce(&JointSamples) -> PyResult<nashformer_sampling::Result<Selection>>,
 ) -> PyResult<Bound<'py, PyArrayDyn<i64>>> {
-    let chosen = chosen.map_err(|e| value_error(e.to_string()))?;
+    let t = self::trajectories("trajectories", trajectories)?;
+    let w = per_sample("weights", weights, t.k)?;
+    let samples =
+        JointSamples::new(&t.values, &w, t.agents, t.steps).map_err(|e| value_error(format!("weights: {e}")))?;
+    let chosen = sampler(&samples)?.map_err(|e| value_error(e.to_string()))?;
     to_numpy(py, &[chosen.indices.len()], chosen.indices.iter().map(|&i| i as i64).collect())
-}
-
-fn samples<'a>(t: &'a crate::game::Trajectories, w: &'a [f32]) -> PyResult<JointSamples<'a>> {
-    JointSamples::new(&t.values, w, t.agents, t.steps).map_err(|e| value_error(format!("weights: {e}")))
 }
 
 /// Non-Equilibrium Suppression: `n_select` sample indices, greedily by weight taking one
@@ -33,10 +37,10 @@ pub fn nes_select<'py>(
     threshold: f32,
     n_select: usize,
 ) -> PyResult<Bound<'py, PyArrayDyn<i64>>> {
-    let t = self::trajectories("trajectories", &trajectories)?;
-    let w = per_sample("weights", &weights, t.k)?;
-    let l = self::labels("labels", &labels, t.k, None)?;
-    indices(py, nes(&samples(&t, &w)?, &l, threshold, n_select))
+    choose(py, &trajectories, &weights, |samples| {
+        let labels = crate::game::labels("labels", &labels, samples.n_samples(), None)?;
+        Ok(nes(samples, &labels, threshold, n_select))
+    })
 }
 
 /// Non-maximum suppression: `n_select` sample indices greedily by weight, skipping any
@@ -51,9 +55,7 @@ pub fn nms_select<'py>(
     threshold: f32,
     n_select: usize,
 ) -> PyResult<Bound<'py, PyArrayDyn<i64>>> {
-    let t = self::trajectories("trajectories", &trajectories)?;
-    let w = per_sample("weights", &weights, t.k)?;
-    indices(py, nms(&samples(&t, &w)?, threshold, n_select))
+    choose(py, &trajectories, &weights, |samples| Ok(nms(samples, threshold, n_select)))
 }
 
 /// Farthest point sampling over the `top_k` highest-weight samples: the best first, then
@@ -67,7 +69,5 @@ pub fn fps_select<'py>(
     top_k: usize,
     n_select: usize,
 ) -> PyResult<Bound<'py, PyArrayDyn<i64>>> {
-    let t = self::trajectories("trajectories", &trajectories)?;
-    let w = per_sample("weights", &weights, t.k)?;
-    indices(py, fps(&samples(&t, &w)?, top_k, n_select))
+    choose(py, &trajectories, &weights, |samples| Ok(fps(samples, top_k, n_select)))
 }

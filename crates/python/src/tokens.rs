@@ -20,13 +20,8 @@ pub fn tokenizer_config(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Token
         let (Some(base), Some(given)) = (value.as_object_mut(), given.as_object()) else {
             return Err(value_error("config: must be a dict of the tokenizer's settings"));
         };
-        for (k, v) in given {
-            if !base.contains_key(k) {
-                let known: Vec<&str> = base.keys().map(String::as_str).collect();
-                return Err(value_error(format!("config: unknown key {k:?} (the keys are {})", known.join(", "))));
-            }
-            base.insert(k.clone(), v.clone());
-        }
+        // An unknown key reaches serde, which names it and the known ones.
+        base.extend(given.iter().map(|(k, v)| (k.clone(), v.clone())));
     }
     serde_json::from_value(value).map_err(|e| value_error(format!("config: {e}")))
 }

@@ -2,6 +2,7 @@
 arrays and as the CLI's JSON input (from `nashformer baseline`), and a predictions file
 against its scenario files, must give the same dict, number for number."""
 
+import importlib.util
 import json
 import math
 
@@ -9,8 +10,7 @@ import numpy as np
 import pytest
 
 import nashformer
-
-TYPE_CODES = {"unset": 0, "vehicle": 1, "pedestrian": 2, "cyclist": 3, "other": 4}
+from conftest import WORKSPACE
 
 
 @pytest.fixture(scope="module")
@@ -21,49 +21,15 @@ def baseline_input(cli, generated, tmp_path_factory):
     return out, json.loads(out.read_text())
 
 
-def to_arrays(doc):
-    """The metrics input as the official op's arrays (every scenario's objects padded
-    to the largest count with invalid states)."""
-    scenes = doc["scenarios"]
-    b = len(scenes)
-    a = max(len(s["objects"]) for s in scenes)
-    t_gt = len(scenes[0]["objects"][0]["states"])
-    m = max(len(s["predictions"]) for s in scenes)
-    k = max(len(p["joint"]) for s in scenes for p in s["predictions"])
-    n = len(scenes[0]["predictions"][0]["object_ids"])
-    t = len(scenes[0]["predictions"][0]["joint"][0]["trajectories"][0])
-    gt = np.zeros((b, a, t_gt, 7), np.float32)
-    valid = np.zeros((b, a, t_gt), bool)
-    types = np.zeros((b, a), np.int64)
-    ids = np.full((b, a), -1, np.int64)
-    traj = np.zeros((b, m, k, n, t, 2), np.float32)
-    score = np.zeros((b, m, k), np.float32)
-    index = np.zeros((b, m, n), np.int64)
-    for i, s in enumerate(scenes):
-        for j, o in enumerate(s["objects"]):
-            rows = np.array([[float(v) for v in row] for row in o["states"]])
-            gt[i, j] = rows[:, :7]
-            valid[i, j] = rows[:, 7] == 1.0
-            types[i, j] = TYPE_CODES[o["object_type"]]
-            ids[i, j] = o["object_id"]
-        for j in range(len(s["objects"]), a):
-            ids[i, j] = -(j + 1)  # padding: unique ids, never valid
-        for p, pred in enumerate(s["predictions"]):
-            order = [list(ids[i]).index(oid) for oid in pred["object_ids"]]
-            index[i, p] = order
-            for c, mode in enumerate(pred["joint"]):
-                score[i, p, c] = mode["confidence"]
-                traj[i, p, c] = np.array(mode["trajectories"], np.float32)
-    return dict(
-        prediction_trajectory=traj,
-        prediction_score=score,
-        ground_truth_trajectory=gt,
-        ground_truth_is_valid=valid,
-        prediction_ground_truth_indices=index,
-        object_type=types,
-        object_id=ids,
-        scenario_id=[s["scenario_id"] for s in scenes],
-    )
+def _converter():
+    """scripts/python_metrics_speed.py's `arrays`: a metrics input as the op's arrays."""
+    spec = importlib.util.spec_from_file_location("python_metrics_speed", WORKSPACE / "scripts" / "python_metrics_speed.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.arrays
+
+
+to_arrays = _converter()
 
 
 def test_arrays_give_the_cli_report(cli, baseline_input):

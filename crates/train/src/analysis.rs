@@ -128,7 +128,6 @@ fn score_with_utility(
     id: &str,
     named: Option<&(Scenario, f32)>,
     flat: &[f32],
-    k: usize,
     n_agents: usize,
     n_steps: usize,
 ) -> anyhow::Result<Vec<f32>> {
@@ -138,15 +137,7 @@ fn score_with_utility(
     let (scenario, dt) =
         named.ok_or_else(|| anyhow!("scene {id:?}: scenario_file and scenario_id: needed to score with --utility"))?;
     let pair = nashformer_scene::target_pair(scenario)?;
-    let candidates: Vec<[Vec<[f32; 2]>; 2]> = (0..k)
-        .map(|c| {
-            let agent = |a: usize| -> Vec<[f32; 2]> {
-                let base = (c * 2 + a) * n_steps * 2;
-                flat[base..base + n_steps * 2].chunks(2).map(|p| [p[0], p[1]]).collect()
-            };
-            [agent(0), agent(1)]
-        })
-        .collect();
+    let candidates = nashformer_game::joint_candidates(flat, n_steps);
     Ok(nashformer_game::cumulative_advantages(model, scenario, pair, &candidates, *dt, &candle_core::Device::Cpu)?)
 }
 
@@ -265,7 +256,7 @@ pub fn analyze(
         let named = if needs_scenario { scene_scenario(&id, scene)? } else { None };
         let scores = match (scene.get("scores"), utility) {
             (Some(v), _) => numbers(&id, "scores", v, k)?,
-            (None, Some(model)) => score_with_utility(model, &id, named.as_ref(), &flat, k, n_agents, n_steps)?,
+            (None, Some(model)) => score_with_utility(model, &id, named.as_ref(), &flat, n_agents, n_steps)?,
             (None, None) => bail!("scene {id:?}: scores: missing; give them, or --utility DIR with the scene's scenario_file and scenario_id"),
         };
         let weights = scene.get("weights").map(|v| numbers(&id, "weights", v, k)).transpose()?;
