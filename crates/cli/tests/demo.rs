@@ -28,7 +28,16 @@ fn quick_demo_writes_every_row_column_and_picture() {
     assert!(out.status.success(), "{stderr}");
     let report_md = dir.join("report.md");
     assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), report_md.display().to_string());
-    assert!(stderr.contains("[8/8]"), "progress through every stage: {stderr}");
+    assert!(stderr.contains("[9/9]"), "progress through every stage: {stderr}");
+    // The predictors share their first 5 steps (`runs/trunk`); the last one, the plan's
+    // share of 6 steps, each takes from there, the game-aware one with the coverage loss.
+    let run_file = |run: &str, file: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("runs").join(run).join(file)).unwrap()).unwrap()
+    };
+    let step = |run: &str| run_file(run, "checkpoint/state.json")["step"].as_u64();
+    assert_eq!([step("trunk"), step("base"), step("game")], [Some(5), Some(6), Some(6)]);
+    let gamma = |run: &str| run_file(run, "config.json")["game"]["gamma"].as_f64();
+    assert_eq!([gamma("trunk"), gamma("base"), gamma("game")], [Some(0.0), Some(0.0), Some(10.0)]);
 
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
@@ -109,7 +118,7 @@ fn quick_demo_writes_every_row_column_and_picture() {
     let again = demo(&dir, &[]);
     let stderr = String::from_utf8_lossy(&again.stderr);
     assert!(again.status.success(), "{stderr}");
-    assert_eq!(stderr.matches("reused from an earlier run").count(), 4, "{stderr}");
+    assert_eq!(stderr.matches("reused from an earlier run").count(), 5, "{stderr}");
 
     // Another plan in the same directory is refused, naming the directory.
     let other = demo(&dir, &["--seed", "9"]);
@@ -125,15 +134,15 @@ fn seeds_give_every_cell_a_spread_and_every_claim_a_verdict() {
     let out = demo(&dir, &["--seeds", "2"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
-    assert!(stderr.contains("[10/10]"), "two more training stages: {stderr}");
-    for run in ["base", "game", "base-seed2", "game-seed2"] {
+    assert!(stderr.contains("[12/12]"), "three more training stages: {stderr}");
+    for run in ["base", "game", "trunk-seed2", "base-seed2", "game-seed2"] {
         assert!(dir.join("runs").join(run).join("config.json").is_file(), "runs/{run}");
     }
     let seed_of = |run: &str| -> u64 {
         let text = std::fs::read_to_string(dir.join("runs").join(run).join("config.json")).unwrap();
         serde_json::from_str::<serde_json::Value>(&text).unwrap()["seed"].as_u64().unwrap()
     };
-    assert_eq!((seed_of("base"), seed_of("base-seed2")), (0, 1));
+    assert_eq!((seed_of("base"), seed_of("base-seed2"), seed_of("game-seed2")), (0, 1, 1));
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
     let columns = report["columns"].as_array().unwrap();

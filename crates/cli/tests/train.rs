@@ -1,7 +1,7 @@
 //! `nashformer train` as a user runs it: a tiny model overfits a few scenes, a stopped and
 //! resumed run ends with the same weights as an uninterrupted one, bad configs are named.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use nashformer_model::ModelConfig;
@@ -73,17 +73,30 @@ fn a_tiny_model_overfits_a_few_scenes() {
     assert!(last < first / 20.0, "loss {first} -> {last}");
 }
 
+/// A run of 24 steps on 12 generated scenes, and the same run stopped at step 10.
+struct Runs {
+    data: PathBuf,
+    cfg: PathBuf,
+    whole: PathBuf,
+    stopped: PathBuf,
+}
+
+fn whole_and_stopped(dir: &Path) -> Runs {
+    let data = dir.join("data");
+    generate(&data, 12, 2);
+    let cfg = config(dir, 24, 4, 1e-3);
+    let whole = dir.join("whole");
+    assert!(train(&[], &cfg, &data, &whole).status.success());
+    let stopped = dir.join("stopped");
+    let first = train(&["--max-steps", "10"], &cfg, &data, &stopped);
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    Runs { data, cfg, whole, stopped }
+}
+
 #[test]
 fn a_resumed_run_ends_with_the_same_weights() {
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
-    generate(&data, 12, 2);
-    let cfg = config(dir.path(), 24, 4, 1e-3);
-    let whole = dir.path().join("whole");
-    assert!(train(&[], &cfg, &data, &whole).status.success());
-    let parts = dir.path().join("parts");
-    let first = train(&["--max-steps", "10"], &cfg, &data, &parts);
-    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let Runs { data, cfg, whole, stopped: parts } = whole_and_stopped(dir.path());
     let state: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(parts.join("checkpoint/state.json")).unwrap()).unwrap();
     assert_eq!(state["step"], 10);
@@ -202,6 +215,48 @@ fn bad_configs_are_named() {
 /// with gamma = 10 (2.4), a ratio of 0.36.
 const COVERAGE_TRAIN_SCENES: u32 = 128;
 const COVERAGE_STEPS: usize = 200;
+#[test]
+fn a_branched_run_continues_the_run_it_branched_from() {
+    let dir = tempfile::tempdir().unwrap();
+    let Runs { data, whole, stopped: trunk, .. } = whole_and_stopped(dir.path());
+    let branch = |out: &Path, extra: &[&str]| {
+        bin()
+            .arg("train")
+            .arg("--branch-from")
+            .arg(&trunk)
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    // Branched with nothing changed, the run ends bitwise where the uninterrupted one did,
+    // its log holds the trunk's lines and its own, and the trunk is left at step 10.
+    let copy = dir.path().join("copy");
+    let out = branch(&copy, &[]);
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && msg.contains("at step 10"), "{msg}");
+    let a = std::fs::read(whole.join("checkpoint/weights.safetensors")).unwrap();
+    let b = std::fs::read(copy.join("checkpoint/weights.safetensors")).unwrap();
+    assert!(a == b, "weights differ after branching");
+    assert_eq!(losses(&copy), losses(&whole));
+    assert!(std::fs::read_to_string(trunk.join("checkpoint/state.json")).unwrap().contains("10"));
+    // More steps are allowed; a different seed (another data order) is not, nor a branch
+    // into a directory that holds a run.
+    let longer = dir.path().join("longer");
+    let out = branch(&longer, &["--steps", "30"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(std::fs::read_to_string(longer.join("checkpoint/state.json")).unwrap().contains("30"));
+    let out = branch(&dir.path().join("seeded"), &["--seed", "9"]);
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && msg.contains("seed differs"), "{msg}");
+    let out = branch(&copy, &[]);
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && msg.contains("already holds a run"), "{msg}");
+}
+
 const COVERAGE_BANDWIDTH: f32 = 1.0;
 const COVERAGE_MAX_RATIO: f64 = 0.7;
 

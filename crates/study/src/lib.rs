@@ -162,27 +162,28 @@ fn predictor_config(plan: &Plan, points: &[[f32; 4]], utility: &Path, gamma: f64
     Ok(cfg)
 }
 
-/// Trains one predictor, resuming or reusing what an earlier run left.
-fn train_predictor(cfg: TrainConfig, data: [&Path; 2], out: &Path) -> anyhow::Result<bool> {
+/// Trains one predictor up to step `stop` (its config's last step, or where the game-aware
+/// one branches from the base), resuming or reusing what an earlier run left.
+fn train_predictor(cfg: TrainConfig, data: [&Path; 2], out: &Path, stop: usize) -> anyhow::Result<bool> {
     let mut resume = false;
     if let Some(found) = checkpoint::latest(out) {
         let saved = checkpoint::load_config(&found)?;
         if saved != cfg {
             bail!("{} holds a run with a different config; remove it or choose another --out", out.display());
         }
-        if checkpoint::load_state(&found)?.step >= cfg.optim.steps {
+        if checkpoint::load_state(&found)?.step >= stop {
             return Ok(true);
         }
         resume = true;
     }
     nashformer_train::train_predictor(TrainRun {
+        max_steps: (stop < cfg.optim.steps).then_some(stop),
         cfg,
         train_files: tfrecord_files(&[data[0].to_path_buf()])?,
         val_files: tfrecord_files(&[data[1].to_path_buf()])?,
         out: out.to_path_buf(),
         resume,
         overwrite: false,
-        max_steps: None,
         device: Device::Cpu,
         skip_corrupt: false,
     })?;
@@ -308,7 +309,9 @@ fn utility_stage(plan: &Plan, dir: &Path, splits: &Splits, stages: &mut Stages) 
     Ok(utility)
 }
 
-/// Stages: trains the base and the game-aware predictor into `runs/`.
+/// Stages: trains the base and the game-aware predictor into `runs/`; with
+/// [`Plan::game_steps`], their shared first steps into `runs/trunk` first, and both
+/// branch from it.
 fn train_predictors(
     plan: &Plan,
     dir: &Path,
@@ -317,20 +320,39 @@ fn train_predictors(
     utility_model: &Path,
     stages: &mut Stages,
 ) -> anyhow::Result<()> {
+    let data = [splits.train.as_path(), splits.val.as_path()];
+    let steps = plan.predictor_steps;
     for seed in 0..plan.seeds {
-        for (name, gamma) in [("base", 0.0), ("game", plan.gamma)] {
-            let mut what = if gamma > 0.0 {
-                format!("the game-aware predictor (gamma = {gamma})")
-            } else {
-                "the base predictor (gamma = 0)".to_string()
-            };
-            if plan.seeds > 1 {
-                what += &format!(", seed {} of {}", seed + 1, plan.seeds);
-            }
-            let t = stages.start(&what);
+        let of_seed = match plan.seeds {
+            1 => String::new(),
+            n => format!(", seed {} of {n}", seed + 1),
+        };
+        let config = |gamma: f64| -> anyhow::Result<TrainConfig> {
             let mut cfg = predictor_config(plan, points, utility_model, gamma)?;
             cfg.seed = plan.seed + seed as u64;
-            let reused = train_predictor(cfg, [&splits.train, &splits.val], &run_dir(dir, name, seed))?;
+            Ok(cfg)
+        };
+        let trunk = run_dir(dir, "trunk", seed);
+        if let Some(game_steps) = plan.game_steps {
+            let what = format!("the predictors' shared first {} steps (gamma = 0){of_seed}", steps - game_steps);
+            let t = stages.start(&what);
+            let reused = train_predictor(config(0.0)?, data, &trunk, steps - game_steps)?;
+            stages.finish(&format!("train {}", run_name("trunk", seed)), t, reused);
+        }
+        for (name, gamma) in [("base", 0.0), ("game", plan.gamma)] {
+            let mut what = match gamma > 0.0 {
+                true => format!("the game-aware predictor (gamma = {gamma})"),
+                false => "the base predictor (gamma = 0)".to_string(),
+            };
+            if let Some(game_steps) = plan.game_steps {
+                what += &format!(", its last {game_steps} steps");
+            }
+            let t = stages.start(&(what + &of_seed));
+            let (cfg, out) = (config(gamma)?, run_dir(dir, name, seed));
+            if plan.game_steps.is_some() && checkpoint::latest(&out).is_none() {
+                checkpoint::branch(&trunk, &out, &cfg)?;
+            }
+            let reused = train_predictor(cfg, data, &out, steps)?;
             stages.finish(&format!("train {}", run_name(name, seed)), t, reused);
         }
     }
@@ -420,7 +442,8 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
     plan.check()?;
     let started = Instant::now();
     save_plan(plan, dir)?;
-    let mut stages = Stages { times: Vec::new(), n: 6 + 2 * plan.seeds, done: 0 };
+    let per_seed = if plan.game_steps.is_some() { 3 } else { 2 };
+    let mut stages = Stages { times: Vec::new(), n: 6 + per_seed * plan.seeds, done: 0 };
     let data = dir.join("data");
     let splits = Splits { train: data.join("train"), val: data.join("val"), test: data.join("test") };
 

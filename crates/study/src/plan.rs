@@ -26,6 +26,14 @@ pub struct Plan {
     pub utility_steps: usize,
     /// Predictor optimiser steps (the same for both predictors).
     pub predictor_steps: usize,
+    /// The game-aware predictor's steps with the coverage loss: it branches from the base
+    /// predictor's run at step `predictor_steps - game_steps` (the same weights, optimizer
+    /// state and data order up to there) and both continue to `predictor_steps`, the base
+    /// without the coverage loss and the game-aware one with it; the paper's two stages (a
+    /// base predictor first, then the coverage loss) with the same steps for both. `None`
+    /// (plans written before it) trains the game-aware predictor from scratch.
+    #[serde(default)]
+    pub game_steps: Option<usize>,
     /// Scenes per predictor step.
     pub batch_size: usize,
     /// Peak learning rate of the predictors.
@@ -66,14 +74,15 @@ impl Plan {
             test_scenes: 300,
             seed: 0,
             utility_steps: 300,
-            predictor_steps: 2000,
+            predictor_steps: 5000,
+            game_steps: Some(400),
             batch_size: 8,
             learning_rate: 3e-3,
             gamma: DEFAULT_GAMMA,
             bandwidth: DEFAULT_BANDWIDTH,
             rho: DEFAULT_RHO,
             scale: nashformer_game::AdvantageScale::Standardized,
-            validate_every: 500,
+            validate_every: 1000,
             n_pictures: 3,
             seeds: 1,
         }
@@ -88,6 +97,7 @@ impl Plan {
             test_scenes: 100,
             utility_steps: 100,
             predictor_steps: 250,
+            game_steps: Some(50),
             validate_every: 125,
             ..Self::demo()
         }
@@ -109,6 +119,7 @@ impl Plan {
             test_scenes: 1000,
             utility_steps: 600,
             predictor_steps: 4000,
+            game_steps: Some(1000),
             // 3e-3 is measured for `tiny` only (docs/model.md); the larger presets keep 1e-3.
             learning_rate: 1e-3,
             validate_every: 500,
@@ -131,6 +142,14 @@ impl Plan {
         ] {
             if v == 0 {
                 bail!("plan: {field} must be at least 1");
+            }
+        }
+        if let Some(g) = self.game_steps {
+            if g == 0 || g >= self.predictor_steps {
+                bail!(
+                    "plan: game_steps = {g} must be at least 1 and below predictor_steps = {} (the steps before it are shared)",
+                    self.predictor_steps
+                );
             }
         }
         if self.n_queries < 6 {
@@ -166,6 +185,8 @@ mod tests {
         assert!(bad.check().unwrap_err().to_string().contains("test_scenes"));
         let few = Plan { n_queries: 4, ..Plan::quick() };
         assert!(few.check().unwrap_err().to_string().contains("n_queries"));
+        let all_game = Plan { game_steps: Some(250), ..Plan::quick() };
+        assert!(all_game.check().unwrap_err().to_string().contains("game_steps"));
         let no_game = Plan { gamma: 0.0, ..Plan::quick() };
         assert!(no_game.check().unwrap_err().to_string().contains("gamma"));
     }

@@ -453,7 +453,7 @@ fn markdown_intro(results: &StudyResults) -> String {
         md,
         "{} training, {} validation and {} test scenes of the built-in benchmark (seeds {}, {}, {}); \
          predictor preset `{}` with K = {} joint queries, {} steps of {} scenes for each predictor, {}; \
-         coverage loss weight gamma = {} for the game-aware one; Mean Shift bandwidth {} m. \
+         coverage loss weight gamma = {} for the game-aware one{}; Mean Shift bandwidth {} m. \
          Ran in {:.0} s on {} CPU core(s) ({}).\n",
         plan.train_scenes,
         plan.val_scenes,
@@ -474,6 +474,14 @@ fn markdown_intro(results: &StudyResults) -> String {
             ),
         },
         plan.gamma,
+        match plan.game_steps {
+            Some(g) => format!(
+                " in its last {g} steps, branched from the base predictor's run at step {} (the same weights, \
+                 optimizer state and batches up to there)",
+                plan.predictor_steps - g
+            ),
+            None => String::new(),
+        },
         plan.bandwidth,
         results.total_seconds,
         cores,

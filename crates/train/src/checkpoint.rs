@@ -141,3 +141,58 @@ pub fn load(
     }
     Ok(state)
 }
+
+/// Starts the run `out` where the run `from` stands: a copy of `from`'s newest checkpoint
+/// (weights, optimizer moments, step and data position) saved with `cfg`, and `from`'s
+/// `metrics.jsonl` up to that step, so that resuming `out` continues the same run under
+/// `cfg` (e.g. the coverage loss switched on for a base predictor's last steps, the
+/// game-aware predictor of the ablation study). `cfg` may differ from the saved config in
+/// the losses, the game module and `optim.steps` (at least the step branched at); the
+/// model, the rest of the schedule and the seed (so the data order) must be the same, or
+/// the copy would not continue the same run. Refuses an `out` that holds a checkpoint.
+/// Returns the step branched at.
+pub fn branch(from: &Path, out: &Path, cfg: &TrainConfig) -> anyhow::Result<usize> {
+    let Some(source) = latest(from) else {
+        bail!("{}: no checkpoint to branch from", from.display());
+    };
+    if let Some(found) = latest(out) {
+        bail!("{} already holds a run ({}); remove it or choose another --out", out.display(), found.display());
+    }
+    let saved = load_config(&source)?;
+    let state = load_state(&source)?;
+    let schedule = super::config::OptimConfig { steps: saved.optim.steps, ..cfg.optim.clone() };
+    for (differs, what) in [
+        (saved.model != cfg.model, "its model differs from this config's"),
+        (schedule != saved.optim, "its optimiser settings differ (only `optim.steps` may change)"),
+        (saved.seed != cfg.seed, "its seed differs (and with it the data order)"),
+    ] {
+        if differs {
+            bail!("cannot branch from {}: {what}", source.display());
+        }
+    }
+    if cfg.optim.steps < state.step {
+        bail!(
+            "optim.steps = {} but {} is at step {}: a branch continues from there",
+            cfg.optim.steps,
+            from.display(),
+            state.step
+        );
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_dir(&dir(out), |tmp| {
+        for file in ["weights.safetensors", "optimizer.safetensors", "state.json"] {
+            std::fs::copy(source.join(file), tmp.join(file))
+                .with_context(|| format!("copying {}", source.join(file).display()))?;
+        }
+        std::fs::write(tmp.join("config.json"), serde_json::to_string_pretty(cfg)?)?;
+        Ok(())
+    })
+    .with_context(|| format!("writing the branched checkpoint in {}", out.display()))?;
+    let log = from.join("metrics.jsonl");
+    if log.is_file() {
+        let copy = out.join("metrics.jsonl");
+        std::fs::copy(&log, &copy).with_context(|| format!("copying {}", log.display()))?;
+        truncate_log(&copy, state.step)?;
+    }
+    Ok(state.step)
+}

@@ -21,6 +21,10 @@ pub struct PlanOverrides {
     /// Optimiser steps of each predictor.
     #[arg(long)]
     steps: Option<usize>,
+    /// Of them, the steps the game-aware predictor trains with the coverage loss after
+    /// branching from the base predictor (by default the plan's share of --steps).
+    #[arg(long)]
+    game_steps: Option<usize>,
     /// Optimiser steps of the utility model.
     #[arg(long)]
     utility_steps: Option<usize>,
@@ -49,9 +53,11 @@ impl PlanOverrides {
         plan.val_scenes = self.val_scenes.unwrap_or(plan.val_scenes);
         plan.test_scenes = self.test_scenes.unwrap_or(plan.test_scenes);
         if let Some(steps) = self.steps {
+            plan.game_steps = plan.game_steps.map(|g| (g * steps / plan.predictor_steps).max(1));
             plan.predictor_steps = steps;
             plan.validate_every = plan.validate_every.min(steps.div_ceil(2).max(1));
         }
+        plan.game_steps = self.game_steps.or(plan.game_steps);
         plan.utility_steps = self.utility_steps.unwrap_or(plan.utility_steps);
         plan.n_queries = self.queries.unwrap_or(plan.n_queries);
         plan.seed = self.seed.unwrap_or(plan.seed);

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use anyhow::{bail, Context};
 
 use nashformer_model::IntentionUnit;
+use nashformer_train::checkpoint;
 use nashformer_train::config::{GameConfig, TrainConfig};
 use nashformer_train::data::tfrecord_files;
 use nashformer_train::predictor::{train_predictor as run, TrainRun};
@@ -37,6 +38,13 @@ pub struct TrainArgs {
     /// Start again in --out, removing the run there (its checkpoints and log).
     #[arg(long, conflicts_with = "resume")]
     overwrite: bool,
+    /// Continue another run in --out: start from RUN_DIR's newest checkpoint (its weights,
+    /// optimizer state, step and data order) with RUN_DIR's config and this command's
+    /// --utility, --gamma and --steps applied, e.g. the coverage loss switched on for a
+    /// trained base predictor's last steps. The model, the rest of the schedule and the seed
+    /// stay RUN_DIR's; RUN_DIR is left as it was.
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["resume", "config", "intention_points"])]
+    branch_from: Option<PathBuf>,
     /// Stop after this many optimiser steps in all (a checkpoint is written there).
     #[arg(long)]
     max_steps: Option<usize>,
@@ -74,13 +82,18 @@ pub struct TrainArgs {
 }
 
 pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
-    let mut cfg = match &args.config {
-        Some(path) => {
+    let mut cfg = match (&args.config, &args.branch_from) {
+        (_, Some(from)) => {
+            let found = checkpoint::latest(from)
+                .with_context(|| format!("--branch-from: {} has no checkpoint", from.display()))?;
+            checkpoint::load_config(&found)?
+        }
+        (Some(path), None) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
             serde_json::from_str::<TrainConfig>(&text)
                 .with_context(|| format!("{}: invalid training config", path.display()))?
         }
-        None => TrainConfig::preset(&args.preset)?,
+        (None, None) => TrainConfig::preset(&args.preset)?,
     };
     if let Some(seed) = args.seed {
         cfg.seed = seed;
@@ -127,13 +140,23 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         }
     }
     let out = args.out.context("--out is required")?;
+    let mut resume = args.resume;
+    if let Some(from) = &args.branch_from {
+        if args.overwrite {
+            checkpoint::remove(&out)?;
+            let _ = std::fs::remove_file(out.join("metrics.jsonl"));
+        }
+        let step = checkpoint::branch(from, &out, &cfg)?;
+        eprintln!("branched from {} at step {step}", from.display());
+        resume = true;
+    }
     let job = TrainRun {
         cfg,
         train_files: tfrecord_files(&args.data)?,
         val_files: tfrecord_files(&args.val)?,
         out,
-        resume: args.resume,
-        overwrite: args.overwrite,
+        resume,
+        overwrite: args.overwrite && !resume,
         max_steps: args.max_steps,
         device: nashformer_train::parse_device(&args.device)?,
         skip_corrupt: args.skip_corrupt,
