@@ -70,10 +70,13 @@ pub fn draw_charts(charts: &[LineChart], panel_width: u32, height: u32, path: &P
             let points =
                 || chart.series.iter().flat_map(|s| s.points.iter()).filter(|p| p.0.is_finite() && p.1.is_finite());
             let (x0, x1) = range(points().map(|p| p.0));
-            let (y0, mut y1) = range(points().map(|p| p.1));
-            if let Some(max) = chart.y_max.filter(|m| m.is_finite() && *m > y0) {
-                y1 = y1.min(max);
-            }
+            // With a cap, the padding comes from the points under it (a few huge first
+            // losses must not stretch the axis below the rest either).
+            let cap = chart.y_max.filter(|m| m.is_finite()).unwrap_or(f64::INFINITY);
+            let (y0, y1) = match points().any(|p| p.1 <= cap) {
+                true => range(points().map(|p| p.1).filter(|y| *y <= cap)),
+                false => range(points().map(|p| p.1)),
+            };
             let mut builder = ChartBuilder::on(area);
             builder.margin(12 * s);
             if text {

@@ -214,17 +214,28 @@ fn training(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
             let cap = 4.0 * median.abs().max(1e-3);
             charts[0].y_max = Some(charts[0].y_max.map_or(cap, |c: f64| c.max(cap)));
         }
+        // Branched predictors share their first steps: the game-aware line dashed over the base's.
+        let dashed = m == 1 && results.plan.game_steps.is_some();
         for (chart, points) in charts.iter_mut().zip([smooth(&loss, 10), ade, kl]) {
-            chart.series.push(Series { name: label.clone(), color, dashed: false, points });
+            chart.series.push(Series { name: label.clone(), color, dashed, points });
         }
     }
+    let shared = match results.plan.game_steps {
+        Some(g) => format!(
+            " The two share their first {} steps (the game-aware predictor's line dashed); the coverage loss acts \
+             in the last {g}.",
+            results.plan.predictor_steps - g
+        ),
+        None => String::new(),
+    };
     let name = "training_curves.png";
     draw_charts(&charts, 500, 400, &dir.join(name))?;
     Ok(Picture {
         path: format!("pictures/{name}"),
-        caption: "Training loss without the coverage term (NLL, classification, velocity), validation minADE \
-                  and validation coverage KL of both predictors."
-            .into(),
+        caption: format!(
+            "Training loss without the coverage term (NLL, classification, velocity), validation minADE \
+             and validation coverage KL of both predictors.{shared}"
+        ),
     })
 }
 

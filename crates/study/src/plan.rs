@@ -63,7 +63,7 @@ fn one() -> usize {
 }
 
 impl Plan {
-    /// `nashformer demo`: about 10 minutes on 2 CPU cores (9 min 40 s measured, docs/results.md); `--seeds 3` about three times that.
+    /// `nashformer demo`: about 11 minutes on 2 CPU cores (10 min 39 s measured, docs/results.md); `--seeds 3` about three times that.
     pub fn demo() -> Self {
         Self {
             name: "demo".into(),
@@ -88,7 +88,7 @@ impl Plan {
         }
     }
 
-    /// `nashformer demo --quick`: about 3 minutes on 2 CPU cores, for smoke tests.
+    /// `nashformer demo --quick`: about a minute on 2 CPU cores (65 s measured), for smoke tests.
     pub fn quick() -> Self {
         Self {
             name: "demo --quick".into(),
