@@ -1,6 +1,8 @@
 //! The ablation study of the paper's Table 2 on the built-in benchmark: generate splits,
 //! compute joint intention points, train the utility model, train a base predictor
-//! (gamma = 0) and a game-aware one (gamma > 0) from the same seed, evaluate both with
+//! (gamma = 0) and a game-aware one (gamma > 0) from the same seed (with
+//! [`Plan::game_steps`], one run shared up to the last steps, which each continues alone:
+//! the game-aware one with the coverage loss), evaluate both with
 //! FPS (top 24, top 12), NMS (2.5 m, 10 m) and NES (10 m), score the non-learned
 //! baselines on the same test scenes, and write `report.md`, `report.json` and pictures.
 //! `nashformer demo` and `nashformer experiment ablation` run it with different [`Plan`]s.
