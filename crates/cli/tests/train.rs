@@ -215,6 +215,12 @@ fn bad_configs_are_named() {
 /// with gamma = 10 (2.4), a ratio of 0.36.
 const COVERAGE_TRAIN_SCENES: u32 = 128;
 const COVERAGE_STEPS: usize = 200;
+/// The step of a run's newest checkpoint.
+fn step_of(run: &Path) -> u64 {
+    let text = std::fs::read_to_string(run.join("checkpoint/state.json")).unwrap();
+    serde_json::from_str::<serde_json::Value>(&text).unwrap()["step"].as_u64().unwrap()
+}
+
 #[test]
 fn a_branched_run_continues_the_run_it_branched_from() {
     let dir = tempfile::tempdir().unwrap();
@@ -242,13 +248,13 @@ fn a_branched_run_continues_the_run_it_branched_from() {
     let b = std::fs::read(copy.join("checkpoint/weights.safetensors")).unwrap();
     assert!(a == b, "weights differ after branching");
     assert_eq!(losses(&copy), losses(&whole));
-    assert!(std::fs::read_to_string(trunk.join("checkpoint/state.json")).unwrap().contains("10"));
+    assert_eq!(step_of(&trunk), 10);
     // More steps are allowed; a different seed (another data order) is not, nor a branch
     // into a directory that holds a run.
     let longer = dir.path().join("longer");
     let out = branch(&longer, &["--steps", "30"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(std::fs::read_to_string(longer.join("checkpoint/state.json")).unwrap().contains("30"));
+    assert_eq!(step_of(&longer), 30);
     let out = branch(&dir.path().join("seeded"), &["--seed", "9"]);
     let msg = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && msg.contains("seed differs"), "{msg}");

@@ -220,13 +220,12 @@ fn training(results: &StudyResults, dir: &Path) -> anyhow::Result<Picture> {
             chart.series.push(Series { name: label.clone(), color, dashed, points });
         }
     }
-    let shared = match results.plan.game_steps {
-        Some(g) => format!(
-            " The two share their first {} steps (the game-aware predictor's line dashed); the coverage loss acts \
-             in the last {g}.",
-            results.plan.predictor_steps - g
+    let shared = match (results.plan.game_steps, results.plan.branch_step()) {
+        (Some(g), Some(at)) => format!(
+            " The two share their first {at} steps (the game-aware predictor's line dashed); the coverage loss acts \
+             in the last {g}."
         ),
-        None => String::new(),
+        _ => String::new(),
     };
     let name = "training_curves.png";
     draw_charts(&charts, 500, 400, &dir.join(name))?;

@@ -335,10 +335,10 @@ fn train_predictors(
             Ok(cfg)
         };
         let trunk = run_dir(dir, "trunk", seed);
-        if let Some(game_steps) = plan.game_steps {
-            let what = format!("the predictors' shared first {} steps (gamma = 0){of_seed}", steps - game_steps);
+        if let Some(at) = plan.branch_step() {
+            let what = format!("the predictors' shared first {at} steps (gamma = 0){of_seed}");
             let t = stages.start(&what);
-            let reused = train_predictor(config(0.0)?, data, &trunk, steps - game_steps)?;
+            let reused = train_predictor(config(0.0)?, data, &trunk, at)?;
             stages.finish(&format!("train {}", run_name("trunk", seed)), t, reused);
         }
         for (name, gamma) in [("base", 0.0), ("game", plan.gamma)] {

@@ -128,6 +128,12 @@ impl Plan {
         })
     }
 
+    /// The step at which the game-aware predictor branches from the base predictor's run
+    /// (`predictor_steps - game_steps`), or `None` when it is trained from scratch.
+    pub fn branch_step(&self) -> Option<usize> {
+        self.game_steps.map(|g| self.predictor_steps.saturating_sub(g))
+    }
+
     /// Checks the sizes, naming the first that is wrong.
     pub fn check(&self) -> anyhow::Result<()> {
         for (field, v) in [

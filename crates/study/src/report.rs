@@ -474,13 +474,12 @@ fn markdown_intro(results: &StudyResults) -> String {
             ),
         },
         plan.gamma,
-        match plan.game_steps {
-            Some(g) => format!(
-                " in its last {g} steps, branched from the base predictor's run at step {} (the same weights, \
-                 optimizer state and batches up to there)",
-                plan.predictor_steps - g
+        match (plan.game_steps, plan.branch_step()) {
+            (Some(g), Some(at)) => format!(
+                " in its last {g} steps, branched from the base predictor's run at step {at} (the same weights, \
+                 optimizer state and batches up to there)"
             ),
-            None => String::new(),
+            _ => String::new(),
         },
         plan.bandwidth,
         results.total_seconds,

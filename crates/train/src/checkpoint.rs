@@ -100,7 +100,13 @@ pub fn load_any_config<T: serde::de::DeserializeOwned>(checkpoint: &Path) -> any
 /// Drops the lines of a `metrics.jsonl` logged after `step` (by a run that died before its
 /// next checkpoint), so that a resumed run does not log them twice.
 pub fn truncate_log(path: &Path, step: usize) -> anyhow::Result<()> {
-    let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
+    copy_log(path, path, step)
+}
+
+/// Writes the lines of the `metrics.jsonl` at `from` logged up to `step` to `to`
+/// atomically (`from` may be `to`); a missing log is nothing to copy.
+fn copy_log(from: &Path, to: &Path, step: usize) -> anyhow::Result<()> {
+    let Ok(text) = std::fs::read_to_string(from) else { return Ok(()) };
     let kept: String = text
         .lines()
         .filter(|l| {
@@ -111,7 +117,7 @@ pub fn truncate_log(path: &Path, step: usize) -> anyhow::Result<()> {
         })
         .map(|l| format!("{l}\n"))
         .collect();
-    nashformer_scene::write_atomically(path, |mut f| std::io::Write::write_all(&mut f, kept.as_bytes()))?;
+    nashformer_scene::write_atomically(to, |mut f| std::io::Write::write_all(&mut f, kept.as_bytes()))?;
     Ok(())
 }
 
@@ -188,11 +194,6 @@ pub fn branch(from: &Path, out: &Path, cfg: &TrainConfig) -> anyhow::Result<usiz
         Ok(())
     })
     .with_context(|| format!("writing the branched checkpoint in {}", out.display()))?;
-    let log = from.join("metrics.jsonl");
-    if log.is_file() {
-        let copy = out.join("metrics.jsonl");
-        std::fs::copy(&log, &copy).with_context(|| format!("copying {}", log.display()))?;
-        truncate_log(&copy, state.step)?;
-    }
+    copy_log(&from.join("metrics.jsonl"), &out.join("metrics.jsonl"), state.step)?;
     Ok(state.step)
 }

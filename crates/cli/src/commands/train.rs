@@ -43,7 +43,7 @@ pub struct TrainArgs {
     /// --utility, --gamma and --steps applied, e.g. the coverage loss switched on for a
     /// trained base predictor's last steps. The model, the rest of the schedule and the seed
     /// stay RUN_DIR's; RUN_DIR is left as it was.
-    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["resume", "config", "intention_points"])]
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["resume", "overwrite", "config", "intention_points"])]
     branch_from: Option<PathBuf>,
     /// Stop after this many optimiser steps in all (a checkpoint is written there).
     #[arg(long)]
@@ -142,10 +142,6 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
     let out = args.out.context("--out is required")?;
     let mut resume = args.resume;
     if let Some(from) = &args.branch_from {
-        if args.overwrite {
-            checkpoint::remove(&out)?;
-            let _ = std::fs::remove_file(out.join("metrics.jsonl"));
-        }
         let step = checkpoint::branch(from, &out, &cfg)?;
         eprintln!("branched from {} at step {step}", from.display());
         resume = true;
@@ -156,7 +152,7 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         val_files: tfrecord_files(&args.val)?,
         out,
         resume,
-        overwrite: args.overwrite && !resume,
+        overwrite: args.overwrite,
         max_steps: args.max_steps,
         device: nashformer_train::parse_device(&args.device)?,
         skip_corrupt: args.skip_corrupt,
