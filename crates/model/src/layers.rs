@@ -102,7 +102,31 @@ impl MultiHeadAttention {
     /// - `query`: `[batch, n_query, dim]`; `key`, `value`: `[batch, n_key, dim]`
     /// - `bias`: broadcastable to `[batch, n_heads, n_query, n_key]`
     /// - returns `[batch, n_query, dim]`
+    ///
+    /// On the CPU in f32 with a constant bias, the attention core (scores, softmax,
+    /// weighted values, all heads) is one fused node ([`crate::fused::attention`]);
+    /// elsewhere [`Self::forward_composed`].
     pub fn forward_qkv(&self, query: &Tensor, key: &Tensor, value: &Tensor, bias: Option<&Tensor>) -> Result<Tensor> {
+        let constant_bias = bias.is_none_or(|b| !b.track_op());
+        if !(crate::fused::fusable(&[query, key, value]) && constant_bias) {
+            return self.forward_composed(query, key, value, bias);
+        }
+        let (q, k, v) = (self.q.forward(query)?, self.k.forward(key)?, self.v.forward(value)?);
+        let out = crate::fused::attention::attention(&q, &k, &v, bias, self.n_heads)?;
+        Ok(self.out.forward(&out)?)
+    }
+
+    /// [`Self::forward_qkv`] as candle's operations (any device, dtype and bias).
+    ///
+    /// # Shapes
+    /// As [`Self::forward_qkv`].
+    pub fn forward_composed(
+        &self,
+        query: &Tensor,
+        key: &Tensor,
+        value: &Tensor,
+        bias: Option<&Tensor>,
+    ) -> Result<Tensor> {
         let (b, nq, d) = query.dims3()?;
         let nk = key.dim(1)?;
         let h = self.n_heads;

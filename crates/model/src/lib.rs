@@ -9,6 +9,7 @@
 
 mod config;
 mod error;
+mod fused;
 mod input;
 mod intention;
 mod layers;

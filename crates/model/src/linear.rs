@@ -6,7 +6,8 @@
 //! gradient is another such reduction. In a training step of the `tiny` preset those sums
 //! took about a fifth of the time. Here the input is flattened to `[m, in]` and the bias
 //! enters as the product of a column of ones with it, so both gradients are single
-//! matrix products.
+//! matrix products. On the CPU in f32 the layer is one fused node
+//! ([`crate::fused::linear`]), whose backward pass forms the same products directly.
 
 use candle_core::{DType, Module, Tensor};
 use candle_nn::{Init, VarBuilder};
@@ -42,10 +43,12 @@ impl Linear {
     }
 }
 
-impl Module for Linear {
+impl Linear {
+    /// [`Module::forward`] as candle's operations (any device and dtype).
+    ///
     /// # Shapes
     /// - `x`: `[..., in]`; returns `[..., out]`
-    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+    pub fn forward_composed(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let dims = x.dims();
         let in_dim = dims[dims.len() - 1];
         let rows = x.elem_count() / in_dim.max(1);
@@ -56,6 +59,20 @@ impl Module for Linear {
         let mut out_dims = dims.to_vec();
         *out_dims.last_mut().expect("an input has at least one dimension") = out_dim;
         y.reshape(out_dims)
+    }
+}
+
+impl Module for Linear {
+    /// On the CPU in f32 one fused node ([`crate::fused::linear`]), elsewhere
+    /// [`Linear::forward_composed`].
+    ///
+    /// # Shapes
+    /// - `x`: `[..., in]`; returns `[..., out]`
+    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        match crate::fused::fusable(&[x, &self.weight, &self.bias]) {
+            true => crate::fused::linear::linear(x, &self.weight, &self.bias),
+            false => self.forward_composed(x),
+        }
     }
 }
 

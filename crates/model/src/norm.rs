@@ -3,7 +3,9 @@
 //! candle-nn 0.9's `LayerNorm` runs a fused kernel on contiguous inputs, and that kernel
 //! has no backward pass: backpropagation stops there without an error, so nothing before
 //! a layer norm (the whole scene encoder of a pre-norm transformer, every norm's own
-//! scale and shift) was ever trained. This one is composed of differentiable operations.
+//! scale and shift) was ever trained. This one is one fused node with its own backward
+//! pass on the CPU in f32 ([`crate::fused::layer_norm`]) and composed of differentiable
+//! operations elsewhere.
 
 use candle_core::{Module, Tensor, D};
 use candle_nn::{Init, VarBuilder};
@@ -32,9 +34,25 @@ impl LayerNorm {
 }
 
 impl Module for LayerNorm {
+    /// On the CPU in f32 one fused node ([`crate::fused::layer_norm`]), elsewhere
+    /// [`LayerNorm::forward_composed`].
+    ///
     /// # Shapes
     /// - `x`: `[..., dim]`; returns the same shape
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        match crate::fused::fusable(&[x, &self.weight, &self.bias]) {
+            true => crate::fused::layer_norm::layer_norm(x, &self.weight, &self.bias, self.eps),
+            false => self.forward_composed(x),
+        }
+    }
+}
+
+impl LayerNorm {
+    /// [`Module::forward`] as candle's differentiable operations (any device and dtype).
+    ///
+    /// # Shapes
+    /// - `x`: `[..., dim]`; returns the same shape
+    pub fn forward_composed(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let centred = x.broadcast_sub(&x.mean_keepdim(D::Minus1)?)?;
         let variance = centred.sqr()?.mean_keepdim(D::Minus1)?;
         let normed = centred.broadcast_div(&(variance + self.eps)?.sqrt()?)?;
