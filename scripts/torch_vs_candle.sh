@@ -13,7 +13,9 @@
 # The last line of output is one JSON object: {"machine", "threads", "tiny": {...},
 # "small": {...}} with medians over the rounds and the cross-check's worst relative
 # gradient error (candle's step is the one `train` runs: micro-batches of
-# `optim.micro_batch` scenes in parallel; `candle_step_whole_ms` is the whole batch at once).
+# `optim.micro_batch` scenes in parallel; `candle_step_whole_ms` is the whole batch at once;
+# candle's forward is the one `eval` runs, slices of the batch on the threads, and
+# `candle_fwd_whole_ms` the whole batch in one pass).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 work="${1:-$(mktemp -d)}"
@@ -58,6 +60,7 @@ for preset in ("tiny", "small"):
     cell = {"torch_fwd_ms": med(t, "torch_fwd_ms"), "candle_fwd_ms": med(c, "candle_fwd_ms"),
             "torch_step_ms": med(t, "torch_step_ms"), "candle_step_ms": med(c, "candle_step_ms"),
             "candle_step_whole_ms": med(c, "candle_step_whole_ms"),
+            **({"candle_fwd_whole_ms": med(c, "candle_fwd_whole_ms")} if all("candle_fwd_whole_ms" in x for x in c) else {}),
             "torch_peak_mb": round(max(x["torch_peak_mb"] for x in t), 1),
             "candle_peak_mb": round(max(x["candle_peak_mb"] for x in c), 1), "max_rel_grad_err": grad}
     out[preset] = cell

@@ -39,6 +39,24 @@ pub struct ModelInput {
 pub const STATE_SPEED_UNIT: f32 = 10.0;
 
 impl ModelInput {
+    /// Scenes `start .. start + n` of the batch (views `2 start .. 2 (start + n)`), as
+    /// views of these tensors (nothing copied).
+    pub fn scenes(&self, start: usize, n: usize) -> Result<Self> {
+        let views = |t: &Tensor| t.narrow(0, 2 * start, 2 * n);
+        Ok(Self {
+            batch_size: n,
+            agents: views(&self.agents)?,
+            agents_valid: views(&self.agents_valid)?,
+            map: views(&self.map)?,
+            map_valid: views(&self.map_valid)?,
+            token_mask: views(&self.token_mask)?,
+            token_xy: views(&self.token_xy)?,
+            local_bias: self.local_bias.as_ref().map(views).transpose()?,
+            other_pose: views(&self.other_pose)?,
+            target_state: views(&self.target_state)?,
+        })
+    }
+
     /// Converts a batch made with the config's tokenizer.
     pub fn from_batch(batch: &Batch, cfg: &ModelConfig, device: &Device) -> Result<Self> {
         let (v, a, h, ca) = (batch.batch_size * 2, batch.n_agents, batch.n_history, batch.agent_channels);

@@ -6,6 +6,7 @@ use candle_core::{Module, Tensor, D};
 use candle_nn::VarBuilder;
 use nashformer_scene::token::map_channel::MAP_CHANNELS;
 use nashformer_scene::token::N_MAP_TYPES;
+use rayon::prelude::*;
 
 use crate::config::ModelConfig;
 use crate::error::{Error, Result};
@@ -51,6 +52,37 @@ impl ModelOutput {
     /// The final layer: the prediction.
     pub fn prediction(&self) -> &LayerOutput {
         self.layers.last().expect("the decoder has a final layer")
+    }
+
+    /// The outputs of consecutive slices of a batch, put back together in order (every
+    /// tensor along its scene dimension).
+    pub fn cat(parts: &[ModelOutput]) -> Result<ModelOutput> {
+        let mismatch = |got: &str| Error::Input {
+            what: "outputs to put together".into(),
+            expected: "at least one, all of the same depth".into(),
+            got: got.into(),
+        };
+        let first = parts.first().ok_or_else(|| mismatch("none"))?;
+        let cat = |f: &dyn Fn(&ModelOutput) -> Option<&Tensor>| -> Result<Option<Tensor>> {
+            let ts: Option<Vec<&Tensor>> = parts.iter().map(f).collect();
+            Ok(ts.map(|ts| Tensor::cat(&ts, 0)).transpose()?)
+        };
+        let mut layers = Vec::with_capacity(first.layers.len());
+        for l in 0..first.layers.len() {
+            let field = |g: fn(&LayerOutput) -> &Tensor| {
+                cat(&|o: &ModelOutput| o.layers.get(l).map(g))?.ok_or_else(|| mismatch("different depths"))
+            };
+            layers.push(LayerOutput {
+                trajectories: field(|x| &x.trajectories)?,
+                logits: field(|x| &x.logits)?,
+                anchors: field(|x| &x.anchors)?,
+            });
+        }
+        let dense_future = match first.dense_future.is_some() {
+            true => cat(&|o: &ModelOutput| o.dense_future.as_ref())?,
+            false => None,
+        };
+        Ok(ModelOutput { layers, dense_future })
     }
 }
 
@@ -368,6 +400,27 @@ impl NashFormer {
     /// The config the model was built with.
     pub fn config(&self) -> &ModelConfig {
         &self.cfg
+    }
+
+    /// [`Self::forward`] of slices of the batch on rayon's threads (one slice per thread),
+    /// the outputs put back together in scene order: a scene's outputs do not depend on
+    /// the other scenes of its batch, so the values are the forward pass's, computed on
+    /// every core (candle runs its element-wise operations on one; on a GPU it is the
+    /// forward pass). For inference: a training step slices its batch itself and sums the
+    /// slices' gradients.
+    ///
+    /// # Shapes
+    /// As [`Self::forward`].
+    pub fn forward_parallel(&self, input: &ModelInput) -> Result<ModelOutput> {
+        let b = input.batch_size;
+        let per = b.div_ceil(rayon::current_num_threads().max(1)).max(1);
+        if per >= b || !input.agents.device().is_cpu() {
+            return self.forward(input);
+        }
+        let starts: Vec<usize> = (0..b).step_by(per).collect();
+        let parts: Vec<ModelOutput> =
+            starts.par_iter().map(|&s| self.forward(&input.scenes(s, per.min(b - s))?)).collect::<Result<_>>()?;
+        ModelOutput::cat(&parts)
     }
 
     /// The forward pass (pure: the same in training and evaluation).

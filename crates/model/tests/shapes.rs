@@ -91,6 +91,39 @@ fn save_then_load_gives_identical_outputs() {
     assert!(before == after, "bitwise equal after a save / load");
 }
 
+/// The batch's forward pass in slices on two threads equals the whole batch's, layer by
+/// layer and with dense futures (each scene's outputs depend on that scene alone), and
+/// one slice's outputs equal that slice's own forward pass: within float32 rounding
+/// (1e-4 relative; gemm blocks a product by its rows, so fewer rows sum in another order,
+/// 1.1e-5 seen).
+#[test]
+fn the_parallel_forward_pass_equals_the_whole_batch_s() {
+    let mut cfg = tiny();
+    cfg.dense_future = true;
+    cfg.tokenizer.agent_futures = true;
+    let map = VarMap::new();
+    let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+    let inp = input(&cfg, 5);
+    let whole = model.forward(&inp).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let parallel = pool.install(|| model.forward_parallel(&inp)).unwrap();
+    let values = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let close = |a: &Tensor, b: &Tensor, what: &str| {
+        assert_eq!(a.dims(), b.dims(), "{what}");
+        let worst = values(a).iter().zip(values(b)).fold(0f32, |m, (x, y)| m.max((x - y).abs() / y.abs().max(1.0)));
+        assert!(worst <= 1e-4, "{what}: differs by {worst}");
+    };
+    assert_eq!(parallel.layers.len(), whole.layers.len());
+    for (p, w) in parallel.layers.iter().zip(&whole.layers) {
+        close(&p.trajectories, &w.trajectories, "trajectories");
+        close(&p.logits, &w.logits, "logits");
+        close(&p.anchors, &w.anchors, "anchors");
+    }
+    close(parallel.dense_future.as_ref().unwrap(), whole.dense_future.as_ref().unwrap(), "dense futures");
+    let last_two = model.forward(&inp.scenes(3, 2).unwrap()).unwrap();
+    close(&last_two.prediction().logits, &whole.prediction().logits.narrow(0, 3, 2).unwrap(), "a slice's logits");
+}
+
 #[test]
 fn missing_intention_points_are_a_clear_error() {
     let cfg = ModelConfig::preset("tiny").unwrap();

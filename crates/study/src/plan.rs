@@ -63,7 +63,7 @@ fn one() -> usize {
 }
 
 impl Plan {
-    /// `nashformer demo`: about 11 minutes on 2 CPU cores (10 min 39 s measured, docs/results.md); `--seeds 3` about three times that.
+    /// `nashformer demo`: about 10 minutes on 2 CPU cores (9 min 58 s measured, docs/results.md); `--seeds 3` about three times that.
     pub fn demo() -> Self {
         Self {
             name: "demo".into(),
@@ -74,8 +74,8 @@ impl Plan {
             test_scenes: 300,
             seed: 0,
             utility_steps: 300,
-            predictor_steps: 5000,
-            game_steps: Some(400),
+            predictor_steps: 8000,
+            game_steps: Some(500),
             batch_size: 8,
             learning_rate: 3e-3,
             gamma: DEFAULT_GAMMA,

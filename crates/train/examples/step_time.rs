@@ -3,7 +3,9 @@
 //!
 //! `cargo run --release -p nashformer-train --example step_time -- RUN_DIR BATCH [REPEATS]`
 //! (threads: `RAYON_NUM_THREADS`, as candle reads it). Prints one JSON object: medians of
-//! the forward (`candle_fwd_ms`), of the training step as `train` runs it (forward, loss,
+//! the forward pass as `eval` runs it (`NashFormer::forward_parallel`, `candle_fwd_ms`), of
+//! the same pass on the whole batch on one thread (`candle_fwd_whole_ms`), of the training
+//! step as `train` runs it (forward, loss,
 //! backward per micro-batch of `optim.micro_batch` scenes in parallel, AdamW;
 //! `candle_step_ms`) and of the same step on the whole batch at once
 //! (`candle_step_whole_ms`), and the peak resident memory (`candle_peak_mb`).
@@ -128,12 +130,16 @@ fn main() -> anyhow::Result<()> {
     let rows: Vec<usize> = (0..b).collect();
     let (input, targets) = learner.rows(&rows)?;
     let mut optimizer = AdamW::new(&map, cfg.optim.weight_decay)?;
-    let (mut fwd, mut step, mut whole) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut fwd, mut fwd_whole, mut step, mut whole) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for i in 0..repeats + 2 {
+        let t = Instant::now();
+        let out = model.forward_parallel(&input)?;
+        out.prediction().trajectories.sum_all()?.to_scalar::<f32>()?;
+        let f = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
         let out = model.forward(&input)?;
         out.prediction().trajectories.sum_all()?.to_scalar::<f32>()?;
-        let f = t.elapsed().as_secs_f64() * 1e3;
+        let fw = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
         let grads = batch_gradients(&learner, 1, &rows)?;
         optimizer.step(&grads.grads, 1e-4, cfg.optim.grad_clip)?;
@@ -146,6 +152,7 @@ fn main() -> anyhow::Result<()> {
         // The first two rounds warm the allocator and the caches.
         if i >= 2 {
             fwd.push(f);
+            fwd_whole.push(fw);
             step.push(s);
             whole.push(w);
         }
@@ -158,6 +165,7 @@ fn main() -> anyhow::Result<()> {
             "threads": threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
             "micro_batch": cfg.optim.micro_batch,
             "candle_fwd_ms": median(fwd),
+            "candle_fwd_whole_ms": median(fwd_whole),
             "candle_step_ms": median(step),
             "candle_step_whole_ms": median(whole),
             "candle_peak_mb": peak_mb(),

@@ -123,7 +123,7 @@ fn add_scenes(
     means: &mut GameMeans,
 ) -> anyhow::Result<()> {
     let (input, _, batch) = data.batch(local, model.config(), &settings.device)?;
-    let out = model.forward(&input)?;
+    let out = model.forward_parallel(&input)?;
     let scenes = data.scenes(local);
     if let Some(game) = settings.game {
         means.add(game, &out, &batch, &scenes)?;

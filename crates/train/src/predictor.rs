@@ -67,7 +67,7 @@ pub fn validate(
     for start in (0..data.len()).step_by(batch_size) {
         let indices: Vec<usize> = (start..(start + batch_size).min(data.len())).collect();
         let (input, targets, batch) = data.batch(&indices, cfg, device)?;
-        let out = model.forward(&input)?;
+        let out = model.forward_parallel(&input)?;
         let ades = mode_ades(&out.prediction().trajectories, &targets)?;
         if let Some(cov) = coverage {
             means.add(cov, &out, &batch, &data.scenes(&indices))?;

@@ -268,7 +268,7 @@ impl Predictor<'_> {
         let tokens: Vec<SceneTokens> = pending.iter().map(|p| p.tokens.clone()).collect();
         let batch = collate(&tokens, &self.cfg.tokenizer, Padding::BatchMax)?;
         let input = ModelInput::from_batch(&batch, self.cfg, self.device)?;
-        let out = self.model.forward(&input)?;
+        let out = self.model.forward_parallel(&input)?;
         let pred = out.prediction();
         let coarse = world_modes(&batch, &pred.trajectories, &pred.logits)?;
         let full = world_paths(&batch, &pred.trajectories)?;
