@@ -12,6 +12,12 @@ mod tokens;
 
 use pyo3::prelude::*;
 
+// mimalloc for the extension's own allocations (Python's are its own): the metrics'
+// per-scene tracks are many short-lived vectors, and the system allocator took about a
+// tenth of `womd_metrics`' time on real scenes (docs/python.md).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// The extension module.
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {

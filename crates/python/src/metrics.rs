@@ -126,15 +126,9 @@ pub fn womd_metrics<'py>(
             .filter(|&ts| ts < t_gt)
             .collect(),
     };
-    // Scenes are built in parallel from NumPy's memory, with the interpreter held so that
-    // no Python code can change it meanwhile.
-    let scenarios: Vec<ScenarioPredictions> = {
-        use rayon::prelude::*;
-        let built: Vec<Result<ScenarioPredictions, String>> = (0..b).into_par_iter().map(|s| inputs.scene(s)).collect();
-        // The first bad scene in order is the one named, as one after the other would.
-        built.into_iter().collect::<Result<_, String>>().map_err(value_error)?
-    };
-    let acc = py.detach(|| score_in_order(&cfg, &scenarios, m)).map_err(|e| value_error(e.to_string()))?;
+    // Scenes are read from NumPy's memory with the interpreter held, so that no Python
+    // code can change it meanwhile.
+    let acc = score_in_order(&cfg, &inputs, b).map_err(value_error)?;
     report(py, &acc.report())
 }
 
@@ -156,31 +150,32 @@ pub fn womd_metrics_from_files<'py>(
     report(py, &scored.report)
 }
 
-/// The scenarios' metrics, to the bit what scoring them one after the other in this
-/// order gives (as `nashformer metrics` does). With at most one joint prediction per
+/// The metrics of the batch's `b` scenes, every sum formed in the order one scene after
+/// the other gives (as `nashformer metrics` does). With at most one joint prediction per
 /// scenario (WOMD's interactive challenge), each scenario adds at most one value to each
-/// of a breakdown's sums, so scenarios are scored in parallel, each on its own, and the
-/// accumulators merged in order: every sum is then formed in the same order as one after
-/// the other. With more, they are scored one after the other. An error is the first
-/// refused scenario's (in order); its message names the scenario.
-fn score_in_order(
-    cfg: &MotionMetricsConfig,
-    scenarios: &[ScenarioPredictions],
-    m: usize,
-) -> nashformer_metrics::Result<MetricsAccumulator> {
+/// of a breakdown's sums, so scenarios are converted and scored in parallel, each on its
+/// own in one task (its tracks freed before the thread takes the next, so memory stays
+/// warm), and the accumulators merged in order: every sum is then formed in the same
+/// order as one after the other. With more, they are converted in parallel and scored
+/// one after the other. An error is the first refused scenario's (in order); its message
+/// names the scenario.
+fn score_in_order(cfg: &MotionMetricsConfig, inputs: &Batch, b: usize) -> Result<MetricsAccumulator, String> {
     use rayon::prelude::*;
-    let mut acc = MetricsAccumulator::new(cfg.clone())?;
-    if m > 1 {
-        for scenario in scenarios {
-            acc.add(scenario)?;
+    let text = |e: nashformer_metrics::Error| e.to_string();
+    let mut acc = MetricsAccumulator::new(cfg.clone()).map_err(text)?;
+    if inputs.dims.m > 1 {
+        let built: Vec<Result<ScenarioPredictions, String>> = (0..b).into_par_iter().map(|s| inputs.scene(s)).collect();
+        for scenario in built {
+            acc.add(&scenario?).map_err(text)?;
         }
         return Ok(acc);
     }
-    let each: Vec<nashformer_metrics::Result<MetricsAccumulator>> = scenarios
-        .par_iter()
-        .map(|scenario| {
-            let mut one = MetricsAccumulator::new(cfg.clone())?;
-            one.add(scenario)?;
+    let each: Vec<Result<MetricsAccumulator, String>> = (0..b)
+        .into_par_iter()
+        .map(|s| {
+            let scenario = inputs.scene(s)?;
+            let mut one = MetricsAccumulator::new(cfg.clone()).map_err(text)?;
+            one.add(&scenario).map_err(text)?;
             Ok(one)
         })
         .collect();
@@ -272,23 +267,31 @@ impl Batch<'_> {
             vy: row[6],
             valid,
         };
+        let finite = |row: &[f32]| row.iter().fold(true, |ok, v| ok & v.is_finite());
         let mut objects = Vec::with_capacity(a);
         let mut ids: Vec<(i64, usize)> = Vec::with_capacity(a);
         for (agent, &is_predicted) in predicted.iter().enumerate() {
             let valid = &self.valid[(s * a + agent) * t_gt..][..t_gt];
+            let ever_valid = valid.iter().fold(false, |any, &v| any | (v != 0));
+            if !(ever_valid || is_predicted) {
+                // Never valid and in no prediction (a batch's padding): nothing to check or
+                // score, and its values are not read.
+                continue;
+            }
             let rows = &self.ground_truth[(s * a + agent) * t_gt * 7..][..t_gt * 7];
             // The metrics' own rule, checked here for every agent (also those left out
-            // below) and named by the arrays' indices.
-            let bad = (0..t_gt).find(|&t| valid[t] != 0 && rows[t * 7..][..7].iter().any(|v| !v.is_finite()));
-            if let Some(step) = bad {
+            // below) and named by the arrays' indices: a branch-free pass over all the
+            // agent's values first (invalid states included, a plain vector reduction);
+            // only where one is not finite, the valid states one by one.
+            let pairs = || rows.chunks_exact(7).zip(valid);
+            if !finite(rows) && pairs().fold(false, |bad, (row, &v)| bad | ((v != 0) & !finite(row))) {
+                let step = pairs().position(|(row, &v)| v != 0 && !finite(row)).expect("the pass found one");
                 return Err(format!(
                     "ground_truth_trajectory[{s}, {agent}, {step}]: a valid state has a non-finite value"
                 ));
             }
             let id = id_of(agent);
-            if is_predicted || valid.iter().any(|&v| v != 0) {
-                ids.push((id, agent));
-            }
+            ids.push((id, agent));
             let states: Vec<TrackState> = if is_predicted {
                 rows.chunks(7).zip(valid).map(|(row, &v)| state(row, v != 0)).collect()
             } else if self.obstacle_steps.first().is_some_and(|&now| valid[now] != 0) {

@@ -148,25 +148,40 @@ impl MetricsAccumulator {
                 .map(TrajectoryType::bucket);
             let modes = &prediction.modes[..prediction.modes.len().min(self.cfg.max_predictions)];
             let first_overlap = self.first_overlap_step(scenario, &group, prediction, modes);
+            let track_step = |s: usize| self.cfg.track_step(s);
+            // Each mode's distance from each agent's ground truth at each prediction step up
+            // to the last measurement step (`None` where the truth is invalid), computed
+            // once for every step configuration.
+            let span = self.cfg.step_configurations.iter().map(|s| s.measurement_step + 1).max().unwrap_or(0);
+            let mut distances: Vec<Option<f32>> = Vec::with_capacity(modes.len() * group.len() * span);
+            for mode in modes {
+                for (agent, o) in group.iter().enumerate() {
+                    distances.extend((0..span).map(|s| {
+                        let gt = o.states[track_step(s)];
+                        let p = mode.trajectories[agent][s];
+                        gt.valid.then(|| (p[0] - gt.x).hypot(p[1] - gt.y))
+                    }));
+                }
+            }
+            let displacement = |mode: usize, agent: usize, s: usize| distances[(mode * group.len() + agent) * span + s];
             for (step_index, step) in self.cfg.step_configurations.iter().enumerate() {
                 let bucket = &mut self.buckets[type_index][step_index];
                 bucket.n_groups += 1;
                 let ms = step.measurement_step;
-                let track_step = |s: usize| self.cfg.track_step(s);
-                let displacement = |mode: usize, agent: usize, s: usize| -> Option<f32> {
-                    let gt = group[agent].states[track_step(s)];
-                    let p = modes[mode].trajectories[agent][s];
-                    gt.valid.then(|| (p[0] - gt.x).hypot(p[1] - gt.y))
-                };
-                // minADE: per agent, mean over its valid steps up to the measurement step.
+                // minADE: per agent, mean over its valid steps up to the measurement step
+                // (summed in step order).
                 let ade = |mode: usize| -> Option<f32> {
                     let mut sum = 0.0;
                     for agent in 0..group.len() {
-                        let ds: Vec<f32> = (0..=ms).filter_map(|s| displacement(mode, agent, s)).collect();
-                        if ds.is_empty() {
+                        let (mut total, mut count) = (0f32, 0usize);
+                        for d in (0..=ms).filter_map(|s| displacement(mode, agent, s)) {
+                            total += d;
+                            count += 1;
+                        }
+                        if count == 0 {
                             return None;
                         }
-                        sum += ds.iter().sum::<f32>() / ds.len() as f32;
+                        sum += total / count as f32;
                     }
                     Some(sum / group.len() as f32)
                 };

@@ -54,6 +54,28 @@ pub struct TrackState {
     pub valid: bool,
 }
 
+impl TrackState {
+    /// Whether all seven values are finite (without a branch).
+    fn is_finite(&self) -> bool {
+        [self.x, self.y, self.length, self.width, self.heading, self.vx, self.vy]
+            .iter()
+            .fold(true, |ok, v| ok & v.is_finite())
+    }
+}
+
+/// The first object whose id an earlier object already has, if any (by sorting the ids
+/// where a pairwise search would cost more).
+fn first_repeated_id(objects: &[ObjectTrack]) -> Option<usize> {
+    if objects.len() <= 32 {
+        return (1..objects.len()).find(|&i| objects[..i].iter().any(|p| p.object_id == objects[i].object_id));
+    }
+    let mut ids: Vec<(i64, usize)> = objects.iter().enumerate().map(|(i, o)| (o.object_id, i)).collect();
+    ids.sort_unstable();
+    // Within equal ids the indices are ascending: each repeat's second index is the
+    // first object that repeats it; the earliest of those is the answer.
+    ids.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| w[1].1).min()
+}
+
 /// A ground-truth track: history, current and future states at the track rate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ObjectTrack {
@@ -99,6 +121,7 @@ impl ScenarioPredictions {
     pub fn check(&self, cfg: &MotionMetricsConfig) -> Result<()> {
         let bad = |field: String, reason: String| Error::Input { scenario_id: self.scenario_id.clone(), field, reason };
         let n_states = cfg.n_track_states();
+        let repeat = first_repeated_id(&self.objects);
         for (i, o) in self.objects.iter().enumerate() {
             if o.states.len() != n_states {
                 return Err(bad(
@@ -106,17 +129,13 @@ impl ScenarioPredictions {
                     format!("has {} rows, expected {n_states}", o.states.len()),
                 ));
             }
-            if self.objects[..i].iter().any(|p| p.object_id == o.object_id) {
+            if repeat == Some(i) {
                 return Err(bad(format!("objects[{i}].object_id"), format!("{} is listed twice", o.object_id)));
             }
-            for (t, s) in o.states.iter().enumerate() {
-                let values = [s.x, s.y, s.length, s.width, s.heading, s.vx, s.vy];
-                if s.valid && values.iter().any(|v| !v.is_finite()) {
-                    return Err(bad(
-                        format!("objects[{i}].states[{t}]"),
-                        "a valid state has a non-finite value".into(),
-                    ));
-                }
+            // Branch-free over every state first; only a failure looks for the step.
+            if o.states.iter().fold(false, |bad, s| bad | (s.valid & !s.is_finite())) {
+                let t = o.states.iter().position(|s| s.valid && !s.is_finite()).expect("the fold found one");
+                return Err(bad(format!("objects[{i}].states[{t}]"), "a valid state has a non-finite value".into()));
             }
         }
         let n_steps = cfg.n_prediction_steps();
@@ -397,5 +416,25 @@ mod tests {
         let text = serde_json::to_string(&JsonScenario::from_typed(&gap)).unwrap();
         let back: JsonScenario = serde_json::from_str(&text).unwrap();
         assert_eq!(back.into_typed().unwrap().objects[0].states[1].x, 0.0);
+    }
+
+    /// The sorted search names the object the pairwise definition names (the first whose
+    /// id an earlier object has), on 200 objects with repeats planted at known places.
+    #[test]
+    fn the_first_repeated_id_is_the_pairwise_one() {
+        let track = |id: i64| ObjectTrack { object_id: id, object_type: ObjectType::Vehicle, states: Vec::new() };
+        let pairwise = |objects: &[ObjectTrack]| {
+            (1..objects.len()).find(|&i| objects[..i].iter().any(|p| p.object_id == objects[i].object_id))
+        };
+        let unique: Vec<ObjectTrack> = (0..200).map(|i| track(1000 - 3 * i)).collect();
+        assert_eq!(first_repeated_id(&unique), None);
+        for (earlier, later, also) in [(5, 150, 120), (150, 151, 30), (0, 199, 198), (40, 41, 42)] {
+            let mut objects = unique.clone();
+            objects[later].object_id = objects[earlier].object_id;
+            // A second repeat whose first occurrence is later but that repeats earlier.
+            objects[also].object_id = objects[(also + 7) % 200].object_id;
+            assert_eq!(first_repeated_id(&objects), pairwise(&objects), "repeat at {later} of {earlier}");
+            assert_eq!(first_repeated_id(&objects[..30]), pairwise(&objects[..30]), "the pairwise path");
+        }
     }
 }

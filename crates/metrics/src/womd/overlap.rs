@@ -22,8 +22,13 @@ impl OrientedBox {
         [(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)].map(|(a, b)| [self.x + a * c - b * s, self.y + a * s + b * c])
     }
 
-    fn half_diagonal(&self) -> f32 {
-        0.5 * self.length.hypot(self.width)
+    /// Half the diagonal, enlarged by 1e-5 of itself: the radius of a circle that holds
+    /// the box whatever float32 rounds (the rejection below may then only pass pairs the
+    /// exact test rejects, never reject one it passes). `sqrt` of the sum of squares
+    /// rather than `hypot`: sizes are metres, far from overflow, and `hypot` cost a tenth
+    /// of the metrics' time on real scenes (one call per obstacle, step and agent).
+    fn reach(&self) -> f32 {
+        0.5 * (self.length * self.length + self.width * self.width).sqrt() * (1.0 + 1e-5)
     }
 }
 
@@ -32,7 +37,7 @@ impl OrientedBox {
 /// Separating-axis test on the four edge normals (for convex polygons, interiors are
 /// disjoint exactly when one of them separates), after a bounding-circle rejection.
 pub fn boxes_overlap(a: &OrientedBox, b: &OrientedBox) -> bool {
-    let reach = a.half_diagonal() + b.half_diagonal();
+    let reach = a.reach() + b.reach();
     let (dx, dy) = (b.x - a.x, b.y - a.y);
     if dx * dx + dy * dy >= reach * reach {
         return false;
