@@ -4,7 +4,9 @@
 use std::borrow::Cow;
 
 use numpy::ndarray::{ArrayD, IxDyn};
-use numpy::{AllowTypeChange, Element, IntoPyArray, PyArrayDyn, PyArrayLikeDyn, PyUntypedArrayMethods};
+use numpy::{
+    AllowTypeChange, Element, IntoPyArray, PyArrayDescrMethods, PyArrayDyn, PyArrayLikeDyn, PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
 
 use crate::errors::value_error;
@@ -39,6 +41,35 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Ints<'py> {
             return Err(pyo3::exceptions::PyTypeError::new_err(format!("must hold integers, got dtype {dtype}")));
         }
         Ok(Ints(array.extract()?))
+    }
+}
+
+/// A 0/1 input read as bytes (0 false, anything else true). A NumPy bool array is
+/// viewed as uint8 in place (its bytes are not always 0 or 1, so they are never read as
+/// Rust bools), where a cast would copy it (a batch's validity flags are its largest
+/// array after the tracks); anything else NumPy can cast to uint8 is converted.
+pub struct Bytes<'py>(PyArrayLikeDyn<'py, u8, AllowTypeChange>);
+
+impl<'py> std::ops::Deref for Bytes<'py> {
+    type Target = PyArrayLikeDyn<'py, u8, AllowTypeChange>;
+
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Bytes<'py> {
+    type Error = PyErr;
+
+    fn extract(object: pyo3::Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        let py = object.py();
+        let is_bool_array =
+            object.cast::<numpy::PyUntypedArray>().is_ok_and(|a| a.dtype().is_equiv_to(&numpy::dtype::<bool>(py)));
+        if is_bool_array {
+            let bytes = object.call_method1("view", (numpy::dtype::<u8>(py),))?;
+            return Ok(Bytes(bytes.extract()?));
+        }
+        Ok(Bytes(object.extract()?))
     }
 }
 

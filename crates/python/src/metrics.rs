@@ -8,11 +8,10 @@ use nashformer_metrics::womd::{
     JointMode, JointPrediction, MetricsAccumulator, MetricsReport, MotionMetricsConfig, ObjectTrack, ObjectType,
     ScenarioPredictions, TrackState,
 };
-use numpy::{AllowTypeChange, PyArrayLikeDyn};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::arrays::{checked, require_dim, require_shape, values_of, Floats, Ints};
+use crate::arrays::{checked, require_dim, require_shape, values_of, Bytes, Floats, Ints};
 use crate::errors::{app_error, value_error};
 use crate::json::{from_py_json, to_py, to_value};
 use crate::scenario::PathsArg;
@@ -60,10 +59,10 @@ pub fn womd_metrics<'py>(
     prediction_score: Floats<'py>,
     ground_truth_trajectory: Floats<'py>,
     // Read as bytes (0 false, anything else true): a NumPy bool byte is not always 0 or 1.
-    ground_truth_is_valid: PyArrayLikeDyn<'py, u8, AllowTypeChange>,
+    ground_truth_is_valid: Bytes<'py>,
     prediction_ground_truth_indices: Ints<'py>,
     object_type: Ints<'py>,
-    prediction_ground_truth_indices_mask: Option<PyArrayLikeDyn<'py, u8, AllowTypeChange>>,
+    prediction_ground_truth_indices_mask: Option<Bytes<'py>>,
     object_id: Option<Ints<'py>>,
     scenario_id: Option<Vec<String>>,
     config: Option<&Bound<'py, PyDict>>,
