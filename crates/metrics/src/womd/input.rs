@@ -132,9 +132,7 @@ impl ScenarioPredictions {
             if repeat == Some(i) {
                 return Err(bad(format!("objects[{i}].object_id"), format!("{} is listed twice", o.object_id)));
             }
-            // Branch-free over every state first; only a failure looks for the step.
-            if o.states.iter().fold(false, |bad, s| bad | (s.valid & !s.is_finite())) {
-                let t = o.states.iter().position(|s| s.valid && !s.is_finite()).expect("the fold found one");
+            if let Some(t) = o.states.iter().position(|s| s.valid && !s.is_finite()) {
                 return Err(bad(format!("objects[{i}].states[{t}]"), "a valid state has a non-finite value".into()));
             }
         }
