@@ -57,30 +57,35 @@ impl ModelOutput {
     /// The outputs of consecutive slices of a batch, put back together in order (every
     /// tensor along its scene dimension).
     pub fn cat(parts: &[ModelOutput]) -> Result<ModelOutput> {
-        let mismatch = |got: &str| Error::Input {
+        let first = parts.first().ok_or_else(|| Error::Input {
             what: "outputs to put together".into(),
-            expected: "at least one, all of the same depth".into(),
-            got: got.into(),
+            expected: "at least one".into(),
+            got: "none".into(),
+        })?;
+        let alike = |p: &ModelOutput| {
+            p.layers.len() == first.layers.len() && p.dense_future.is_some() == first.dense_future.is_some()
         };
-        let first = parts.first().ok_or_else(|| mismatch("none"))?;
-        let cat = |f: &dyn Fn(&ModelOutput) -> Option<&Tensor>| -> Result<Option<Tensor>> {
-            let ts: Option<Vec<&Tensor>> = parts.iter().map(f).collect();
-            Ok(ts.map(|ts| Tensor::cat(&ts, 0)).transpose()?)
-        };
-        let mut layers = Vec::with_capacity(first.layers.len());
-        for l in 0..first.layers.len() {
-            let field = |g: fn(&LayerOutput) -> &Tensor| {
-                cat(&|o: &ModelOutput| o.layers.get(l).map(g))?.ok_or_else(|| mismatch("different depths"))
-            };
-            layers.push(LayerOutput {
-                trajectories: field(|x| &x.trajectories)?,
-                logits: field(|x| &x.logits)?,
-                anchors: field(|x| &x.anchors)?,
+        if !parts.iter().all(alike) {
+            return Err(Error::Input {
+                what: "outputs to put together".into(),
+                expected: "the same layers and dense futures in every part".into(),
+                got: "parts that differ".into(),
             });
         }
-        let dense_future = match first.dense_future.is_some() {
-            true => cat(&|o: &ModelOutput| o.dense_future.as_ref())?,
-            false => None,
+        let cat =
+            |field: &dyn Fn(&ModelOutput) -> &Tensor| Tensor::cat(&parts.iter().map(field).collect::<Vec<_>>(), 0);
+        let layers = (0..first.layers.len())
+            .map(|l| {
+                Ok(LayerOutput {
+                    trajectories: cat(&|p| &p.layers[l].trajectories)?,
+                    logits: cat(&|p| &p.layers[l].logits)?,
+                    anchors: cat(&|p| &p.layers[l].anchors)?,
+                })
+            })
+            .collect::<Result<_>>()?;
+        let dense_future = match first.dense_future {
+            Some(_) => Some(cat(&|p| p.dense_future.as_ref().expect("every part has one (checked)"))?),
+            None => None,
         };
         Ok(ModelOutput { layers, dense_future })
     }

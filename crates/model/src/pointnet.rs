@@ -27,7 +27,11 @@
 
 use std::sync::Mutex;
 
-use candle_core::{CpuStorage, CustomOp3, Device, Layout, Shape, Storage, Tensor};
+use candle_core::{CpuStorage, CustomOp3, Device, Layout, Shape, Tensor};
+
+use crate::fused::{column_sums, contiguous, error, with_cpu};
+
+const OP: &str = "pointnet";
 
 /// Marks a polyline without a valid point in the max-pools' winners.
 const NONE: u32 = u32::MAX;
@@ -82,14 +86,7 @@ struct Saved {
 
 /// Runs `f` on the values of a contiguous CPU `f32` tensor, in place.
 fn read<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> candle_core::Result<R> {
-    let (storage, layout) = t.storage_and_layout();
-    let (start, end) = layout
-        .contiguous_offsets()
-        .ok_or_else(|| candle_core::Error::Msg("pointnet: a tensor is not contiguous".into()))?;
-    match &*storage {
-        Storage::Cpu(CpuStorage::F32(v)) => Ok(f(&v[start..end])),
-        _ => Err(candle_core::Error::Msg("pointnet: a tensor is not f32 on the CPU".into())),
-    }
+    with_cpu(t, OP, |s, l| Ok(f(contiguous(s, l, OP, "tensor values")?)))
 }
 
 /// A `[rows, cols]` tensor of `v` (moved, not copied).
@@ -100,17 +97,6 @@ fn matrix(v: Vec<f32>, rows: usize, cols: usize) -> candle_core::Result<Tensor> 
 /// A `[rows, cols]` tensor of a copy of `v` (the small weight matrices).
 fn small(v: &[f32], rows: usize, cols: usize) -> candle_core::Result<Tensor> {
     Tensor::from_slice(v, (rows, cols), &Device::Cpu)
-}
-
-/// Column sums of `x [.., h]`.
-fn column_sums(x: &[f32], h: usize) -> Vec<f32> {
-    let mut out = vec![0f32; h];
-    for row in x.chunks_exact(h) {
-        for (o, v) in out.iter_mut().zip(row) {
-            *o += v;
-        }
-    }
-    out
 }
 
 /// `a b^T + bias` for `a [m, k]`, `b [n, k]`, each row's values then through `relu`
@@ -273,20 +259,9 @@ struct PointNetOp {
     saved: Mutex<Option<Saved>>,
 }
 
-/// A contiguous `f32` slice of a storage.
-fn slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Result<&'a [f32]> {
-    let (start, end) = l
-        .contiguous_offsets()
-        .ok_or_else(|| candle_core::Error::Msg(format!("pointnet: the {what} are not contiguous")))?;
-    match s {
-        CpuStorage::F32(v) => Ok(&v[start..end]),
-        _ => Err(candle_core::Error::Msg(format!("pointnet: the {what} are not f32"))),
-    }
-}
-
 impl CustomOp3 for PointNetOp {
     fn name(&self) -> &'static str {
-        "pointnet"
+        OP
     }
 
     fn cpu_fwd(
@@ -298,11 +273,11 @@ impl CustomOp3 for PointNetOp {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let valid: Vec<bool> = slice(s2, l2, "mask")?.iter().map(|&v| v > 0.5).collect();
-        let x = small(slice(s1, l1, "points")?, valid.len(), self.widths.c)?;
-        let packed = slice(s3, l3, "parameters")?;
+        let valid: Vec<bool> = contiguous(s2, l2, OP, "mask")?.iter().map(|&v| v > 0.5).collect();
+        let x = small(contiguous(s1, l1, OP, "points")?, valid.len(), self.widths.c)?;
+        let packed = contiguous(s3, l3, OP, "parameters")?;
         let (out, saved) = forward(&x, &valid, packed, self.points_per_line, self.widths)?;
-        *self.saved.lock().map_err(|_| candle_core::Error::Msg("pointnet: a poisoned lock".into()))? = Some(saved);
+        *self.saved.lock().map_err(|_| error(OP, "a poisoned lock"))? = Some(saved);
         let n = valid.len() / self.points_per_line;
         Ok((CpuStorage::F32(out), Shape::from((n, self.widths.h))))
     }
@@ -318,7 +293,7 @@ impl CustomOp3 for PointNetOp {
         let x = points.detach().reshape((points.elem_count() / self.widths.c, self.widths.c))?.contiguous()?;
         let w = packed.flatten_all()?.to_vec1::<f32>()?;
         let g = grad.flatten_all()?.to_vec1::<f32>()?;
-        let saved = self.saved.lock().map_err(|_| candle_core::Error::Msg("pointnet: a poisoned lock".into()))?.take();
+        let saved = self.saved.lock().map_err(|_| error(OP, "a poisoned lock"))?.take();
         let saved = match saved {
             Some(s) => s,
             None => {
@@ -346,15 +321,8 @@ mod tests {
     use candle_nn::{VarBuilder, VarMap};
 
     use super::*;
+    use crate::fused::testing::seeded;
     use crate::layers::PolylineEncoder;
-
-    /// Values uniform in [-1, 1) from a seed.
-    fn seeded(shape: &[usize], seed: u64, dev: &Device) -> Tensor {
-        let mut rng = crate::rng::XorShift64(seed);
-        let n = shape.iter().product();
-        Tensor::from_vec((0..n).map(|_| (2.0 * rng.uniform_f64() - 1.0) as f32).collect::<Vec<f32>>(), shape, dev)
-            .unwrap()
-    }
 
     /// Points `[5, 7, 6]` from a fixed seed; polyline 1 has only its first 3 points valid,
     /// polyline 3 none, the others all; when `closed`, polyline 0's last point repeats its
@@ -362,7 +330,7 @@ mod tests {
     /// points and the mask.
     fn inputs(closed: bool) -> (Tensor, Tensor) {
         let dev = Device::Cpu;
-        let mut values = seeded(&[5, 7, 6], 11, &dev).flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let mut values = seeded(&[5, 7, 6], 11).flatten_all().unwrap().to_vec1::<f32>().unwrap();
         if closed {
             values.copy_within(0..6, 36);
         }
@@ -390,7 +358,7 @@ mod tests {
         let fused = encoder.forward(&points, &mask).unwrap();
         let composed = encoder.forward_composed(&points, &mask).unwrap();
         assert_eq!(fused.dims(), &[5, 12]);
-        let r = seeded(&[5, 12], 3, &dev);
+        let r = seeded(&[5, 12], 3);
         let diff = |a: &Tensor, b: &Tensor| -> (f32, f32) {
             let d = (a - b).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
             let s = b.abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
@@ -426,8 +394,8 @@ mod tests {
         open[6] = 0.0;
         let mask = Tensor::from_vec(two, (5, 7), &dev).unwrap();
         let open = Tensor::from_vec(open, (5, 7), &dev).unwrap();
-        let packed = Var::from_tensor(&seeded(&[widths.packed_len()], 5, &dev)).unwrap();
-        let r = seeded(&[5, 8], 9, &dev);
+        let packed = Var::from_tensor(&seeded(&[widths.packed_len()], 5)).unwrap();
+        let r = seeded(&[5, 8], 9);
         let run = |mask: &Tensor| {
             let out = pointnet(&points, mask, packed.as_tensor(), widths).unwrap();
             let grads = (&out * &r).unwrap().sum_all().unwrap().backward().unwrap();
@@ -455,12 +423,11 @@ mod tests {
     /// encoder's test multiplies it away).
     #[test]
     fn the_gradient_matches_finite_differences() {
-        let dev = Device::Cpu;
         let widths = Widths { c: 6, h: 8 };
         // No ties: at a tie the forward pass's derivative is one point's, not their sum.
         let (points, mask) = inputs(false);
-        let packed = Var::from_tensor(&seeded(&[widths.packed_len()], 5, &dev).affine(0.4, 0.0).unwrap()).unwrap();
-        let r = seeded(&[5, 8], 9, &dev);
+        let packed = Var::from_tensor(&seeded(&[widths.packed_len()], 5).affine(0.4, 0.0).unwrap()).unwrap();
+        let r = seeded(&[5, 8], 9);
         let out = pointnet(&points, &mask, packed.as_tensor(), widths).unwrap();
         let grad = (&out * &r).unwrap().sum_all().unwrap().backward().unwrap();
         let grad = grad.get(packed.as_tensor()).unwrap().to_vec1::<f32>().unwrap();

@@ -93,9 +93,10 @@ fn save_then_load_gives_identical_outputs() {
 
 /// The batch's forward pass in slices on two threads equals the whole batch's, layer by
 /// layer and with dense futures (each scene's outputs depend on that scene alone), and
-/// one slice's outputs equal that slice's own forward pass: within float32 rounding
-/// (1e-4 relative; gemm blocks a product by its rows, so fewer rows sum in another order,
-/// 1.1e-5 seen).
+/// one slice's outputs equal that slice's own forward pass: within float32 rounding (gemm
+/// blocks a product by its rows, so fewer rows sum in another order), 1e-4 of each
+/// tensor's largest magnitude (the weights are fresh random ones each run; per element,
+/// differences reached 1.3e-4 of a small value).
 #[test]
 fn the_parallel_forward_pass_equals_the_whole_batch_s() {
     let mut cfg = tiny();
@@ -110,8 +111,10 @@ fn the_parallel_forward_pass_equals_the_whole_batch_s() {
     let values = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
     let close = |a: &Tensor, b: &Tensor, what: &str| {
         assert_eq!(a.dims(), b.dims(), "{what}");
-        let worst = values(a).iter().zip(values(b)).fold(0f32, |m, (x, y)| m.max((x - y).abs() / y.abs().max(1.0)));
-        assert!(worst <= 1e-4, "{what}: differs by {worst}");
+        let (a, b) = (values(a), values(b));
+        let scale = b.iter().fold(1f32, |m, y| m.max(y.abs()));
+        let worst = a.iter().zip(&b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
+        assert!(worst <= 1e-4 * scale, "{what}: differs by {worst} (largest magnitude {scale})");
     };
     assert_eq!(parallel.layers.len(), whole.layers.len());
     for (p, w) in parallel.layers.iter().zip(&whole.layers) {

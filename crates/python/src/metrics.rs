@@ -282,12 +282,12 @@ impl Batch<'_> {
             // below) and named by the arrays' indices: a branch-free pass over all the
             // agent's values first (invalid states included, a plain vector reduction);
             // only where one is not finite, the valid states one by one.
-            let pairs = || rows.chunks_exact(7).zip(valid);
-            if !finite(rows) && pairs().fold(false, |bad, (row, &v)| bad | ((v != 0) & !finite(row))) {
-                let step = pairs().position(|(row, &v)| v != 0 && !finite(row)).expect("the pass found one");
-                return Err(format!(
-                    "ground_truth_trajectory[{s}, {agent}, {step}]: a valid state has a non-finite value"
-                ));
+            if !finite(rows) {
+                if let Some(step) = rows.chunks_exact(7).zip(valid).position(|(row, &v)| v != 0 && !finite(row)) {
+                    return Err(format!(
+                        "ground_truth_trajectory[{s}, {agent}, {step}]: a valid state has a non-finite value"
+                    ));
+                }
             }
             let id = id_of(agent);
             ids.push((id, agent));

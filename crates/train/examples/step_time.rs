@@ -4,9 +4,8 @@
 //! `cargo run --release -p nashformer-train --example step_time -- RUN_DIR BATCH [REPEATS]`
 //! (threads: `RAYON_NUM_THREADS`, as candle reads it). Prints one JSON object: medians of
 //! the forward pass as `eval` runs it (`NashFormer::forward_parallel`, `candle_fwd_ms`), of
-//! the same pass on the whole batch on one thread (`candle_fwd_whole_ms`), of the training
-//! step as `train` runs it (forward, loss,
-//! backward per micro-batch of `optim.micro_batch` scenes in parallel, AdamW;
+//! the whole batch in one pass (`candle_fwd_whole_ms`), of the training step as `train`
+//! runs it (forward, loss, backward per micro-batch of `optim.micro_batch` scenes in parallel, AdamW;
 //! `candle_step_ms`) and of the same step on the whole batch at once
 //! (`candle_step_whole_ms`), and the peak resident memory (`candle_peak_mb`).
 

@@ -25,8 +25,9 @@ impl OrientedBox {
     /// Half the diagonal, enlarged by 1e-5 of itself: the radius of a circle that holds
     /// the box whatever float32 rounds (the rejection below may then only pass pairs the
     /// exact test rejects, never reject one it passes). `sqrt` of the sum of squares
-    /// rather than `hypot`: sizes are metres, far from overflow, and `hypot` cost a tenth
-    /// of the metrics' time on real scenes (one call per obstacle, step and agent).
+    /// rather than `hypot`: sizes are metres, far from overflow, and this one call per
+    /// obstacle, step and agent was about 3 % of the metrics' time on real scenes as
+    /// `hypotf`.
     fn reach(&self) -> f32 {
         0.5 * (self.length * self.length + self.width * self.width).sqrt() * (1.0 + 1e-5)
     }

@@ -308,6 +308,21 @@ mod tests {
         check_finite_differences(&vars, &loss, 1e-2, 2e-3);
     }
 
+    /// A second backward pass through the same graph (the first took the kept
+    /// probabilities) recomputes them and gives the same gradients.
+    #[test]
+    fn a_second_backward_pass_gives_the_same_gradients() {
+        let vars = [seeded(&[2, 3, 4], 11), seeded(&[2, 5, 4], 12), seeded(&[2, 5, 4], 13)]
+            .map(|t| Var::from_tensor(&t).unwrap());
+        let b = bias();
+        let y = attention(vars[0].as_tensor(), vars[1].as_tensor(), vars[2].as_tensor(), Some(&b), 2).unwrap();
+        let loss = y.sqr().unwrap().sum_all().unwrap();
+        let (first, second) = (loss.backward().unwrap(), loss.backward().unwrap());
+        for v in &vars {
+            close(second.get(v.as_tensor()).unwrap(), first.get(v.as_tensor()).unwrap(), 0.0, "a gradient");
+        }
+    }
+
     /// A masked key gets no weight: its value changes nothing, its key no gradient.
     #[test]
     fn a_masked_key_is_ignored() {

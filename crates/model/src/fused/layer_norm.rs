@@ -77,34 +77,36 @@ impl CustomOp3 for LayerNormOp {
         let g = grad.detach().contiguous()?;
         let d = width(x.layout(), w.layout(), b.layout())?;
         let weight = w.detach().contiguous()?.flatten_all()?.to_vec1::<f32>()?;
-        let gv = with_cpu(&g, OP, |s, l| Ok(contiguous(s, l, OP, "gradients")?.to_vec()))?;
-        let (dx, gxhat) = with_cpu(x, OP, |sx, lx| {
-            let x = contiguous(sx, lx, OP, "inputs")?;
-            let mut dx = vec![0f32; x.len()];
-            let mut gxhat = vec![0f32; x.len()];
-            let mut xhat = vec![0f32; d];
-            for ((row, g), (dx, gx)) in
-                x.chunks_exact(d).zip(gv.chunks_exact(d)).zip(dx.chunks_exact_mut(d).zip(gxhat.chunks_exact_mut(d)))
-            {
-                let r = self.normalise(row, &mut xhat);
-                let (mut mean_g, mut mean_gx) = (0f32, 0f32);
-                for i in 0..d {
-                    let gw = g[i] * weight[i];
-                    mean_g += gw;
-                    mean_gx += gw * xhat[i];
-                    gx[i] = g[i] * xhat[i];
+        let (dx, gxhat, db) = with_cpu(&g, OP, |sg, lg| {
+            let gv = contiguous(sg, lg, OP, "gradients")?;
+            with_cpu(x, OP, |sx, lx| {
+                let x = contiguous(sx, lx, OP, "inputs")?;
+                let mut dx = vec![0f32; x.len()];
+                let mut gxhat = vec![0f32; x.len()];
+                let mut xhat = vec![0f32; d];
+                for ((row, g), (dx, gx)) in
+                    x.chunks_exact(d).zip(gv.chunks_exact(d)).zip(dx.chunks_exact_mut(d).zip(gxhat.chunks_exact_mut(d)))
+                {
+                    let r = self.normalise(row, &mut xhat);
+                    let (mut mean_g, mut mean_gx) = (0f32, 0f32);
+                    for i in 0..d {
+                        let gw = g[i] * weight[i];
+                        mean_g += gw;
+                        mean_gx += gw * xhat[i];
+                        gx[i] = g[i] * xhat[i];
+                    }
+                    mean_g /= d as f32;
+                    mean_gx /= d as f32;
+                    for i in 0..d {
+                        dx[i] = r * (g[i] * weight[i] - mean_g - xhat[i] * mean_gx);
+                    }
                 }
-                mean_g /= d as f32;
-                mean_gx /= d as f32;
-                for i in 0..d {
-                    dx[i] = r * (g[i] * weight[i] - mean_g - xhat[i] * mean_gx);
-                }
-            }
-            Ok((dx, gxhat))
+                Ok((dx, gxhat, b.track_op().then(|| column_sums(gv, d))))
+            })
         })?;
         let dx = x.track_op().then(|| tensor(dx, x.dims())).transpose()?;
         let dw = w.track_op().then(|| tensor(column_sums(&gxhat, d), w.dims())).transpose()?;
-        let db = b.track_op().then(|| tensor(column_sums(&gv, d), b.dims())).transpose()?;
+        let db = db.map(|v| tensor(v, b.dims())).transpose()?;
         Ok((dx, dw, db))
     }
 }

@@ -7,7 +7,7 @@
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
 
-use super::{column_sums, contiguous, error, matmul, strided, tensor, values, with_cpu};
+use super::{column_sums, contiguous, error, matmul, strided, tensor, with_cpu};
 
 const OP: &str = "linear";
 
@@ -89,10 +89,7 @@ impl CustomOp3 for LinearOp {
                 false => None,
             };
             let db = match b.track_op() {
-                true => {
-                    let gv = &values(sg, OP)?[lg.start_offset()..lg.start_offset() + rows * out_dim];
-                    Some(tensor(column_sums(gv, out_dim), &[out_dim])?)
-                }
+                true => Some(tensor(column_sums(contiguous(sg, lg, OP, "gradients")?, out_dim), &[out_dim])?),
                 false => None,
             };
             Ok((dx, dw, db))

@@ -2,9 +2,10 @@
 //!
 //! candle's backward pass gives every graph node a fresh zero buffer for its gradient and
 //! adds into it, and every broadcast in the forward pass becomes a strided reduction in
-//! the backward one. Composed from candle's operations, a linear layer is five nodes, a
-//! layer norm nine and an attention core (scores, mask, softmax, weighted values) a dozen
-//! plus the copies that split and merge the heads; in a `tiny` training step the
+//! the backward one. Composed from candle's operations (counted in the composed code), a
+//! linear layer is seven nodes, a layer norm about fifteen and an attention core (scores,
+//! mask, softmax, weighted values, with the copies that split and merge the heads) about
+//! two dozen; in a `tiny` training step the
 //! gradients' zero-fill-and-add alone took a seventh of the time. Each op here is one
 //! node: its forward pass runs candle's own matrix-product kernel on the inputs' storage
 //! in place (through [`BackendStorage::matmul`], any strides gemm takes) with plain loops
@@ -31,7 +32,7 @@ pub(crate) fn fusable(tensors: &[&Tensor]) -> bool {
 }
 
 /// An error of the op `op`.
-fn error(op: &str, what: impl std::fmt::Display) -> candle_core::Error {
+pub(crate) fn error(op: &str, what: impl std::fmt::Display) -> candle_core::Error {
     candle_core::Error::Msg(format!("{op}: {what}"))
 }
 
@@ -44,7 +45,7 @@ fn values<'a>(s: &'a CpuStorage, op: &str) -> candle_core::Result<&'a [f32]> {
 }
 
 /// The values of a contiguous layout of a CPU storage.
-fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, op: &str, what: &str) -> candle_core::Result<&'a [f32]> {
+pub(crate) fn contiguous<'a>(s: &'a CpuStorage, l: &Layout, op: &str, what: &str) -> candle_core::Result<&'a [f32]> {
     let (start, end) = l.contiguous_offsets().ok_or_else(|| error(op, format!("the {what} are not contiguous")))?;
     Ok(&values(s, op)?[start..end])
 }
@@ -71,7 +72,7 @@ fn matmul(
 }
 
 /// Runs `f` on the CPU storage and layout of `t`.
-fn with_cpu<R>(
+pub(crate) fn with_cpu<R>(
     t: &Tensor,
     op: &str,
     f: impl FnOnce(&CpuStorage, &Layout) -> candle_core::Result<R>,
@@ -89,7 +90,7 @@ fn tensor(values: Vec<f32>, shape: &[usize]) -> candle_core::Result<Tensor> {
 }
 
 /// Column sums of the rows of `x` (`cols` wide).
-fn column_sums(x: &[f32], cols: usize) -> Vec<f32> {
+pub(crate) fn column_sums(x: &[f32], cols: usize) -> Vec<f32> {
     let mut out = vec![0f32; cols];
     for row in x.chunks_exact(cols) {
         for (o, v) in out.iter_mut().zip(row) {
