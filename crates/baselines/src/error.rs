@@ -60,6 +60,14 @@ pub enum Error {
         /// The rule it breaks.
         reason: String,
     },
+    /// Lane-snapping parameters break a rule.
+    #[error("invalid lane-snapping parameters: {field}: {reason}")]
+    InvalidSnapParams {
+        /// The offending field, e.g. `max_deviation`.
+        field: String,
+        /// The rule it breaks.
+        reason: String,
+    },
     /// An unknown baseline name.
     #[error("unknown baseline kind {given:?}: expected one of cv, cv-braking, lane-templates")]
     UnknownKind {

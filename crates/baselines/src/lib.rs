@@ -15,6 +15,9 @@
 //!   JSON ([`Templates`]), the six most frequent the scene has taken.
 //! - [`predict`]: any of them by [`BaselineKind`].
 //!
+//! [`LaneSnapper`] redraws any predictor's paths along their nearest lane route (a map
+//! prior; see its module).
+//!
 //! Shared pieces: [`agent_start`] (the current state, with a finite-difference velocity
 //! when the logged one is missing), [`SpeedProfile`] and [`roll`] (a speed profile along a
 //! [`Polyline`] by arc length).
@@ -36,6 +39,7 @@ mod braking;
 mod cv;
 mod error;
 mod kind;
+mod lane_snap;
 pub mod lane_templates;
 mod path;
 mod prediction;
@@ -46,6 +50,7 @@ pub use braking::{constant_heading_braking, BRAKING_MODES, DECELERATIONS};
 pub use cv::constant_velocity;
 pub use error::{Error, Result};
 pub use kind::{predict, BaselineKind};
+pub use lane_snap::{LaneSnapper, SnapParams, Snapped};
 pub use lane_templates::{
     agent_routes, fit_templates, lane_templates, AgentTemplate, JointTemplate, LaneTemplateParams, ProfileKind, Route,
     RouteClass, Templates, MAX_TEMPLATES,

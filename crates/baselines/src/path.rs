@@ -93,8 +93,21 @@ impl Polyline {
 
     /// The nearest point of the polyline to `p` (the first of equally near ones).
     pub fn project(&self, p: [f64; 2]) -> Projection {
+        self.project_segments(p, 0..self.points.len() - 1)
+    }
+
+    /// The nearest point to `p` among the segments that overlap arc lengths `from..=to`
+    /// (the first or last segment when the range lies beyond an end): a projection that
+    /// cannot jump to a distant part of a route passing nearby.
+    pub fn project_between(&self, p: [f64; 2], from: f64, to: f64) -> Projection {
+        let first = self.segment_at(from.min(to));
+        let last = self.segment_at(from.max(to));
+        self.project_segments(p, first..last + 1)
+    }
+
+    fn project_segments(&self, p: [f64; 2], segments: std::ops::Range<usize>) -> Projection {
         let mut best = Projection { arc_length: 0.0, distance: f64::INFINITY, lateral: 0.0 };
-        for i in 0..self.points.len() - 1 {
+        for i in segments {
             let a = self.points[i];
             let d = self.segment_direction(i);
             let length = self.arc[i + 1] - self.arc[i];
@@ -144,6 +157,12 @@ mod tests {
         // (3, 1.5) is 1.5 m left of the first segment, at arc 3.
         let p = l.project([3.0, 1.5]);
         assert_eq!((p.arc_length, p.distance, p.lateral), (3.0, 1.5, 1.5));
+        // (9, 9) is nearest the second segment (1 m left of it, at arc 19); searched only
+        // along arcs 0..=5 it is 9 m from (9, 0), left of the first segment.
+        let near = l.project([9.0, 9.0]);
+        assert_eq!((near.arc_length, near.distance, near.lateral), (19.0, 1.0, 1.0));
+        let early = l.project_between([9.0, 9.0], 5.0, 0.0);
+        assert_eq!((early.arc_length, early.distance, early.lateral), (9.0, 9.0, 9.0));
     }
 
     #[test]

@@ -25,6 +25,7 @@ mod exp;
 pub mod features;
 mod labels;
 mod mean_shift;
+mod pruning;
 mod reference;
 mod utility;
 
@@ -33,5 +34,6 @@ pub use coverage_loss::coverage_loss;
 pub use error::{Error, Result};
 pub use labels::{nearest_modes, predicted_histogram, target_histogram, AdvantageScale, PredictedHistogram};
 pub use mean_shift::{distance, KernelWeights, MeanShift, MeanShiftParams, MeanShiftResult, Mode};
+pub use pruning::keep_heavy_modes;
 pub use reference::{reference_converged, reference_fit};
 pub use utility::{UtilityConfig, UtilityModel};

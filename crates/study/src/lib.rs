@@ -160,6 +160,7 @@ fn predictor_config(plan: &Plan, points: &[[f32; 4]], utility: &Path, gamma: f64
         rho: plan.rho,
         scale: plan.scale,
         kernel: Default::default(),
+        min_mass: plan.min_mass,
     });
     Ok(cfg)
 }
@@ -402,6 +403,7 @@ fn evaluate_models(
         rho: plan.rho,
         scale: plan.scale,
         kernel: Default::default(),
+        min_mass: plan.min_mass,
     };
     let game = GameModule::load(&game_cfg)?;
     let keep: Vec<usize> = (0..test.len().min(40)).collect();
@@ -417,6 +419,7 @@ fn evaluate_models(
                 labels: Some(&labels),
                 keep: if seed == 0 { keep.clone() } else { Vec::new() },
                 device: device.clone(),
+                lane_snap: None,
             };
             let mut progress = Progress::stderr();
             let run = run_name(name, seed);

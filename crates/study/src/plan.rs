@@ -1,7 +1,7 @@
 //! The sizes of an ablation study: how much data, how long each model trains.
 
 use anyhow::bail;
-use nashformer_train::config::{DEFAULT_BANDWIDTH, DEFAULT_GAMMA, DEFAULT_RHO};
+use nashformer_train::config::{DEFAULT_BANDWIDTH, DEFAULT_GAMMA, DEFAULT_MIN_MASS, DEFAULT_RHO};
 use serde::{Deserialize, Serialize};
 
 /// Everything the study's stages are sized by; saved as `DIR/plan.json`.
@@ -47,6 +47,11 @@ pub struct Plan {
     pub rho: f32,
     /// How the advantages enter `q*` (per-scene standardized by default).
     pub scale: nashformer_game::AdvantageScale,
+    /// The least share of a predictor's probability an equilibrium must hold, in the
+    /// coverage loss and the equilibrium labels (`GameConfig::min_mass`). A plan without
+    /// it (written before it existed) reads 0: every mode Mean Shift finds.
+    #[serde(default)]
+    pub min_mass: f32,
     /// Validate every this many steps.
     pub validate_every: usize,
     /// Test scenes drawn with their chosen modes.
@@ -82,6 +87,7 @@ impl Plan {
             bandwidth: DEFAULT_BANDWIDTH,
             rho: DEFAULT_RHO,
             scale: nashformer_game::AdvantageScale::Standardized,
+            min_mass: DEFAULT_MIN_MASS,
             validate_every: 1000,
             n_pictures: 3,
             seeds: 1,
@@ -169,6 +175,9 @@ impl Plan {
         }
         if !(self.bandwidth > 0.0 && self.bandwidth.is_finite()) {
             bail!("plan: bandwidth = {} must be positive", self.bandwidth);
+        }
+        if !(0.0..=1.0).contains(&self.min_mass) {
+            bail!("plan: min_mass = {} must be a share of probability in [0, 1]", self.min_mass);
         }
         if !(self.rho > 0.0 && self.rho.is_finite()) {
             bail!("plan: rho = {} must be positive", self.rho);

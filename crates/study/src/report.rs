@@ -453,7 +453,7 @@ fn markdown_intro(results: &StudyResults) -> String {
         md,
         "{} training, {} validation and {} test scenes of the built-in benchmark (seeds {}, {}, {}); \
          predictor preset `{}` with K = {} joint queries, {} steps of {} scenes for each predictor, {}; \
-         coverage loss weight gamma = {} for the game-aware one{}; Mean Shift bandwidth {} m. \
+         coverage loss weight gamma = {} for the game-aware one{}; Mean Shift bandwidth {} m{}. \
          Ran in {:.0} s on {} CPU core(s) ({}).\n",
         plan.train_scenes,
         plan.val_scenes,
@@ -482,6 +482,10 @@ fn markdown_intro(results: &StudyResults) -> String {
             _ => String::new(),
         },
         plan.bandwidth,
+        match plan.min_mass {
+            m if m > 0.0 => format!(", equilibria holding at least {m} of the predictor's probability"),
+            _ => String::new(),
+        },
         results.total_seconds,
         cores,
         std::env::consts::ARCH

@@ -14,6 +14,11 @@ pub const DEFAULT_GAMMA: f64 = 10.0;
 /// The default Mean Shift bandwidth (m), for the coverage loss and the equilibrium labels.
 pub const DEFAULT_BANDWIDTH: f32 = 10.0;
 
+/// The default least share of the predictor's probability an equilibrium must hold
+/// (`GameConfig::min_mass`; docs/game.md: with it the equilibria per scene fall from 8.5
+/// to 2.2 for 2.05 true outcomes).
+pub const DEFAULT_MIN_MASS: f32 = 0.05;
+
 /// The default temperature rho of the target histogram `q* = softmax(rho A_m)`.
 pub const DEFAULT_RHO: f32 = 1.0;
 
@@ -127,6 +132,13 @@ pub struct GameConfig {
     /// ([`nashformer_game::KernelWeights`]).
     #[serde(default)]
     pub kernel: nashformer_game::KernelWeights,
+    /// Keep only the equilibria whose members hold at least this share of the predictor's
+    /// probability, the rest relabelled to their nearest kept one
+    /// ([`nashformer_game::keep_heavy_modes`]); 0 keeps every mode Mean Shift finds.
+    /// [`DEFAULT_MIN_MASS`] for new configs ([`GameConfig::new`]); a config without the key
+    /// (written before it existed) reads 0, as it was trained.
+    #[serde(default)]
+    pub min_mass: f32,
 }
 
 fn default_gamma() -> f64 {
@@ -143,7 +155,8 @@ fn default_rho() -> f32 {
 
 impl GameConfig {
     /// The coverage loss with the frozen utility model in `utility` and the defaults:
-    /// [`DEFAULT_GAMMA`], [`DEFAULT_BANDWIDTH`], [`DEFAULT_RHO`], standardized advantages.
+    /// [`DEFAULT_GAMMA`], [`DEFAULT_BANDWIDTH`], [`DEFAULT_RHO`], standardized advantages,
+    /// eq. 12's window weights, [`DEFAULT_MIN_MASS`].
     pub fn new(utility: impl Into<std::path::PathBuf>) -> Self {
         Self {
             utility: utility.into(),
@@ -152,6 +165,7 @@ impl GameConfig {
             rho: DEFAULT_RHO,
             scale: Default::default(),
             kernel: Default::default(),
+            min_mass: DEFAULT_MIN_MASS,
         }
     }
 
@@ -165,6 +179,9 @@ impl GameConfig {
         }
         if !(self.rho.is_finite() && self.rho > 0.0) {
             bail!("invalid train config game.rho = {}: must be a positive number", self.rho);
+        }
+        if !(0.0..=1.0).contains(&self.min_mass) {
+            bail!("invalid train config game.min_mass = {}: must be a share of probability in [0, 1]", self.min_mass);
         }
         Ok(())
     }
@@ -252,6 +269,9 @@ mod tests {
             ("game.rho", Box::new(|g: &mut GameConfig| g.rho = f32::NAN)),
             ("game.rho", Box::new(|g: &mut GameConfig| g.rho = -1.0)),
             ("game.rho", Box::new(|g: &mut GameConfig| g.rho = 0.0)),
+            ("game.min_mass", Box::new(|g: &mut GameConfig| g.min_mass = -0.1)),
+            ("game.min_mass", Box::new(|g: &mut GameConfig| g.min_mass = 1.5)),
+            ("game.min_mass", Box::new(|g: &mut GameConfig| g.min_mass = f32::NAN)),
         ] {
             let err = with_game(|g| edit(g)).check().unwrap_err().to_string();
             assert!(err.contains(&format!("{field} = ")), "{field}: {err}");
@@ -261,7 +281,9 @@ mod tests {
     #[test]
     fn a_game_config_without_optional_keys_gets_the_defaults() {
         let game: GameConfig = serde_json::from_str(r#"{"utility": "u"}"#).unwrap();
-        assert_eq!(game, GameConfig::new("u"));
+        // Every mode kept: a config written before `min_mass` existed reads as it trained.
+        assert_eq!(game, GameConfig { min_mass: 0.0, ..GameConfig::new("u") });
         assert_eq!((game.gamma, game.bandwidth, game.rho), (DEFAULT_GAMMA, DEFAULT_BANDWIDTH, DEFAULT_RHO));
+        assert_eq!(GameConfig::new("u").min_mass, DEFAULT_MIN_MASS);
     }
 }

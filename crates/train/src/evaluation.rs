@@ -12,6 +12,7 @@ mod summary;
 
 use anyhow::Context;
 use candle_core::Device;
+use nashformer_baselines::SnapParams;
 use nashformer_game::MeanShiftResult;
 use nashformer_metrics::coverage::{coverage, distinct_labels, InteractionConfig};
 use nashformer_metrics::womd::{MetricsAccumulator, MotionMetricsConfig, ScenarioPredictions};
@@ -48,6 +49,9 @@ pub struct EvalSettings<'a> {
     pub keep: Vec<usize>,
     /// Where the tensors live.
     pub device: Device,
+    /// Redraw every sample's paths along their nearest lane routes before anything reads
+    /// them (`eval --lane-snap`; a map prior, see [`nashformer_baselines::LaneSnapper`]).
+    pub lane_snap: Option<SnapParams>,
 }
 
 /// One kept scene: every joint sample of the final layer, its label and each sampler's choice.
@@ -142,6 +146,8 @@ pub struct Scorer<'a> {
     equilibria: EquilibriumTotals,
     samples: EquilibriumTotals,
     details: Vec<SceneDetail>,
+    /// Target paths snapped to a lane route, and target paths seen.
+    snapped: (usize, usize),
 }
 
 impl<'a> Scorer<'a> {
@@ -159,6 +165,7 @@ impl<'a> Scorer<'a> {
             equilibria: EquilibriumTotals::default(),
             samples: EquilibriumTotals::default(),
             details: Vec::new(),
+            snapped: (0, 0),
         })
     }
 
@@ -173,13 +180,26 @@ impl<'a> Scorer<'a> {
         indices: &[usize],
     ) -> anyhow::Result<()> {
         let settings = self.settings;
-        let coarse = predictions::world_modes(batch, trajectories, logits)?;
-        let full = world_paths(batch, trajectories)?;
+        let mut full = world_paths(batch, trajectories)?;
+        if let Some(params) = &settings.lane_snap {
+            let counts: Vec<usize> = full
+                .par_iter_mut()
+                .zip(scenes)
+                .map(|(paths, (scenario, pair))| predictions::snap_to_lanes(scenario, *pair, paths, params))
+                .collect::<anyhow::Result<_>>()?;
+            self.snapped.0 += counts.iter().sum::<usize>();
+            self.snapped.1 += full.iter().map(|paths| 2 * paths.len()).sum::<usize>();
+        }
+        let probabilities = candle_nn::ops::softmax(logits, candle_core::D::Minus1)?.to_vec2::<f32>()?;
+        let coarse: Vec<_> = full.iter().map(|paths| predictions::prediction_steps(paths)).zip(probabilities).collect();
         // The equilibria of each scene's K samples, scenes in parallel.
         let fits: Vec<Option<MeanShiftResult>> = full
             .par_iter()
             .zip(scenes)
-            .map(|(paths, (scenario, pair))| settings.game.map(|g| g.equilibria(scenario, *pair, paths)).transpose())
+            .zip(&coarse)
+            .map(|((paths, (scenario, pair)), (_, probs))| {
+                settings.game.map(|g| g.equilibria(scenario, *pair, paths, probs)).transpose()
+            })
             .collect::<anyhow::Result<_>>()?;
         for (j, (((modes, probs), paths), fit)) in coarse.into_iter().zip(full).zip(fits).enumerate() {
             let (scenario, pair) = scenes[j];
@@ -218,6 +238,7 @@ impl<'a> Scorer<'a> {
             equilibria: means.equilibria(),
             equilibrium_outcomes: self.equilibria.means(),
             sample_outcomes: self.samples.means(),
+            lane_snapped: (self.snapped.1 > 0).then(|| self.snapped.0 as f64 / self.snapped.1 as f64),
             samplers: self.settings.samplers.iter().zip(&self.totals).map(|(s, t)| t.report(s)).collect(),
         };
         (report, self.details)

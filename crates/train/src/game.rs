@@ -4,8 +4,8 @@
 
 use candle_core::{Device, Tensor};
 use nashformer_game::{
-    coverage_loss, cumulative_advantages, nearest_modes, target_histogram, MeanShift, MeanShiftResult,
-    PredictedHistogram, UtilityModel,
+    coverage_loss, cumulative_advantages, keep_heavy_modes, nearest_modes, target_histogram, MeanShift,
+    MeanShiftResult, PredictedHistogram, UtilityModel,
 };
 use nashformer_model::ModelOutput;
 use nashformer_scene::{Batch, Scenario};
@@ -73,14 +73,17 @@ impl GameModule {
     }
 
     /// The equilibria of K joint candidates of one scene (world frame, every future step):
-    /// their cumulative advantages under the utility model, then Mean Shift.
+    /// their cumulative advantages under the utility model, then Mean Shift, then (with
+    /// `min_mass` > 0) only the modes holding that share of the candidates' `probabilities`
+    /// (`[K]`, the predictor's).
     pub fn equilibria(
         &self,
         scenario: &Scenario,
         pair: [usize; 2],
         candidates: &[JointPath],
+        probabilities: &[f32],
     ) -> anyhow::Result<MeanShiftResult> {
-        Ok(self.scored_equilibria(scenario, pair, candidates)?.1)
+        Ok(self.scored_equilibria(scenario, pair, candidates, probabilities)?.1)
     }
 
     /// [`GameModule::equilibria`] with the candidates' cumulative advantages, `[K]`, first.
@@ -89,10 +92,15 @@ impl GameModule {
         scenario: &Scenario,
         pair: [usize; 2],
         candidates: &[JointPath],
+        probabilities: &[f32],
     ) -> anyhow::Result<(Vec<f32>, MeanShiftResult)> {
         let scores = cumulative_advantages(&self.utility, scenario, pair, candidates, 0.1, &Device::Cpu)?;
         let n_steps = candidates.first().map_or(0, |c| c[0].len());
-        let fit = self.mean_shift.fit_weighted(&flatten(candidates), &scores, self.cfg.kernel, 2, n_steps)?;
+        let flat = flatten(candidates);
+        let mut fit = self.mean_shift.fit_weighted(&flat, &scores, self.cfg.kernel, 2, n_steps)?;
+        if self.cfg.min_mass > 0.0 {
+            fit = keep_heavy_modes(fit, probabilities, self.cfg.min_mass, &flat, 2, n_steps)?;
+        }
         Ok((scores, fit))
     }
 
@@ -114,6 +122,12 @@ impl GameModule {
         let final_layer = out.prediction();
         let per_layer: Vec<Vec<Vec<JointPath>>> =
             earlier.iter().map(|l| world_paths(batch, &l.trajectories)).collect::<anyhow::Result<_>>()?;
+        // Each candidate's probability within its layer, shared equally between the layers.
+        let share = 1.0 / earlier.len() as f32;
+        let layer_probabilities: Vec<Vec<Vec<f32>>> = earlier
+            .iter()
+            .map(|l| Ok(candle_nn::ops::softmax(&l.logits.detach(), candle_core::D::Minus1)?.to_vec2::<f32>()?))
+            .collect::<anyhow::Result<_>>()?;
         let finals = world_paths(batch, &final_layer.trajectories)?;
         let f = batch.n_future;
         // Scenes are independent: score them in parallel (results in scene order).
@@ -122,7 +136,9 @@ impl GameModule {
             .enumerate()
             .map(|(s, (scenario, pair))| -> anyhow::Result<_> {
                 let candidates: Vec<JointPath> = per_layer.iter().flat_map(|l| l[s].iter().cloned()).collect();
-                let fit = self.equilibria(scenario, *pair, &candidates)?;
+                let probabilities: Vec<f32> =
+                    layer_probabilities.iter().flat_map(|l| l[s].iter().map(|p| p * share)).collect();
+                let fit = self.equilibria(scenario, *pair, &candidates, &probabilities)?;
                 let mode_scores: Vec<f32> = fit.modes.iter().map(|m| m.score).collect();
                 let labels = nearest_modes(&fit.modes, &flatten(&finals[s]), 2, f)?;
                 Ok((labels, target_histogram(&self.cfg.scale.apply(&mode_scores), self.cfg.rho), fit.modes.len()))

@@ -54,6 +54,7 @@ fn score(scenarios: &[Scenario], batch: &Batch, traj: &Tensor) -> EvalReport {
         labels: None,
         keep: Vec::new(),
         device: Device::Cpu,
+        lane_snap: None,
     };
     // Mode 0 the most probable, the same logits in every scene.
     let logits: Vec<f32> = (0..scenarios.len()).flat_map(|_| (0..K).map(|k| -(k as f32))).collect();

@@ -40,6 +40,10 @@ pub struct PlanOverrides {
     /// Mean Shift bandwidth in metres (10 by default).
     #[arg(long)]
     bandwidth: Option<f32>,
+    /// The least share of a predictor's probability an equilibrium must hold (0.05 by
+    /// default; 0 keeps every mode Mean Shift finds, eq. 12 as written).
+    #[arg(long)]
+    min_mass: Option<f32>,
     /// Predictors of each kind, from seeds seed, seed + 1, ... (1 by default): every cell
     /// of the report becomes a mean and standard deviation, and a claim needs a difference
     /// beyond both spreads. Each seed adds both predictors' training time.
@@ -63,6 +67,7 @@ impl PlanOverrides {
         plan.seed = self.seed.unwrap_or(plan.seed);
         plan.gamma = self.gamma.unwrap_or(plan.gamma);
         plan.bandwidth = self.bandwidth.unwrap_or(plan.bandwidth);
+        plan.min_mass = self.min_mass.unwrap_or(plan.min_mass);
         plan.seeds = self.seeds.unwrap_or(plan.seeds);
         plan
     }

@@ -47,6 +47,11 @@ pub struct EvalArgs {
     /// run's (advantages for runs without one).
     #[arg(long, value_enum)]
     kernel: Option<Kernel>,
+    /// Keep only the equilibria whose members hold at least this share of the predictor's
+    /// probability, the rest relabelled to their nearest kept one (NES, N_modes, the
+    /// equilibria's outcomes). By default, the run's (0: every mode Mean Shift finds).
+    #[arg(long)]
+    min_mass: Option<f32>,
     /// The lane-templates baseline's templates: scenario files or directories to fit them
     /// on (their logged futures, no labels), or one templates JSON from `baseline
     /// --save-templates`. Without it, the unfitted default templates.
@@ -55,6 +60,12 @@ pub struct EvalArgs {
     /// Step over corrupt records, counting them.
     #[arg(long)]
     skip_corrupt: bool,
+    /// Redraw every sample's target paths along their nearest lane route before selection
+    /// and scoring, where every point is within MAX_DEVIATION_M (3 m by default) of it: the
+    /// predicted progress kept, the lateral error removed (a map prior; paths off every
+    /// route, and non-vehicles, are kept as they are).
+    #[arg(long, value_name = "MAX_DEVIATION_M", num_args = 0..=1, default_missing_value = "3")]
+    lane_snap: Option<f64>,
 }
 
 /// A sampling method from `nms[:THRESHOLD_M]`, `fps[:TOP_K]` or `nes[:THRESHOLD_M]`.
@@ -114,6 +125,17 @@ pub fn parse_kernel(kernel: Kernel) -> KernelWeights {
     }
 }
 
+/// Lane-snapping parameters with the tolerance `max_deviation` (m), checked.
+pub fn lane_snap_params(max_deviation: Option<f64>) -> anyhow::Result<Option<nashformer_baselines::SnapParams>> {
+    max_deviation
+        .map(|m| {
+            let params = nashformer_baselines::SnapParams { max_deviation: m, ..Default::default() };
+            params.check().map_err(|e| anyhow!("--lane-snap {m}: {e}"))?;
+            Ok(params)
+        })
+        .transpose()
+}
+
 pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let job = EvalJob {
         samplers: parse_samplers(&args.sampling)?,
@@ -122,9 +144,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
         utility: args.utility,
         bandwidth: args.bandwidth,
         kernel: args.kernel.map(parse_kernel),
+        min_mass: args.min_mass,
         templates: TemplateSource::from_inputs(&args.baseline_fit),
         out: args.out,
         skip_corrupt: args.skip_corrupt,
+        lane_snap: lane_snap_params(args.lane_snap)?,
         ..EvalJob::new(args.checkpoint, args.data)
     };
     let run = evaluate_run(&job)?;

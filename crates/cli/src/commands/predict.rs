@@ -53,9 +53,18 @@ pub struct PredictArgs {
     /// Mean Shift's window weights (see `eval --help`); by default the run's.
     #[arg(long, value_enum)]
     kernel: Option<Kernel>,
+    /// Keep only the equilibria whose members hold at least this share of the predictor's
+    /// probability, the rest relabelled to their nearest kept one (NES, N_modes, the
+    /// equilibria's outcomes). By default, the run's (0: every mode Mean Shift finds).
+    #[arg(long)]
+    min_mass: Option<f32>,
     /// Step over corrupt records, counting them.
     #[arg(long)]
     skip_corrupt: bool,
+    /// Redraw every sample's target paths along their nearest lane route before selection
+    /// (see `eval --help`), where every point is within MAX_DEVIATION_M (3 m by default).
+    #[arg(long, value_name = "MAX_DEVIATION_M", num_args = 0..=1, default_missing_value = "3")]
+    lane_snap: Option<f64>,
     /// Submission: the email registered at waymo.com/open.
     #[arg(long, required_if_eq("format", "submission"))]
     account_name: Option<String>,
@@ -134,7 +143,9 @@ pub fn run(args: PredictArgs) -> anyhow::Result<ExitCode> {
         utility: args.utility,
         bandwidth: args.bandwidth,
         kernel: args.kernel.map(parse_kernel),
+        min_mass: args.min_mass,
         skip_corrupt: args.skip_corrupt,
+        lane_snap: super::eval::lane_snap_params(args.lane_snap)?,
         ..PredictJob::new(args.checkpoint, args.data, args.out)
     };
     let summary = predict(&job)?;

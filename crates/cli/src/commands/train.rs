@@ -60,6 +60,10 @@ pub struct TrainArgs {
     /// Weight of the coverage loss (10 by default with --utility; 0 measures it only).
     #[arg(long, requires = "utility")]
     gamma: Option<f64>,
+    /// The coverage loss's equilibria: only those whose members hold at least this share
+    /// of the predictor's probability (0 by default: every mode Mean Shift finds).
+    #[arg(long, requires = "utility")]
+    min_mass: Option<f32>,
     /// Intention points from `nashformer intention-points` (by default computed from --data).
     #[arg(long)]
     intention_points: Option<PathBuf>,
@@ -116,6 +120,7 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
     if let Some(utility) = &args.utility {
         let mut game = GameConfig::new(utility);
         game.gamma = args.gamma.unwrap_or(game.gamma);
+        game.min_mass = args.min_mass.unwrap_or(game.min_mass);
         cfg.game = Some(game);
     }
     if let Some(steps) = args.steps {

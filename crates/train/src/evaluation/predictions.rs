@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use candle_core::{Tensor, D};
+use nashformer_baselines::{LaneSnapper, SnapParams};
 use nashformer_metrics::womd::{JointMode, JointPrediction, ObjectTrack, ObjectType, ScenarioPredictions, TrackState};
 use nashformer_scene::{Batch, Scenario};
 
@@ -75,6 +76,36 @@ pub fn world_points(batch: &Batch, trajectories: &Tensor, steps: &[usize]) -> an
 pub fn world_paths(batch: &Batch, trajectories: &Tensor) -> anyhow::Result<Vec<Vec<JointPath>>> {
     let f = trajectories.dims5()?.3;
     world_points(batch, trajectories, &(0..f).collect::<Vec<_>>())
+}
+
+/// Joint paths at every future step subsampled to the 2 Hz prediction steps (every fifth
+/// step from the fifth): the points [`world_modes`] gives for the same modes.
+pub fn prediction_steps(paths: &[JointPath]) -> Vec<JointPath> {
+    let at = |path: &[[f32; 2]]| -> Vec<[f32; 2]> { path.iter().skip(4).step_by(5).copied().collect() };
+    paths.iter().map(|p| [at(&p[0]), at(&p[1])]).collect()
+}
+
+/// Redraws each target's path of every joint sample along its nearest lane route
+/// ([`LaneSnapper`]; paths farther than the tolerance from every route are kept as they
+/// are). Returns how many of the `2 K` target paths were snapped.
+pub fn snap_to_lanes(
+    scenario: &Scenario,
+    pair: [usize; 2],
+    paths: &mut [JointPath],
+    params: &SnapParams,
+) -> anyhow::Result<usize> {
+    let snapper = LaneSnapper::new(scenario, &pair, params).with_context(|| format!("scenario {}", scenario.id))?;
+    let mut snapped = 0;
+    for sample in paths.iter_mut() {
+        for (agent, path) in sample.iter_mut().enumerate() {
+            let points: Vec<[f64; 2]> = path.iter().map(|p| [f64::from(p[0]), f64::from(p[1])]).collect();
+            if let Some(s) = snapper.snap(agent, &points) {
+                *path = s.points.iter().map(|p| [p[0] as f32, p[1] as f32]).collect();
+                snapped += 1;
+            }
+        }
+    }
+    Ok(snapped)
 }
 
 /// Joint modes of a batch in world coordinates at the 2 Hz prediction steps, per scene (all

@@ -35,12 +35,17 @@ pub struct EvalJob {
     pub bandwidth: f32,
     /// Mean Shift's window weights; by default the run's (eq. 12's for runs without one).
     pub kernel: Option<nashformer_game::KernelWeights>,
+    /// The least probability mass an equilibrium must hold; by default the run's (0, every
+    /// mode, for runs without one).
+    pub min_mass: Option<f32>,
     /// Where the lane-templates baseline's templates come from.
     pub templates: TemplateSource,
     /// Where to write the JSON report (by default `checkpoint/eval.json`).
     pub out: Option<PathBuf>,
     /// Step over corrupt records, counting them.
     pub skip_corrupt: bool,
+    /// Redraw the samples along their nearest lane routes before selection and scoring.
+    pub lane_snap: Option<nashformer_baselines::SnapParams>,
 }
 
 impl EvalJob {
@@ -56,9 +61,11 @@ impl EvalJob {
             utility: None,
             bandwidth: DEFAULT_BANDWIDTH,
             kernel: None,
+            min_mass: None,
             templates: TemplateSource::Default,
             out: None,
             skip_corrupt: false,
+            lane_snap: None,
         }
     }
 }
@@ -101,6 +108,7 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
         labels: (!labels.is_empty()).then_some(&labels),
         keep: Vec::new(),
         device: job.device.clone(),
+        lane_snap: job.lane_snap.clone(),
     };
     // Streamed: memory holds one batch of scenes, whatever the data's size.
     let mut stream = SceneStream::new(&files, &cfg.model.tokenizer, options);
@@ -137,16 +145,16 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
 /// target-histogram settings (so that the KL is the one it trained on).
 fn game_module(job: &EvalJob, trained: Option<&GameConfig>) -> anyhow::Result<Option<GameModule>> {
     let needs_labels = job.samplers.iter().any(|s| matches!(s, Sampler::Nes { .. }));
-    load_game(job.utility.clone(), job.bandwidth, job.kernel, needs_labels, trained)
+    load_game(job.utility.clone(), job.bandwidth, (job.kernel, job.min_mass), needs_labels, trained)
 }
 
 /// The utility model `utility` (by default the run's, `trained`) with Mean Shift at
-/// `bandwidth` and `kernel` (by default the run's); an error when there is none and
-/// `needs_labels` (NES).
+/// `bandwidth`, and `kernel` and `min_mass` (by default the run's); an error when there is
+/// none and `needs_labels` (NES).
 pub(crate) fn load_game(
     utility: Option<PathBuf>,
     bandwidth: f32,
-    kernel: Option<nashformer_game::KernelWeights>,
+    (kernel, min_mass): (Option<nashformer_game::KernelWeights>, Option<f32>),
     needs_labels: bool,
     trained: Option<&GameConfig>,
 ) -> anyhow::Result<Option<GameModule>> {
@@ -154,7 +162,9 @@ pub(crate) fn load_game(
         Some(utility) => {
             let trained = trained.cloned().unwrap_or_else(|| GameConfig::new(&utility));
             let kernel = kernel.unwrap_or(trained.kernel);
-            let game = GameConfig { utility, gamma: 0.0, bandwidth, kernel, ..trained };
+            let min_mass = min_mass.unwrap_or(trained.min_mass);
+            let game = GameConfig { utility, gamma: 0.0, bandwidth, kernel, min_mass, ..trained };
+            game.check()?;
             Ok(Some(GameModule::load(&game)?))
         }
         None if needs_labels => {

@@ -136,6 +136,10 @@ pub struct EvalReport {
     /// reach. With the benchmark's labels (no utility model needed).
     #[serde(default)]
     pub sample_outcomes: Option<EquilibriumMeans>,
+    /// With lane snapping, the share of the samples' target paths redrawn along a lane
+    /// route (the rest were farther than the tolerance from every route).
+    #[serde(default)]
+    pub lane_snapped: Option<f64>,
     /// Per sampling method.
     pub samplers: Vec<SamplerReport>,
 }
@@ -255,6 +259,9 @@ pub fn table(report: &EvalReport) -> String {
             f(s.recall.map(|r| r.recall)),
             f(s.recall.map(|r| r.weighted_recall)),
         );
+    }
+    if let Some(share) = report.lane_snapped {
+        out += &format!("lane snapping: {share:.3} of the samples' target paths redrawn along a lane route\n");
     }
     if let Some(kl) = report.coverage_kl {
         out += &format!("coverage KL(q || q*) of the K samples: {kl:.3}\n");

@@ -18,7 +18,7 @@ use nashformer_scene::{collate, Padding, ReadOptions, Scenario, SceneTokens};
 
 use crate::config::DEFAULT_BANDWIDTH;
 use crate::data::{tfrecord_files, SceneStream, StreamedScene};
-use crate::evaluation::predictions::{world_modes, world_paths, N_PREDICTIONS};
+use crate::evaluation::predictions::{prediction_steps, snap_to_lanes, world_modes, world_paths, N_PREDICTIONS};
 use crate::game::{flatten, GameModule};
 use crate::progress::Progress;
 use record::{PredictedMode, PredictedSamples, PredictionRecord, PredictionWriter};
@@ -70,8 +70,13 @@ pub struct PredictJob {
     pub bandwidth: f32,
     /// Mean Shift's window weights; by default the run's.
     pub kernel: Option<KernelWeights>,
+    /// The least probability mass an equilibrium must hold; by default the run's.
+    pub min_mass: Option<f32>,
     /// Step over corrupt records, counting them.
     pub skip_corrupt: bool,
+    /// Redraw the samples along their nearest lane routes before selection (and in the
+    /// written modes and samples).
+    pub lane_snap: Option<nashformer_baselines::SnapParams>,
 }
 
 impl PredictJob {
@@ -91,7 +96,9 @@ impl PredictJob {
             utility: None,
             bandwidth: DEFAULT_BANDWIDTH,
             kernel: None,
+            min_mass: None,
             skip_corrupt: false,
+            lane_snap: None,
         }
     }
 }
@@ -131,6 +138,7 @@ struct Predictor<'a> {
     game: Option<&'a GameModule>,
     samples: bool,
     device: &'a Device,
+    lane_snap: Option<&'a nashformer_baselines::SnapParams>,
 }
 
 /// A scene waiting for its batch.
@@ -161,8 +169,13 @@ pub fn predict(job: &PredictJob) -> anyhow::Result<PredictSummary> {
     // A utility model is loaded where one is named, or (the run's) where NES needs it or
     // samples are written with their scores and labels.
     let trained = if needs_labels || job.samples { cfg.game.as_ref() } else { None };
-    let game =
-        crate::evaluation::run::load_game(job.utility.clone(), job.bandwidth, job.kernel, needs_labels, trained)?;
+    let game = crate::evaluation::run::load_game(
+        job.utility.clone(),
+        job.bandwidth,
+        (job.kernel, job.min_mass),
+        needs_labels,
+        trained,
+    )?;
     let predictor = Predictor {
         model: &model,
         cfg: &cfg.model,
@@ -170,6 +183,7 @@ pub fn predict(job: &PredictJob) -> anyhow::Result<PredictSummary> {
         game: game.as_ref(),
         samples: job.samples,
         device: &job.device,
+        lane_snap: job.lane_snap.as_ref(),
     };
     let mut sink = match &job.format {
         PredictFormat::Json => Sink::Json(PredictionWriter::create(&job.out)?),
@@ -271,10 +285,15 @@ impl Predictor<'_> {
         let out = self.model.forward_parallel(&input)?;
         let pred = out.prediction();
         let coarse = world_modes(&batch, &pred.trajectories, &pred.logits)?;
-        let full = world_paths(&batch, &pred.trajectories)?;
+        let mut full = world_paths(&batch, &pred.trajectories)?;
         let logits = pred.logits.to_dtype(candle_core::DType::F32)?.to_vec2::<f32>()?;
-        for (((p, (modes, probs)), paths), logits) in pending.iter().zip(coarse).zip(full).zip(logits) {
+        for (((p, (mut modes, probs)), paths), logits) in pending.iter().zip(coarse).zip(full.iter_mut()).zip(logits) {
             let pair = p.tokens.target_track_indices;
+            if let Some(params) = self.lane_snap {
+                snap_to_lanes(&p.scenario, pair, paths, params)?;
+                modes = prediction_steps(paths);
+            }
+            let paths = std::mem::take(paths);
             let record = self.record(&p.scenario, pair, (&modes, &probs), paths, logits, &files[p.file])?;
             let at = format!("{}: scenario {}", files[p.file].display(), p.scenario.id);
             match sink {
@@ -302,7 +321,7 @@ impl Predictor<'_> {
         let flat = flatten(modes);
         let samples = JointSamples::new(&flat, probs, 2, modes[0][0].len()).with_context(context)?;
         let scored =
-            self.game.map(|g| g.scored_equilibria(scenario, pair, &paths)).transpose().with_context(context)?;
+            self.game.map(|g| g.scored_equilibria(scenario, pair, &paths, probs)).transpose().with_context(context)?;
         let labels = scored.as_ref().map(|(_, fit)| fit.labels.as_slice());
         let chosen = self.sampler.select(&samples, labels, N_PREDICTIONS).with_context(context)?;
         let modes = chosen
