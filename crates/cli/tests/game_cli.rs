@@ -110,6 +110,7 @@ fn training_with_the_coverage_loss_runs_and_reports_it() {
     assert!(val["validation"]["equilibria"].as_f64().unwrap() >= 1.0);
     let cfg: Value = serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
     assert_eq!(cfg["game"]["gamma"], 10.0);
+    assert_eq!(cfg["game"]["min_mass"], 0.05, "the default pruning: {cfg}");
     // eval with NES takes the run's utility model for the equilibrium labels; the
     // baselines' rows follow, lane templates fitted on the given scenes.
     let out = ok(bin()
@@ -161,6 +162,38 @@ fn training_with_the_coverage_loss_runs_and_reports_it() {
     assert!(!bad.status.success());
     let stderr = String::from_utf8_lossy(&bad.stderr);
     assert!(stderr.contains("gaussian") && stderr.contains("standardized"), "{stderr}");
+    // `--min-mass 0` keeps every mode Mean Shift finds: at least as many equilibria as the
+    // run's 0.05 on the same samples, the same NMS choice. `--lane-snap` redraws the
+    // samples first and says how many of their paths it redrew.
+    let eval_to = |name: &str, flags: &[&str]| -> Value {
+        let out = run.join(name);
+        ok(bin()
+            .args(["eval", "--sampling", "nms", "nes"])
+            .args(flags)
+            .arg("--checkpoint")
+            .arg(&run)
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap());
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap()
+    };
+    let every = eval_to("eval_every.json", &["--min-mass", "0"]);
+    let count = |r: &Value| r["equilibrium_outcomes"]["n_equilibria"].as_f64().unwrap();
+    assert!(count(&every) >= count(&report), "{} against {}", count(&every), count(&report));
+    assert_eq!(every["results"]["NMS 2.5"]["womd"], report["results"]["NMS 2.5"]["womd"]);
+    let snapped = eval_to("eval_snapped.json", &["--lane-snap"]);
+    assert!(snapped["lane_snapped"].as_f64().is_some_and(|s| (0.0..=1.0).contains(&s)), "{snapped}");
+    assert!(report["lane_snapped"].is_null(), "no snapping unless asked: {report}");
+    for (flag, value, named) in [("--min-mass", "2", "min_mass"), ("--lane-snap", "0", "max_deviation")] {
+        let bad =
+            bin().args(["eval", flag, value, "--checkpoint"]).arg(&run).arg("--data").arg(&data).output().unwrap();
+        assert!(!bad.status.success(), "{flag} {value}");
+        let stderr = String::from_utf8_lossy(&bad.stderr);
+        assert!(stderr.contains(named), "{flag} {value}: {stderr}");
+    }
 }
 
 #[test]

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use candle_core::{Device, Var};
-use nashformer_game::{KernelWeights, MeanShift, Mode, PredictedHistogram};
+use nashformer_game::{keep_heavy_modes, KernelWeights, MeanShift, Mode, PredictedHistogram};
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 
@@ -131,9 +131,12 @@ impl MeanShiftResult {
 /// (m, mean over agents of the endpoint distance) until it stops; converged points closer
 /// than `merge_radius` (half the bandwidth by default) are one equilibrium. `kernel`
 /// weighs a candidate by `exp(A_k - max A)` of its raw advantage (`"advantages"`, eq. 12),
-/// of the scene's standardised ones (`"standardized"`), or not at all (`"flat"`).
+/// of the scene's standardised ones (`"standardized"`), or not at all (`"flat"`). With
+/// `min_mass` > 0 only the equilibria whose members hold at least that share of
+/// `probabilities` (`[K]`, the predictor's) are kept, the other candidates relabelled to
+/// their nearest kept one (`game.min_mass` of training; 0.05 there by default).
 #[pyfunction]
-#[pyo3(signature = (trajectories, scores, bandwidth = 10.0, *, kernel = "advantages", max_iters = 50, tol = 1e-3, merge_radius = None))]
+#[pyo3(signature = (trajectories, scores, bandwidth = 10.0, *, kernel = "advantages", max_iters = 50, tol = 1e-3, merge_radius = None, probabilities = None, min_mass = 0.0))]
 #[allow(clippy::too_many_arguments)]
 pub fn mean_shift(
     py: Python<'_>,
@@ -144,9 +147,18 @@ pub fn mean_shift(
     max_iters: usize,
     tol: f32,
     merge_radius: Option<f32>,
+    probabilities: Option<Floats<'_>>,
+    min_mass: f32,
 ) -> PyResult<MeanShiftResult> {
     let t = self::trajectories("trajectories", &trajectories)?;
     let scores = per_sample("scores", &scores, t.k)?;
+    let probabilities = match (probabilities, min_mass) {
+        (Some(p), _) => Some(per_sample("probabilities", &p, t.k)?),
+        (None, m) if m > 0.0 => {
+            return Err(value_error(format!("min_mass = {m} needs the candidates' probabilities ([K])")))
+        }
+        (None, _) => None,
+    };
     let weights: KernelWeights = option("kernel", kernel)?;
     let mut params = MeanShift::params(bandwidth).max_iters(max_iters).tol(tol);
     if let Some(r) = merge_radius {
@@ -154,7 +166,13 @@ pub fn mean_shift(
     }
     let ms = params.check().map_err(|e| value_error(e.to_string()))?;
     let fit = py
-        .detach(|| ms.fit_weighted(&t.values, &scores, weights, t.agents, t.steps))
+        .detach(|| {
+            let fit = ms.fit_weighted(&t.values, &scores, weights, t.agents, t.steps)?;
+            match &probabilities {
+                Some(p) if min_mass != 0.0 => keep_heavy_modes(fit, p, min_mass, &t.values, t.agents, t.steps),
+                _ => Ok(fit),
+            }
+        })
         .map_err(|e| value_error(e.to_string()))?;
     Ok(MeanShiftResult {
         modes: fit.modes,

@@ -115,6 +115,31 @@ def test_nearest_lne_labels_are_the_nearest_endpoints():
     assert nashformer.nearest_lne_labels(fit, traj).tolist() == by_fit.tolist()
 
 
+def test_min_mass_keeps_the_probable_equilibria_and_relabels_the_rest():
+    # Three clusters of endpoints 20 and 30 m apart (both agents alike), a 2 m window.
+    xs = [0.0, 0.5, -0.5, 20.0, 20.5, 50.0]
+    traj = np.zeros((6, 2, 4, 2), np.float32)
+    traj[:, :, :, 0] = np.array(xs, np.float32)[:, None, None]
+    scores = np.zeros(6, np.float32)
+    probabilities = np.array([0.2, 0.2, 0.2, 0.15, 0.15, 0.1], np.float32)
+    fit = nashformer.mean_shift(traj, scores, bandwidth=2.0)
+    assert len(fit) == 3
+    kept = nashformer.mean_shift(traj, scores, bandwidth=2.0, probabilities=probabilities, min_mass=0.2)
+    # The reference, from the full fit in NumPy: each mode's share of the probability, the
+    # modes at >= 0.2 in the fit's order, every candidate labelled to the nearest of them.
+    mass = np.bincount(fit.labels, weights=probabilities, minlength=len(fit)) / probabilities.sum()
+    keep = np.flatnonzero(mass >= 0.2)
+    assert keep.tolist() == [m for m in range(len(fit)) if mass[m] >= 0.2] and len(keep) == 2
+    assert np.allclose(kept.endpoints, fit.endpoints[keep])
+    expected = np.argmin(endpoint_distance(traj[:, None, :, -1], kept.endpoints[None]), axis=1)
+    assert kept.labels.tolist() == expected.tolist()
+    assert kept.labels[5] == kept.labels[3], "the lone candidate joins the nearer kept mode"
+    with pytest.raises(ValueError, match="needs the candidates' probabilities"):
+        nashformer.mean_shift(traj, scores, bandwidth=2.0, min_mass=0.2)
+    with pytest.raises(ValueError, match="min_mass"):
+        nashformer.mean_shift(traj, scores, bandwidth=2.0, probabilities=probabilities, min_mass=1.5)
+
+
 def reference_nms(ends, weights, threshold, n):
     order = sorted(range(len(weights)), key=lambda k: (-weights[k], k))
     chosen = []

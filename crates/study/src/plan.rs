@@ -204,5 +204,18 @@ mod tests {
         assert!(all_game.check().unwrap_err().to_string().contains("game_steps"));
         let no_game = Plan { gamma: 0.0, ..Plan::quick() };
         assert!(no_game.check().unwrap_err().to_string().contains("gamma"));
+        for m in [-0.1, 1.5, f32::NAN] {
+            let pruned = Plan { min_mass: m, ..Plan::quick() };
+            assert!(pruned.check().unwrap_err().to_string().contains("min_mass"), "{m}");
+        }
+    }
+
+    #[test]
+    fn a_plan_written_before_min_mass_keeps_every_equilibrium() {
+        let mut json = serde_json::to_value(Plan::demo()).unwrap();
+        json.as_object_mut().unwrap().remove("min_mass");
+        let old: Plan = serde_json::from_value(json).unwrap();
+        assert_eq!(old, Plan { min_mass: 0.0, ..Plan::demo() });
+        assert_eq!(Plan::demo().min_mass, DEFAULT_MIN_MASS);
     }
 }

@@ -157,9 +157,13 @@ def mean_shift(
     max_iters: int = 50,
     tol: float = 1e-3,
     merge_radius: Optional[float] = None,
+    probabilities: Optional[ArrayLike] = None,
+    min_mass: float = 0.0,
 ) -> MeanShiftResult:
     """Mean Shift (paper eq. 12) over [K, I, T, 2] candidates with scores [K]; kernel
-    "advantages" (eq. 12), "standardized" or "flat"."""
+    "advantages" (eq. 12), "standardized" or "flat". min_mass > 0 keeps only the
+    equilibria holding that share of probabilities [K] (the rest relabelled to the
+    nearest kept one)."""
 
 def nearest_lne_labels(modes: Union[MeanShiftResult, ArrayLike], trajectories: ArrayLike) -> npt.NDArray[np.int64]:
     """[K] nearest equilibrium by endpoint distance (eq. 13)."""
