@@ -3,8 +3,9 @@
 
 Generates a split of the built-in benchmark (or reads `--data` files), predicts it with the `cv-braking` baseline
 (6 joint modes of both targets), turns the baseline's metrics input into the op's arrays
-(B scenes, every scene's tracks as ground truth) and times womd_metrics over all of them,
-best of 20. Checks that the result equals `nashformer metrics --input` on the same input.
+(B scenes, every scene's tracks as ground truth) and times womd_metrics over all of them:
+the best time of runs repeated for at least a second and at least 5 times (the same rule
+for the TF op with `--tf-op`, so the faster call is not judged on fewer chances). Checks that the result equals `nashformer metrics --input` on the same input.
 
 Needs numpy and the package (`pip install ./crates/python`) in the interpreter that runs
 it, and the `nashformer` command (`cargo build --release`):
@@ -90,28 +91,36 @@ def main():
         inputs = {k: (v * args.repeat if k == "scenario_id" else np.concatenate([v] * args.repeat)) for k, v in inputs.items()}
         inputs["scenario_id"] = [f"{i}" for i in range(len(inputs["scenario_id"]))]
     b = inputs["prediction_trajectory"].shape[0]
-    times = []
-    for _ in range(20):
-        start = time.perf_counter()
-        got = nashformer.womd_metrics(**inputs)
-        times.append(time.perf_counter() - start)
+    got = nashformer.womd_metrics(**inputs)
     if args.repeat == 1 and got != expected:
         sys.exit("womd_metrics differs from `nashformer metrics --input` on the same input")
-    best = min(times)
+    best, runs = best_time(lambda: nashformer.womd_metrics(**inputs))
     print(f"{b} scenes, {inputs['ground_truth_trajectory'].shape[1]} agent slots each: "
-          f"womd_metrics {best * 1e3:.1f} ms = {b / best:,.0f} scenes/s (best of 20); "
+          f"womd_metrics {best * 1e3:.2f} ms = {b / best:,.0f} scenes/s (best of {runs}); "
           f"`nashformer metrics --input` {cli_s:.2f} s with its JSON parse; equal results")
     line = {"scenes": b, "womd_metrics_scenes_per_s": round(b / best), "cli_seconds": round(cli_s, 3)}
     if args.tf_op:
-        op_best = time_tf_op(inputs)
+        op_best, op_runs = time_tf_op(inputs)
         print(f"the toolkit's TF op on the same arrays: {op_best * 1e3:.1f} ms = {b / op_best:,.0f} scenes/s "
-              f"(best of 5); womd_metrics is {op_best / best:.0f}x faster")
+              f"(best of {op_runs}); womd_metrics is {op_best / best:.0f}x faster")
         line.update({"tf_op_scenes_per_s": round(b / op_best, 1), "speedup": round(op_best / best, 1)})
     print(json.dumps(line))
 
 
+def best_time(call, min_runs=5, min_seconds=1.0):
+    """The shortest of `call`'s times over runs repeated until there are at least
+    `min_runs` and they took at least `min_seconds` in all, and how many runs that was."""
+    times = []
+    while len(times) < min_runs or sum(times) < min_seconds:
+        start = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - start)
+    return min(times), len(times)
+
+
 def time_tf_op(inputs):
-    """The best of 5 times of the toolkit's `motion_metrics` op on the same arrays."""
+    """The best time of the toolkit's `motion_metrics` op on the same arrays (`best_time`'s
+    rule), and the number of runs."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from womd_metrics_check import toolkit
 
@@ -126,13 +135,7 @@ def time_tf_op(inputs):
         prediction_ground_truth_indices_mask=np.ones(inputs["prediction_ground_truth_indices"].shape, bool),
         object_type=inputs["object_type"], object_id=inputs["object_id"],
         scenario_id=np.asarray(inputs["scenario_id"]), config=config.SerializeToString())
-    times = []
-    for _ in range(5):
-        start = time.perf_counter()
-        values = py_metrics_ops.motion_metrics(**arguments)
-        [v.numpy() for v in values]
-        times.append(time.perf_counter() - start)
-    return min(times)
+    return best_time(lambda: [v.numpy() for v in py_metrics_ops.motion_metrics(**arguments)])
 
 
 if __name__ == "__main__":
