@@ -1,16 +1,18 @@
 //! The game analysis of joint predictions from any model (what `nashformer analyze`
 //! runs): Mean Shift modes, nearest-LNE labels, target and predicted histograms, NES.
 //!
-//! Input: `{"bandwidth"?, "rho"?, "n_select"?, "scenes": [{"id", "trajectories":
+//! Input: `{"bandwidth"?, "rho"?, "n_select"?, "min_mass"?, "scenes": [{"id", "trajectories":
 //! [K][I][T][2], "weights"?: [K], "scores"?: [K], "scenario_file"?, "scenario_id"?, "dt"?}]}`;
-//! every bad value is an error naming the scene and the field. A predictions file written
+//! every bad value is an error naming the scene and the field. `min_mass` (0 by default,
+//! every mode) keeps only the equilibria holding that share of the scene's `weights`
+//! ([`nashformer_game::keep_heavy_modes`], as `train` and `eval` do with 0.05). A predictions file written
 //! by `predict --samples` (JSON lines) is read as that input ([`read_input`]).
 
 use std::collections::HashMap;
 use std::path::PathBuf;
 
 use anyhow::{anyhow, bail, Context};
-use nashformer_game::{predicted_histogram, target_histogram, MeanShift};
+use nashformer_game::{keep_heavy_modes, predicted_histogram, target_histogram, MeanShift};
 use nashformer_sampling::{nes, JointSamples};
 use nashformer_scene::Scenario;
 use serde_json::{json, Value};
@@ -175,7 +177,7 @@ fn nested(flat: &[f32], n_steps: usize) -> Vec<Vec<[f32; 2]>> {
 }
 
 /// The keys an input may have, at the top and per scene.
-const INPUT_KEYS: [&str; 4] = ["bandwidth", "rho", "n_select", "scenes"];
+const INPUT_KEYS: [&str; 5] = ["bandwidth", "rho", "n_select", "min_mass", "scenes"];
 const SCENE_KEYS: [&str; 7] = ["id", "trajectories", "weights", "scores", "scenario_file", "scenario_id", "dt"];
 
 /// Levenshtein distance of two short keys.
@@ -208,9 +210,17 @@ fn reject_unknown_keys(object: &Value, known: &[&str], where_: &str) -> anyhow::
 /// The most joint samples `n_select` may ask for (more than any model emits).
 const MAX_SELECT: f64 = 1e6;
 
-/// The input's bandwidth (`bandwidth` overrides it), rho and n_select, checked; its keys
-/// checked too.
-fn settings(input: &Value, source: &str, bandwidth: Option<f32>) -> anyhow::Result<(f32, f32, usize)> {
+/// The input's settings (`bandwidth` overrides its bandwidth), checked; its keys checked too.
+struct Settings {
+    bandwidth: f32,
+    rho: f32,
+    n_select: usize,
+    /// Keep only the equilibria holding this share of the scene's weights (0: every mode).
+    min_mass: f32,
+}
+
+/// The input's [`Settings`].
+fn settings(input: &Value, source: &str, bandwidth: Option<f32>) -> anyhow::Result<Settings> {
     reject_unknown_keys(input, &INPUT_KEYS, source)?;
     let number = |key: &str, default: f64| -> anyhow::Result<f64> {
         match input.get(key) {
@@ -228,7 +238,11 @@ fn settings(input: &Value, source: &str, bandwidth: Option<f32>) -> anyhow::Resu
     if !(n_select >= 1.0 && n_select.fract() == 0.0 && n_select <= MAX_SELECT) {
         bail!("{source}: n_select must be a whole number from 1 to {MAX_SELECT}");
     }
-    Ok((bandwidth, rho as f32, n_select as usize))
+    let min_mass = number("min_mass", 0.0)?;
+    if !(0.0..=1.0).contains(&min_mass) {
+        bail!("{source}: min_mass must be a share of the weights in [0, 1]");
+    }
+    Ok(Settings { bandwidth, rho: rho as f32, n_select: n_select as usize, min_mass: min_mass as f32 })
 }
 
 /// The analysis of a parsed input (`source` names it in errors); `bandwidth` overrides the
@@ -239,7 +253,7 @@ pub fn analyze(
     bandwidth: Option<f32>,
     utility: Option<&nashformer_game::UtilityModel>,
 ) -> anyhow::Result<Value> {
-    let (bandwidth, rho, n_select) = settings(input, source, bandwidth)?;
+    let Settings { bandwidth, rho, n_select, min_mass } = settings(input, source, bandwidth)?;
     let mean_shift = MeanShift::params(bandwidth).check().with_context(|| format!("{source}: bandwidth"))?;
     let scenes =
         input.get("scenes").and_then(Value::as_array).ok_or_else(|| anyhow!("{source}: needs a \"scenes\" array"))?;
@@ -265,7 +279,14 @@ pub fn analyze(
                 bail!("scene {id:?}: weights: must be >= 0");
             }
         }
-        let fit = mean_shift.fit(&flat, &scores, n_agents, n_steps).with_context(|| format!("scene {id:?}"))?;
+        let mut fit = mean_shift.fit(&flat, &scores, n_agents, n_steps).with_context(|| format!("scene {id:?}"))?;
+        if min_mass > 0.0 {
+            let w = weights.as_ref().ok_or_else(|| {
+                anyhow!("scene {id:?}: weights: needed with min_mass > 0 (the samples' probabilities)")
+            })?;
+            fit = keep_heavy_modes(fit, w, min_mass, &flat, n_agents, n_steps)
+                .with_context(|| format!("scene {id:?}: min_mass"))?;
+        }
         let m = fit.modes.len();
         let mode_scores: Vec<f32> = fit.modes.iter().map(|mode| mode.score).collect();
         let selection_weights = weights.clone().unwrap_or_else(|| vec![1.0 / k as f32; k]);
@@ -316,7 +337,7 @@ mod tests {
             prop_oneof![
                 prop::collection::vec(inner.clone(), 0..6).prop_map(Value::Array),
                 prop::collection::btree_map(
-                    "(scenes|id|trajectories|weights|scores|bandwidth|rho|n_select|x)",
+                    "(scenes|id|trajectories|weights|scores|bandwidth|rho|n_select|min_mass|x)",
                     inner,
                     0..5
                 )
@@ -400,6 +421,39 @@ mod tests {
         typo["weigths"] = json!([1.0]);
         let msg = analyze(&json!({ "scenes": [typo] }), "in.json", None, None).unwrap_err().to_string();
         assert!(msg.contains("scene \"a\"") && msg.contains("did you mean \"weights\""), "{msg}");
+    }
+
+    #[test]
+    fn min_mass_keeps_the_equilibria_that_hold_the_weights() {
+        // Three clusters of one-step joint samples (x = 0, 20, 50; two agents alike), weights
+        // 0.6, 0.3 and 0.1 of the total: a threshold of 0.2 keeps the first two, and the lone
+        // sample at x = 50 joins the nearer (x = 20) one.
+        let xs = [0.0, 0.5, -0.5, 20.0, 20.5, 50.0];
+        let scene = |weights: Option<Vec<f64>>| {
+            let mut s = json!({
+                "id": "c",
+                "trajectories": xs.iter().map(|&x| json!([[[x, 0.0]], [[x, 0.0]]])).collect::<Vec<_>>(),
+                "scores": vec![0.0; 6],
+            });
+            if let Some(w) = weights {
+                s["weights"] = json!(w);
+            }
+            s
+        };
+        let w = Some(vec![0.2, 0.2, 0.2, 0.15, 0.15, 0.1]);
+        let all = analyze(&json!({ "bandwidth": 2.0, "scenes": [scene(w.clone())] }), "in.json", None, None).unwrap();
+        assert_eq!(all["scenes"][0]["modes"].as_array().unwrap().len(), 3);
+        let input = json!({ "bandwidth": 2.0, "min_mass": 0.2, "scenes": [scene(w.clone())] });
+        let kept = analyze(&input, "in.json", None, None).unwrap();
+        check_output(&input, &kept);
+        let scene_out = &kept["scenes"][0];
+        assert_eq!(scene_out["modes"].as_array().unwrap().len(), 2);
+        assert_eq!(scene_out["labels"][5], scene_out["labels"][3], "{scene_out}");
+        assert_ne!(scene_out["labels"][0], scene_out["labels"][3], "{scene_out}");
+        let err = analyze(&json!({ "min_mass": 0.2, "scenes": [scene(None)] }), "in.json", None, None).unwrap_err();
+        assert!(err.to_string().contains("weights: needed with min_mass"), "{err}");
+        let err = analyze(&json!({ "min_mass": 1.5, "scenes": [scene(w)] }), "in.json", None, None).unwrap_err();
+        assert!(err.to_string().contains("min_mass"), "{err}");
     }
 
     #[test]

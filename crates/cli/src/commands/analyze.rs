@@ -10,7 +10,7 @@ use nashformer_train::analysis::{analyze, read_input};
 /// Arguments of `analyze`.
 #[derive(Debug, clap::Args)]
 pub struct AnalyzeArgs {
-    /// JSON: `{"bandwidth"?, "rho"?, "n_select"?, "scenes": [{"id", "trajectories": [K][I][T][2], "weights"?: [K], "scores"?: [K]}]}`,
+    /// JSON: `{"bandwidth"?, "rho"?, "n_select"?, "min_mass"?, "scenes": [{"id", "trajectories": [K][I][T][2], "weights"?: [K], "scores"?: [K]}]}`,
     /// or a predictions file from `predict --samples` (JSON lines).
     #[arg(long)]
     input: PathBuf,
