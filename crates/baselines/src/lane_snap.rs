@@ -123,20 +123,16 @@ impl LaneSnapper {
         }
         let (route, Followed { along, deviation, .. }) = best?;
         let keep = self.params.keep_lateral;
-        let points = along
-            .iter()
-            .map(|&(s, lateral)| {
-                let [x, y] = route.path.point_at(s);
-                let [dx, dy] = route.path.direction_at(s);
-                [x - dy * lateral * keep, y + dx * lateral * keep]
-            })
-            .collect();
+        let points = along.iter().map(|&(s, lateral)| route.path.offset_point(s, lateral * keep)).collect();
         Some(Snapped { points, lanes: route.lanes.clone(), deviation })
     }
 
     /// How `path` follows `route`: `None` when a point is farther than `max_deviation`
     /// (or not finite), or the path is empty.
     fn follow(&self, route: &Route, path: &[[f64; 2]]) -> Option<Followed> {
+        if path.is_empty() {
+            return None;
+        }
         let mut arc = route.start_arc;
         let mut previous = route.path.point_at(route.start_arc);
         let mut along = Vec::with_capacity(path.len());
@@ -154,7 +150,7 @@ impl LaneSnapper {
             along.push((near.arc_length, near.lateral));
         }
         let mean_distance = total / along.len() as f64;
-        (!along.is_empty()).then_some(Followed { along, mean_distance, deviation })
+        Some(Followed { along, mean_distance, deviation })
     }
 }
 

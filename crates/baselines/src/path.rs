@@ -85,6 +85,14 @@ impl Polyline {
         self.segment_direction(self.segment_at(s))
     }
 
+    /// The point `lateral` metres to the left of the polyline at arc length `s` (right
+    /// when negative), extrapolated straight beyond the ends.
+    pub fn offset_point(&self, s: f64, lateral: f64) -> [f64; 2] {
+        let [x, y] = self.point_at(s);
+        let [dx, dy] = self.direction_at(s);
+        [x - dy * lateral, y + dx * lateral]
+    }
+
     /// Heading (rad) of the tangent at arc length `s`.
     pub fn heading_at(&self, s: f64) -> f64 {
         let d = self.direction_at(s);
@@ -128,16 +136,7 @@ impl Polyline {
 /// `start_arc + profile.distance_at(t_k)`, shifted by `lateral` metres to the left of
 /// the path there (its offset from the path now), `[N_FUTURE_STEPS]` (x, y).
 pub fn roll(path: &Polyline, start_arc: f64, lateral: f64, profile: &SpeedProfile) -> Vec<[f64; 2]> {
-    profile
-        .distances()
-        .into_iter()
-        .map(|s| {
-            let arc = start_arc + s;
-            let p = path.point_at(arc);
-            let d = path.direction_at(arc);
-            [p[0] - d[1] * lateral, p[1] + d[0] * lateral]
-        })
-        .collect()
+    profile.distances().into_iter().map(|s| path.offset_point(start_arc + s, lateral)).collect()
 }
 
 #[cfg(test)]

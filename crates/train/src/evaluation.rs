@@ -190,7 +190,7 @@ impl<'a> Scorer<'a> {
             self.snapped.0 += counts.iter().sum::<usize>();
             self.snapped.1 += full.iter().map(|paths| 2 * paths.len()).sum::<usize>();
         }
-        let probabilities = candle_nn::ops::softmax(logits, candle_core::D::Minus1)?.to_vec2::<f32>()?;
+        let probabilities = predictions::probabilities(logits)?;
         let coarse: Vec<_> = full.iter().map(|paths| predictions::prediction_steps(paths)).zip(probabilities).collect();
         // The equilibria of each scene's K samples, scenes in parallel.
         let fits: Vec<Option<MeanShiftResult>> = full

@@ -12,7 +12,7 @@ use nashformer_scene::{Batch, Scenario};
 use rayon::prelude::*;
 
 use crate::config::GameConfig;
-use crate::evaluation::predictions::{world_paths, JointPath};
+use crate::evaluation::predictions::{probabilities, world_paths, JointPath};
 
 /// The frozen utility model and the Mean Shift settings.
 pub struct GameModule {
@@ -122,12 +122,10 @@ impl GameModule {
         let final_layer = out.prediction();
         let per_layer: Vec<Vec<Vec<JointPath>>> =
             earlier.iter().map(|l| world_paths(batch, &l.trajectories)).collect::<anyhow::Result<_>>()?;
-        // Each candidate's probability within its layer, shared equally between the layers.
-        let share = 1.0 / earlier.len() as f32;
-        let layer_probabilities: Vec<Vec<Vec<f32>>> = earlier
-            .iter()
-            .map(|l| Ok(candle_nn::ops::softmax(&l.logits.detach(), candle_core::D::Minus1)?.to_vec2::<f32>()?))
-            .collect::<anyhow::Result<_>>()?;
+        // Each candidate's probability within its layer (the pruning reads them as shares
+        // of their sum, so the layers weigh alike).
+        let layer_probabilities: Vec<Vec<Vec<f32>>> =
+            earlier.iter().map(|l| probabilities(&l.logits)).collect::<anyhow::Result<_>>()?;
         let finals = world_paths(batch, &final_layer.trajectories)?;
         let f = batch.n_future;
         // Scenes are independent: score them in parallel (results in scene order).
@@ -136,8 +134,7 @@ impl GameModule {
             .enumerate()
             .map(|(s, (scenario, pair))| -> anyhow::Result<_> {
                 let candidates: Vec<JointPath> = per_layer.iter().flat_map(|l| l[s].iter().cloned()).collect();
-                let probabilities: Vec<f32> =
-                    layer_probabilities.iter().flat_map(|l| l[s].iter().map(|p| p * share)).collect();
+                let probabilities: Vec<f32> = layer_probabilities.iter().flat_map(|l| l[s].iter().copied()).collect();
                 let fit = self.equilibria(scenario, *pair, &candidates, &probabilities)?;
                 let mode_scores: Vec<f32> = fit.modes.iter().map(|m| m.score).collect();
                 let labels = nearest_modes(&fit.modes, &flatten(&finals[s]), 2, f)?;

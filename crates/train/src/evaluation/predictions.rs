@@ -78,11 +78,22 @@ pub fn world_paths(batch: &Batch, trajectories: &Tensor) -> anyhow::Result<Vec<V
     world_points(batch, trajectories, &(0..f).collect::<Vec<_>>())
 }
 
-/// Joint paths at every future step subsampled to the 2 Hz prediction steps (every fifth
-/// step from the fifth): the points [`world_modes`] gives for the same modes.
+/// The 2 Hz prediction steps among `n_future` future steps at 10 Hz: every fifth step
+/// from the fifth (indices 4, 9, ..., 79 of 80).
+fn two_hz_steps(n_future: usize) -> impl Iterator<Item = usize> {
+    (0..n_future / 5).map(|s| 5 * s + 4)
+}
+
+/// Joint paths at every future step subsampled to the 2 Hz prediction steps: the points
+/// [`world_modes`] gives for the same modes.
 pub fn prediction_steps(paths: &[JointPath]) -> Vec<JointPath> {
-    let at = |path: &[[f32; 2]]| -> Vec<[f32; 2]> { path.iter().skip(4).step_by(5).copied().collect() };
+    let at = |path: &[[f32; 2]]| -> Vec<[f32; 2]> { two_hz_steps(path.len()).map(|t| path[t]).collect() };
     paths.iter().map(|p| [at(&p[0]), at(&p[1])]).collect()
+}
+
+/// Each scene's mode probabilities, the softmax of `logits` (`[B, K]`, detached): `[B][K]`.
+pub fn probabilities(logits: &Tensor) -> anyhow::Result<Vec<Vec<f32>>> {
+    Ok(candle_nn::ops::softmax(&logits.detach(), D::Minus1)?.to_vec2::<f32>()?)
 }
 
 /// Redraws each target's path of every joint sample along its nearest lane route
@@ -111,12 +122,8 @@ pub fn snap_to_lanes(
 /// Joint modes of a batch in world coordinates at the 2 Hz prediction steps, per scene (all
 /// K modes), with their probabilities (softmax of `logits`, `[B, K]`).
 pub fn world_modes(batch: &Batch, trajectories: &Tensor, logits: &Tensor) -> anyhow::Result<Vec<SceneModes>> {
-    let f = trajectories.dims5()?.3;
-    let k = logits.dims2()?.1;
-    let steps: Vec<usize> = (0..f / 5).map(|s| 5 * s + 4).collect();
-    let probs = candle_nn::ops::softmax(logits, D::Minus1)?.flatten_all()?.to_vec1::<f32>()?;
-    let modes = world_points(batch, trajectories, &steps)?;
-    Ok(modes.into_iter().enumerate().map(|(scene, m)| (m, probs[scene * k..(scene + 1) * k].to_vec())).collect())
+    let steps: Vec<usize> = two_hz_steps(trajectories.dims5()?.3).collect();
+    Ok(world_points(batch, trajectories, &steps)?.into_iter().zip(probabilities(logits)?).collect())
 }
 
 /// The metrics input of one scene from its chosen modes.

@@ -18,7 +18,7 @@ use nashformer_scene::{collate, Padding, ReadOptions, Scenario, SceneTokens};
 
 use crate::config::DEFAULT_BANDWIDTH;
 use crate::data::{tfrecord_files, SceneStream, StreamedScene};
-use crate::evaluation::predictions::{prediction_steps, snap_to_lanes, world_modes, world_paths, N_PREDICTIONS};
+use crate::evaluation::predictions::{prediction_steps, probabilities, snap_to_lanes, world_paths, N_PREDICTIONS};
 use crate::game::{flatten, GameModule};
 use crate::progress::Progress;
 use record::{PredictedMode, PredictedSamples, PredictionRecord, PredictionWriter};
@@ -284,16 +284,16 @@ impl Predictor<'_> {
         let input = ModelInput::from_batch(&batch, self.cfg, self.device)?;
         let out = self.model.forward_parallel(&input)?;
         let pred = out.prediction();
-        let coarse = world_modes(&batch, &pred.trajectories, &pred.logits)?;
-        let mut full = world_paths(&batch, &pred.trajectories)?;
+        let full = world_paths(&batch, &pred.trajectories)?;
+        let probabilities = probabilities(&pred.logits)?;
         let logits = pred.logits.to_dtype(candle_core::DType::F32)?.to_vec2::<f32>()?;
-        for (((p, (mut modes, probs)), paths), logits) in pending.iter().zip(coarse).zip(full.iter_mut()).zip(logits) {
+        for (((p, mut paths), probs), logits) in pending.iter().zip(full).zip(probabilities).zip(logits) {
             let pair = p.tokens.target_track_indices;
             if let Some(params) = self.lane_snap {
-                snap_to_lanes(&p.scenario, pair, paths, params)?;
-                modes = prediction_steps(paths);
+                snap_to_lanes(&p.scenario, pair, &mut paths, params)?;
             }
-            let paths = std::mem::take(paths);
+            // The 2 Hz points the sampler and the metrics read, as `eval` takes them.
+            let modes = prediction_steps(&paths);
             let record = self.record(&p.scenario, pair, (&modes, &probs), paths, logits, &files[p.file])?;
             let at = format!("{}: scenario {}", files[p.file].display(), p.scenario.id);
             match sink {
