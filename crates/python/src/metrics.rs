@@ -5,8 +5,8 @@
 use std::path::PathBuf;
 
 use nashformer_metrics::womd::{
-    JointMode, JointPrediction, MetricsAccumulator, MetricsReport, MotionMetricsConfig, ObjectTrack, ObjectType,
-    ScenarioPredictions, TrackState,
+    first_repeat, JointMode, JointPrediction, MetricsAccumulator, MetricsReport, MotionMetricsConfig, ObjectTrack,
+    ObjectType, ScenarioPredictions, TrackState,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -268,7 +268,8 @@ impl Batch<'_> {
         };
         let finite = |row: &[f32]| row.iter().fold(true, |ok, v| ok & v.is_finite());
         let mut objects = Vec::with_capacity(a);
-        let mut ids: Vec<(i64, usize)> = Vec::with_capacity(a);
+        // Every agent's id that the metrics would read, with its agent index.
+        let (mut ids, mut agents) = (Vec::with_capacity(a), Vec::with_capacity(a));
         for (agent, &is_predicted) in predicted.iter().enumerate() {
             let valid = &self.valid[(s * a + agent) * t_gt..][..t_gt];
             let ever_valid = valid.iter().fold(false, |any, &v| any | (v != 0));
@@ -290,7 +291,8 @@ impl Batch<'_> {
                 }
             }
             let id = id_of(agent);
-            ids.push((id, agent));
+            ids.push(id);
+            agents.push(agent);
             let states: Vec<TrackState> = if is_predicted {
                 rows.chunks(7).zip(valid).map(|(row, &v)| state(row, v != 0)).collect()
             } else if self.obstacle_steps.first().is_some_and(|&now| valid[now] != 0) {
@@ -308,9 +310,8 @@ impl Batch<'_> {
             let object_type = womd_type(self.types[s * a + agent], [s, agent])?;
             objects.push(ObjectTrack { object_id: id, object_type, states });
         }
-        ids.sort_unstable();
-        let repeat = ids.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| (w[1].1, w[0].1, w[0].0)).min();
-        if let Some((agent, earlier, id)) = repeat {
+        if let Some((later, earlier)) = first_repeat(&ids) {
+            let (agent, earlier, id) = (agents[later], agents[earlier], ids[later]);
             return Err(format!("object_id[{s}, {agent}]: {id} is also the id of agent {earlier} of the scene"));
         }
         let scenario_id = self.scenario_id.map_or_else(|| s.to_string(), |names| names[s].clone());

@@ -63,17 +63,18 @@ impl TrackState {
     }
 }
 
-/// The first object whose id an earlier object already has, if any (by sorting the ids
-/// where a pairwise search would cost more).
-fn first_repeated_id(objects: &[ObjectTrack]) -> Option<usize> {
-    if objects.len() <= 32 {
-        return (1..objects.len()).find(|&i| objects[..i].iter().any(|p| p.object_id == objects[i].object_id));
+/// The first index of `ids` whose id an earlier index already has, with that earlier
+/// index, if any (by sorting where a pairwise search would cost more).
+pub fn first_repeat(ids: &[i64]) -> Option<(usize, usize)> {
+    if ids.len() <= 32 {
+        return (1..ids.len()).find_map(|i| ids[..i].iter().position(|&p| p == ids[i]).map(|e| (i, e)));
     }
-    let mut ids: Vec<(i64, usize)> = objects.iter().enumerate().map(|(i, o)| (o.object_id, i)).collect();
-    ids.sort_unstable();
-    // Within equal ids the indices are ascending: each repeat's second index is the
-    // first object that repeats it; the earliest of those is the answer.
-    ids.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| w[1].1).min()
+    let mut sorted: Vec<(i64, usize)> = ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+    sorted.sort_unstable();
+    // Within equal ids the indices are ascending: each pair of neighbours is a repeat and
+    // the one before it; the repeat with the smallest index is the first (and it has only
+    // one earlier occurrence, else an earlier repeat would exist).
+    sorted.windows(2).filter(|w| w[0].0 == w[1].0).map(|w| (w[1].1, w[0].1)).min()
 }
 
 /// A ground-truth track: history, current and future states at the track rate.
@@ -121,7 +122,8 @@ impl ScenarioPredictions {
     pub fn check(&self, cfg: &MotionMetricsConfig) -> Result<()> {
         let bad = |field: String, reason: String| Error::Input { scenario_id: self.scenario_id.clone(), field, reason };
         let n_states = cfg.n_track_states();
-        let repeat = first_repeated_id(&self.objects);
+        let ids: Vec<i64> = self.objects.iter().map(|o| o.object_id).collect();
+        let repeat = first_repeat(&ids).map(|(later, _)| later);
         for (i, o) in self.objects.iter().enumerate() {
             if o.states.len() != n_states {
                 return Err(bad(
@@ -420,19 +422,16 @@ mod tests {
     /// id an earlier object has), on 200 objects with repeats planted at known places.
     #[test]
     fn the_first_repeated_id_is_the_pairwise_one() {
-        let track = |id: i64| ObjectTrack { object_id: id, object_type: ObjectType::Vehicle, states: Vec::new() };
-        let pairwise = |objects: &[ObjectTrack]| {
-            (1..objects.len()).find(|&i| objects[..i].iter().any(|p| p.object_id == objects[i].object_id))
-        };
-        let unique: Vec<ObjectTrack> = (0..200).map(|i| track(1000 - 3 * i)).collect();
-        assert_eq!(first_repeated_id(&unique), None);
+        let pairwise = |ids: &[i64]| (1..ids.len()).find_map(|i| (0..i).find(|&e| ids[e] == ids[i]).map(|e| (i, e)));
+        let unique: Vec<i64> = (0..200).map(|i| 1000 - 3 * i).collect();
+        assert_eq!(first_repeat(&unique), None);
         for (earlier, later, also) in [(5, 150, 120), (150, 151, 30), (0, 199, 198), (40, 41, 42)] {
-            let mut objects = unique.clone();
-            objects[later].object_id = objects[earlier].object_id;
+            let mut ids = unique.clone();
+            ids[later] = ids[earlier];
             // A second repeat whose first occurrence is later but that repeats earlier.
-            objects[also].object_id = objects[(also + 7) % 200].object_id;
-            assert_eq!(first_repeated_id(&objects), pairwise(&objects), "repeat at {later} of {earlier}");
-            assert_eq!(first_repeated_id(&objects[..30]), pairwise(&objects[..30]), "the pairwise path");
+            ids[also] = ids[(also + 7) % 200];
+            assert_eq!(first_repeat(&ids), pairwise(&ids), "repeat at {later} of {earlier}");
+            assert_eq!(first_repeat(&ids[..30]), pairwise(&ids[..30]), "the pairwise path");
         }
     }
 }

@@ -15,8 +15,8 @@ pub use ap::PrSamples;
 pub use compute::{score, Breakdown, MetricValues, MetricsAccumulator, MetricsReport};
 pub use config::{MotionMetricsConfig, StepConfig};
 pub use input::{
-    JointMode, JointPrediction, JsonMode, JsonNumber, JsonObject, JsonPrediction, JsonScenario, MetricsInput,
-    ObjectTrack, ObjectType, ScenarioPredictions, TrackState,
+    first_repeat, JointMode, JointPrediction, JsonMode, JsonNumber, JsonObject, JsonPrediction, JsonScenario,
+    MetricsInput, ObjectTrack, ObjectType, ScenarioPredictions, TrackState,
 };
 pub use overlap::{boxes_overlap, OrientedBox};
 pub use trajectory_type::{classify_track, TrajectoryType};
