@@ -152,12 +152,10 @@ pub fn mean_shift(
 ) -> PyResult<MeanShiftResult> {
     let t = self::trajectories("trajectories", &trajectories)?;
     let scores = per_sample("scores", &scores, t.k)?;
-    let probabilities = match (probabilities, min_mass) {
-        (Some(p), _) => Some(per_sample("probabilities", &p, t.k)?),
-        (None, m) if m > 0.0 => {
-            return Err(value_error(format!("min_mass = {m} needs the candidates' probabilities ([K])")))
-        }
-        (None, _) => None,
+    let probabilities = match probabilities {
+        Some(p) => Some(per_sample("probabilities", &p, t.k)?),
+        None if min_mass == 0.0 => None,
+        None => return Err(value_error(format!("min_mass = {min_mass} needs the candidates' probabilities ([K])"))),
     };
     let weights: KernelWeights = option("kernel", kernel)?;
     let mut params = MeanShift::params(bandwidth).max_iters(max_iters).tol(tol);
@@ -169,8 +167,9 @@ pub fn mean_shift(
         .detach(|| {
             let fit = ms.fit_weighted(&t.values, &scores, weights, t.agents, t.steps)?;
             match &probabilities {
-                Some(p) if min_mass != 0.0 => keep_heavy_modes(fit, p, min_mass, &t.values, t.agents, t.steps),
-                _ => Ok(fit),
+                // Checked even at 0 (a no-op then): the threshold's range, the probabilities' values.
+                Some(p) => keep_heavy_modes(fit, p, min_mass, &t.values, t.agents, t.steps),
+                None => Ok(fit),
             }
         })
         .map_err(|e| value_error(e.to_string()))?;

@@ -138,6 +138,10 @@ def test_min_mass_keeps_the_probable_equilibria_and_relabels_the_rest():
         nashformer.mean_shift(traj, scores, bandwidth=2.0, min_mass=0.2)
     with pytest.raises(ValueError, match="min_mass"):
         nashformer.mean_shift(traj, scores, bandwidth=2.0, probabilities=probabilities, min_mass=1.5)
+    with pytest.raises(ValueError, match="min_mass"):
+        nashformer.mean_shift(traj, scores, bandwidth=2.0, min_mass=-0.5)
+    with pytest.raises(ValueError, match="weights"):
+        nashformer.mean_shift(traj, scores, bandwidth=2.0, probabilities=-probabilities)
 
 
 def reference_nms(ends, weights, threshold, n):
