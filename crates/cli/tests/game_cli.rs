@@ -111,6 +111,7 @@ fn training_with_the_coverage_loss_runs_and_reports_it() {
     let cfg: Value = serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
     assert_eq!(cfg["game"]["gamma"], 10.0);
     assert_eq!(cfg["game"]["min_mass"], 0.05, "the default pruning: {cfg}");
+    assert_eq!(cfg["game"]["score_every"], 1, "every step scored by default: {cfg}");
     // eval with NES takes the run's utility model for the equilibrium labels; the
     // baselines' rows follow, lane templates fitted on the given scenes.
     let out = ok(bin()
@@ -184,10 +185,16 @@ fn training_with_the_coverage_loss_runs_and_reports_it() {
     let count = |r: &Value| r["equilibrium_outcomes"]["n_equilibria"].as_f64().unwrap();
     assert!(count(&every) >= count(&report), "{} against {}", count(&every), count(&report));
     assert_eq!(every["results"]["NMS 2.5"]["womd"], report["results"]["NMS 2.5"]["womd"]);
+    // Scored from every 5th step: the same samples and NMS choice, equilibria found again.
+    let sparse = eval_to("eval_sparse.json", &["--score-every", "5"]);
+    assert_eq!(sparse["results"]["NMS 2.5"]["womd"], report["results"]["NMS 2.5"]["womd"]);
+    assert!(count(&sparse) >= 1.0, "{sparse}");
     let snapped = eval_to("eval_snapped.json", &["--lane-snap"]);
     assert!(snapped["lane_snapped"].as_f64().is_some_and(|s| (0.0..=1.0).contains(&s)), "{snapped}");
     assert!(report["lane_snapped"].is_null(), "no snapping unless asked: {report}");
-    for (flag, value, named) in [("--min-mass", "2", "min_mass"), ("--lane-snap", "0", "max_deviation")] {
+    for (flag, value, named) in
+        [("--min-mass", "2", "min_mass"), ("--lane-snap", "0", "max_deviation"), ("--score-every", "0", "score_every")]
+    {
         let bad =
             bin().args(["eval", flag, value, "--checkpoint"]).arg(&run).arg("--data").arg(&data).output().unwrap();
         assert!(!bad.status.success(), "{flag} {value}");

@@ -42,7 +42,8 @@ pub fn joint_candidates(flat: &[f32], n_steps: usize) -> Vec<[Vec<[f32; 2]>; 2]>
     flat.chunks_exact(2 * n_steps * 2).map(|c| [agent(&c[..n_steps * 2]), agent(&c[n_steps * 2..])]).collect()
 }
 
-/// Cumulative advantages of K candidates for the target pair of `scenario`.
+/// Cumulative advantages of K candidates for the target pair of `scenario`, from every
+/// step ([`cumulative_advantages_every`] with `every = 1`).
 ///
 /// # Shapes
 /// - `candidates`: `[K][2][T]` world-frame positions of both targets at the `T` steps
@@ -55,6 +56,34 @@ pub fn cumulative_advantages(
     dt: f32,
     device: &Device,
 ) -> candle_core::Result<Vec<f32>> {
+    cumulative_advantages_every(model, scenario, pair, candidates, dt, 1, device)
+}
+
+/// Cumulative advantages of K candidates, the sum over time taken from the steps
+/// `t = 0, every, 2 every, ...` only, each standing for the `every` steps from it (its
+/// advantages times `every`): an estimate of the full sum at `1 / every` of its cost. Each
+/// scored step's state and action are those of the full sum (the action from the 10 Hz
+/// difference to the next point), so `every = 1` is the sum over every step exactly.
+/// Candidates may differ in length; each is scored over its own steps.
+///
+/// # Shapes
+/// - `candidates`: `[K][2][T]` world-frame positions of both targets at the `T` steps
+///   after the current one (`dt` s apart); returns `[K]`.
+///
+/// # Errors
+/// Where `every` is 0.
+pub fn cumulative_advantages_every(
+    model: &UtilityModel,
+    scenario: &Scenario,
+    pair: [usize; 2],
+    candidates: &[[Vec<[f32; 2]>; 2]],
+    dt: f32,
+    every: usize,
+    device: &Device,
+) -> candle_core::Result<Vec<f32>> {
+    if every == 0 {
+        candle_core::bail!("cumulative advantages: `every` must be at least 1 step");
+    }
     let now = scenario.current_time_index;
     let lanes = lane_index(scenario);
     let current: [Kinematic; 2] = pair.map(|i| kinematic(&scenario.tracks[i].states[now]));
@@ -71,20 +100,25 @@ pub fn cumulative_advantages(
         let d = k.speed * dt * steps as f32;
         Kinematic { x: k.x + d * k.heading.cos(), y: k.y + d * k.heading.sin(), ..*k }
     };
-    let mut features = Vec::new();
-    let mut actions = Vec::new();
-    let mut rows_per_candidate = 0;
+    let longest = candidates.iter().map(|c| c[0].len().min(c[1].len())).max().unwrap_or(0);
+    // The other agents at each scored step: the same for every candidate.
+    let rest: Vec<Vec<Kinematic>> = (0..longest)
+        .map(|t| if t % every == 0 { others.iter().map(|k| extrapolate(k, t)).collect() } else { Vec::new() })
+        .collect();
+    let scored_rows = 2 * longest.div_ceil(every) * candidates.len();
+    let mut features = Vec::with_capacity(scored_rows * STATE_DIM);
+    let mut actions = Vec::with_capacity(scored_rows * 2);
+    let mut rows_per_candidate = Vec::with_capacity(candidates.len());
     let cfg = model.config();
     for candidate in candidates {
         let states = [path_states(&current[0], &candidate[0], dt), path_states(&current[1], &candidate[1], dt)];
         let steps = states[0].len().min(states[1].len()) - 1;
-        rows_per_candidate = 2 * steps;
-        for t in 0..steps {
-            let rest: Vec<Kinematic> = others.iter().map(|k| extrapolate(k, t)).collect();
+        rows_per_candidate.push(2 * steps.div_ceil(every));
+        for t in (0..steps).step_by(every) {
             for i in 0..2 {
                 let me = &states[i][t];
                 let prev = if t == 0 { previous[i] } else { Some(states[i][t - 1]) };
-                state_features(me, prev.as_ref(), Some(&states[1 - i][t]), &rest, &lanes, dt, &mut features);
+                state_features(me, prev.as_ref(), Some(&states[1 - i][t]), &rest[t], &lanes, dt, &mut features);
                 actions.extend_from_slice(&cfg.clamp(action(me, &states[i][t + 1], dt)));
             }
         }
@@ -96,5 +130,13 @@ pub fn cumulative_advantages(
     let x = Tensor::from_vec(features, (n, STATE_DIM), device)?;
     let u = Tensor::from_vec(actions, (n, 2), device)?;
     let a = model.advantage_values(&x, &u)?;
-    Ok(a.chunks(rows_per_candidate.max(1)).map(|c| c.iter().sum()).collect())
+    let mut start = 0;
+    Ok(rows_per_candidate
+        .iter()
+        .map(|&rows| {
+            let sum: f32 = a[start..start + rows].iter().sum();
+            start += rows;
+            sum * every as f32
+        })
+        .collect())
 }

@@ -29,7 +29,7 @@ mod pruning;
 mod reference;
 mod utility;
 
-pub use advantage::{cumulative_advantages, joint_candidates};
+pub use advantage::{cumulative_advantages, cumulative_advantages_every, joint_candidates};
 pub use coverage_loss::coverage_loss;
 pub use error::{Error, Result};
 pub use labels::{nearest_modes, predicted_histogram, target_histogram, AdvantageScale, PredictedHistogram};

@@ -14,6 +14,8 @@ use crate::features::STATE_DIM;
 
 mod plain;
 
+use plain::Activation;
+
 /// Sizes and the action grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -95,6 +97,16 @@ pub struct UtilityModel {
 /// core's L2.
 const GRID_BLOCK_ROWS: usize = 128;
 
+/// `act(x W^T + b)` of a linear layer `[N, in] -> [N, out]`: candle's matrix product (as
+/// `Linear::forward` makes it), then the bias and the activation in one plain pass.
+fn layer_values(layer: &Linear, x: &Tensor, act: Activation) -> candle_core::Result<Tensor> {
+    let y = x.matmul(&layer.weight().t()?)?;
+    let bias = layer.bias().map(Tensor::to_vec1::<f32>).transpose()?;
+    let width = y.dim(1)?;
+    let values = plain::with_values(&y, |v| plain::bias_activation(v, width, bias.as_deref(), act))?;
+    Tensor::from_vec(values, y.shape(), y.device())
+}
+
 impl UtilityModel {
     /// Builds the model from `vb` (fresh weights or a checkpoint); the config must pass
     /// [`UtilityConfig::check`].
@@ -133,12 +145,19 @@ impl UtilityModel {
         self.action[1].forward(&self.action[0].forward(&Self::scaled(u)?)?.tanh()?)
     }
 
-    /// [`action_net`](Self::action_net) with the `tanh` in plain f32 (no gradient).
+    /// [`action_net`](Self::action_net) as plain numbers after each matrix product (no
+    /// gradient).
     fn action_values(&self, u: &Tensor) -> candle_core::Result<Tensor> {
-        let hidden = self.action[0].forward(&Self::scaled(u)?)?;
-        let mut values = hidden.flatten_all()?.to_vec1::<f32>()?;
-        plain::tanh_in_place(&mut values);
-        self.action[1].forward(&Tensor::from_vec(values, hidden.shape(), hidden.device())?)
+        let hidden = layer_values(&self.action[0], &Self::scaled(u)?, Activation::Tanh)?;
+        layer_values(&self.action[1], &hidden, Activation::Identity)
+    }
+
+    /// [`state_net`](Self::state_net)'s `g(x)` as plain numbers after each matrix product
+    /// (no gradient).
+    fn state_values(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let h = layer_values(&self.state[0], x, Activation::Relu)?;
+        let h = layer_values(&self.state[1], &h, Activation::Relu)?;
+        layer_values(&self.state_out, &h, Activation::Identity)
     }
 
     /// Actions enter scaled to about unit range.
@@ -171,8 +190,10 @@ impl UtilityModel {
     /// # Shapes
     /// - `states`: `[N, STATE_DIM]`; `actions`: `[N, 2]`; returns `N` values.
     pub fn advantage_values(&self, states: &Tensor, actions: &Tensor) -> candle_core::Result<Vec<f32>> {
-        let g = self.state_out.forward(&self.state_hidden(states)?)?;
-        let q = (&g * self.action_values(actions)?)?.sum(D::Minus1)?.to_vec1::<f32>()?;
+        let g = self.state_values(states)?;
+        let a = self.action_values(actions)?;
+        let width = g.dim(1)?;
+        let q = plain::with_values(&g, |g| plain::with_values(&a, |a| plain::row_dots(g, a, width)))??;
         let grid_actions = self.action_values(&self.grid)?.t()?;
         // The grid product and its log-sum-exp by blocks of rows: each block's `[rows, G]`
         // values stay in cache and are read in place, instead of one `[N, G]` tensor

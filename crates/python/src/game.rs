@@ -382,7 +382,9 @@ impl UtilityModel {
     /// candidate joint futures of the scenario's target pair (its `target_pair` unless
     /// `pair` names two track indices): `candidates` float `[K, 2, T, 2]`, both targets'
     /// world positions at the T steps after the current one, `dt` s apart. float32 `[K]`.
-    #[pyo3(signature = (scenario, candidates, dt = 0.1, pair = None))]
+    /// With `every` > 1 the sum is taken from the steps 0, every, 2 every, ... only, each
+    /// standing for `every` steps (an estimate at `1 / every` of the cost).
+    #[pyo3(signature = (scenario, candidates, dt = 0.1, pair = None, every = 1))]
     fn cumulative_advantages<'py>(
         &self,
         py: Python<'py>,
@@ -390,8 +392,12 @@ impl UtilityModel {
         candidates: Floats<'py>,
         dt: f32,
         pair: Option<(usize, usize)>,
+        every: usize,
     ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
         let t = self::trajectories("candidates", &candidates)?;
+        if every == 0 {
+            return Err(value_error("every: 0 must be at least 1 step between scored steps"));
+        }
         if t.agents != 2 {
             return Err(value_error(format!(
                 "candidates: have {} agents, expected the 2 targets [K, 2, T, 2]",
@@ -405,7 +411,9 @@ impl UtilityModel {
         let pair = crate::tokens::pair_of(py, s, pair)?;
         let rows = nashformer_game::joint_candidates(&t.values, t.steps);
         let scores = py
-            .detach(|| nashformer_game::cumulative_advantages(&self.model, s, pair, &rows, dt, &Device::Cpu))
+            .detach(|| {
+                nashformer_game::cumulative_advantages_every(&self.model, s, pair, &rows, dt, every, &Device::Cpu)
+            })
             .map_err(|e| value_error(format!("cumulative_advantages: {e}")))?;
         to_numpy(py, &[scores.len()], scores)
     }

@@ -248,6 +248,16 @@ def test_the_utility_model_scores_as_analyze_does(cli, generated, tmp_path):
     a, _ = s.target_pair
     with pytest.raises(ValueError, match="pair: both targets"):
         model.cumulative_advantages(s, rows, pair=(a, a))
+    # Every step by default. Scored every 80th step, 80 steps are the first step's
+    # advantages times 80; so are 2 steps scored every 2nd step times 40 (the first step's
+    # state and action are the same in both: its action reads points 1 and 2).
+    np.testing.assert_array_equal(model.cumulative_advantages(s, rows, every=1), model.cumulative_advantages(s, rows))
+    sparse = model.cumulative_advantages(s, rows, every=80)
+    first = model.cumulative_advantages(s, rows[:, :, :2], every=2)
+    np.testing.assert_allclose(sparse, 40 * first, rtol=1e-5)
+    assert not np.allclose(sparse, model.cumulative_advantages(s, rows), rtol=1e-3)
+    with pytest.raises(ValueError, match="every: 0"):
+        model.cumulative_advantages(s, rows, every=0)
 
 
 @pytest.mark.parametrize(

@@ -161,6 +161,7 @@ fn predictor_config(plan: &Plan, points: &[[f32; 4]], utility: &Path, gamma: f64
         scale: plan.scale,
         kernel: Default::default(),
         min_mass: plan.min_mass,
+        score_every: 1,
     });
     Ok(cfg)
 }
@@ -404,6 +405,7 @@ fn evaluate_models(
         scale: plan.scale,
         kernel: Default::default(),
         min_mass: plan.min_mass,
+        score_every: 1,
     };
     let game = GameModule::load(&game_cfg)?;
     let keep: Vec<usize> = (0..test.len().min(40)).collect();

@@ -139,6 +139,16 @@ pub struct GameConfig {
     /// (written before it existed) reads 0, as it was trained.
     #[serde(default)]
     pub min_mass: f32,
+    /// Score the candidates' cumulative advantages from every this many steps, each scored
+    /// step standing for that many ([`nashformer_game::cumulative_advantages_every`]); 1,
+    /// the default, sums every step (eq. 11 as written). Cheaper above 1, but not the same
+    /// training: docs/game.md measures 5 against 1.
+    #[serde(default = "one")]
+    pub score_every: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 fn default_gamma() -> f64 {
@@ -156,7 +166,7 @@ fn default_rho() -> f32 {
 impl GameConfig {
     /// The coverage loss with the frozen utility model in `utility` and the defaults:
     /// [`DEFAULT_GAMMA`], [`DEFAULT_BANDWIDTH`], [`DEFAULT_RHO`], standardized advantages,
-    /// eq. 12's window weights, [`DEFAULT_MIN_MASS`].
+    /// eq. 12's window weights, [`DEFAULT_MIN_MASS`], every step scored.
     pub fn new(utility: impl Into<std::path::PathBuf>) -> Self {
         Self {
             utility: utility.into(),
@@ -166,6 +176,7 @@ impl GameConfig {
             scale: Default::default(),
             kernel: Default::default(),
             min_mass: DEFAULT_MIN_MASS,
+            score_every: 1,
         }
     }
 
@@ -182,6 +193,12 @@ impl GameConfig {
         }
         if !(0.0..=1.0).contains(&self.min_mass) {
             bail!("invalid train config game.min_mass = {}: must be a share of probability in [0, 1]", self.min_mass);
+        }
+        if !(1..=80).contains(&self.score_every) {
+            bail!(
+                "invalid train config game.score_every = {}: must be 1 to 80 steps between scored steps",
+                self.score_every
+            );
         }
         Ok(())
     }
@@ -272,6 +289,8 @@ mod tests {
             ("game.min_mass", Box::new(|g: &mut GameConfig| g.min_mass = -0.1)),
             ("game.min_mass", Box::new(|g: &mut GameConfig| g.min_mass = 1.5)),
             ("game.min_mass", Box::new(|g: &mut GameConfig| g.min_mass = f32::NAN)),
+            ("game.score_every", Box::new(|g: &mut GameConfig| g.score_every = 0)),
+            ("game.score_every", Box::new(|g: &mut GameConfig| g.score_every = 81)),
         ] {
             let err = with_game(|g| edit(g)).check().unwrap_err().to_string();
             assert!(err.contains(&format!("{field} = ")), "{field}: {err}");
@@ -285,5 +304,6 @@ mod tests {
         assert_eq!(game, GameConfig { min_mass: 0.0, ..GameConfig::new("u") });
         assert_eq!((game.gamma, game.bandwidth, game.rho), (DEFAULT_GAMMA, DEFAULT_BANDWIDTH, DEFAULT_RHO));
         assert_eq!(GameConfig::new("u").min_mass, DEFAULT_MIN_MASS);
+        assert_eq!((game.score_every, GameConfig::new("u").score_every), (1, 1));
     }
 }

@@ -4,7 +4,7 @@
 
 use candle_core::{Device, Tensor};
 use nashformer_game::{
-    coverage_loss, cumulative_advantages, keep_heavy_modes, nearest_modes, target_histogram, MeanShift,
+    coverage_loss, cumulative_advantages_every, keep_heavy_modes, nearest_modes, target_histogram, MeanShift,
     MeanShiftResult, PredictedHistogram, UtilityModel,
 };
 use nashformer_model::ModelOutput;
@@ -73,7 +73,8 @@ impl GameModule {
     }
 
     /// The equilibria of K joint candidates of one scene (world frame, every future step):
-    /// their cumulative advantages under the utility model, then Mean Shift, then (with
+    /// their cumulative advantages under the utility model (from every `score_every`-th
+    /// step), then Mean Shift, then (with
     /// `min_mass` > 0) only the modes holding that share of the candidates' `probabilities`
     /// (`[K]`, the predictor's).
     pub fn equilibria(
@@ -94,7 +95,8 @@ impl GameModule {
         candidates: &[JointPath],
         probabilities: &[f32],
     ) -> anyhow::Result<(Vec<f32>, MeanShiftResult)> {
-        let scores = cumulative_advantages(&self.utility, scenario, pair, candidates, 0.1, &Device::Cpu)?;
+        let every = self.cfg.score_every;
+        let scores = cumulative_advantages_every(&self.utility, scenario, pair, candidates, 0.1, every, &Device::Cpu)?;
         let n_steps = candidates.first().map_or(0, |c| c[0].len());
         let flat = flatten(candidates);
         let mut fit = self.mean_shift.fit_weighted(&flat, &scores, self.cfg.kernel, 2, n_steps)?;

@@ -52,6 +52,10 @@ pub struct EvalArgs {
     /// equilibria's outcomes). By default, the run's (0: every mode Mean Shift finds).
     #[arg(long)]
     min_mass: Option<f32>,
+    /// Score the equilibria's candidates from every this many steps, each standing for as
+    /// many (1 by default: every step, eq. 11 exactly, whatever the run trained with).
+    #[arg(long)]
+    score_every: Option<usize>,
     /// The lane-templates baseline's templates: scenario files or directories to fit them
     /// on (their logged futures, no labels), or one templates JSON from `baseline
     /// --save-templates`. Without it, the unfitted default templates.
@@ -145,6 +149,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
         bandwidth: args.bandwidth,
         kernel: args.kernel.map(parse_kernel),
         min_mass: args.min_mass,
+        score_every: args.score_every,
         templates: TemplateSource::from_inputs(&args.baseline_fit),
         out: args.out,
         skip_corrupt: args.skip_corrupt,

@@ -61,9 +61,14 @@ pub struct TrainArgs {
     #[arg(long, requires = "utility")]
     gamma: Option<f64>,
     /// The coverage loss's equilibria: only those whose members hold at least this share
-    /// of the predictor's probability (0 by default: every mode Mean Shift finds).
+    /// of the predictor's probability (0.05 by default; 0 keeps every mode Mean Shift finds).
     #[arg(long, requires = "utility")]
     min_mass: Option<f32>,
+    /// The coverage loss scores its candidates from every this many steps, each standing
+    /// for as many (1 by default: every step, eq. 11 exactly; above 1 cheaper, but it trains
+    /// differently, docs/game.md).
+    #[arg(long, requires = "utility")]
+    score_every: Option<usize>,
     /// Intention points from `nashformer intention-points` (by default computed from --data).
     #[arg(long)]
     intention_points: Option<PathBuf>,
@@ -121,6 +126,7 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         let mut game = GameConfig::new(utility);
         game.gamma = args.gamma.unwrap_or(game.gamma);
         game.min_mass = args.min_mass.unwrap_or(game.min_mass);
+        game.score_every = args.score_every.unwrap_or(game.score_every);
         cfg.game = Some(game);
     }
     if let Some(steps) = args.steps {

@@ -24,6 +24,43 @@ pub(crate) fn with_values<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> candle_
     Ok(f(&t.flatten_all()?.to_dtype(candle_core::DType::F32)?.to_vec1::<f32>()?))
 }
 
+/// The activation of a layer scored by [`bias_activation`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Activation {
+    /// None: the layer's output as it is.
+    Identity,
+    /// `max(0, x)`.
+    Relu,
+    /// `tanh`, as [`tanh_in_place`] computes it.
+    Tanh,
+}
+
+/// `act(v + bias)` of every row of `values` (`[N, width]`, row-major), `bias` `[width]`
+/// (none: 0), as a new vector: one pass where candle would broadcast the bias and map
+/// the activation in two (its broadcast addition walks an index per value).
+pub(crate) fn bias_activation(values: &[f32], width: usize, bias: Option<&[f32]>, act: Activation) -> Vec<f32> {
+    let mut out = values.to_vec();
+    if let Some(bias) = bias {
+        for row in out.chunks_exact_mut(width) {
+            for (v, b) in row.iter_mut().zip(bias) {
+                *v += b;
+            }
+        }
+    }
+    match act {
+        Activation::Identity => {}
+        Activation::Relu => out.iter_mut().for_each(|v| *v = v.max(0.0)),
+        Activation::Tanh => tanh_in_place(&mut out),
+    }
+    out
+}
+
+/// The dot product of each pair of rows of `a` and `b` (both `[N, width]`, row-major):
+/// `[N]`.
+pub(crate) fn row_dots(a: &[f32], b: &[f32], width: usize) -> Vec<f32> {
+    a.chunks_exact(width).zip(b.chunks_exact(width)).map(|(x, y)| x.iter().zip(y).map(|(x, y)| x * y).sum()).collect()
+}
+
 /// Values per step of the loops: one 512-bit vector, two 256-bit ones.
 const LANES: usize = 16;
 

@@ -193,9 +193,16 @@ class UtilityModel:
     def load(dir: Path) -> UtilityModel:
         """A `train-utility` output (or run) directory."""
     def cumulative_advantages(
-        self, scenario: Scenario, candidates: ArrayLike, dt: float = 0.1, pair: Optional[tuple[int, int]] = None
+        self,
+        scenario: Scenario,
+        candidates: ArrayLike,
+        dt: float = 0.1,
+        pair: Optional[tuple[int, int]] = None,
+        every: int = 1,
     ) -> npt.NDArray[np.float32]:
-        """A(tau) (eq. 11) of candidates [K, 2, T, 2] (world positions after now): [K]."""
+        """A(tau) (eq. 11) of candidates [K, 2, T, 2] (world positions after now): [K].
+
+        every > 1 sums the steps 0, every, 2 every, ... only, each standing for `every` steps."""
     @property
     def config(self) -> dict: ...
 

@@ -38,6 +38,9 @@ pub struct EvalJob {
     /// The least probability mass an equilibrium must hold; by default the run's (0, every
     /// mode, for runs without one).
     pub min_mass: Option<f32>,
+    /// Score the equilibria's candidates from every this many steps (1, every step, by
+    /// default: evaluation sums eq. 11 exactly, whatever the run trained with).
+    pub score_every: Option<usize>,
     /// Where the lane-templates baseline's templates come from.
     pub templates: TemplateSource,
     /// Where to write the JSON report (by default `checkpoint/eval.json`).
@@ -62,6 +65,7 @@ impl EvalJob {
             bandwidth: DEFAULT_BANDWIDTH,
             kernel: None,
             min_mass: None,
+            score_every: None,
             templates: TemplateSource::Default,
             out: None,
             skip_corrupt: false,
@@ -145,16 +149,27 @@ pub fn evaluate_run(job: &EvalJob) -> anyhow::Result<EvalRun> {
 /// target-histogram settings (so that the KL is the one it trained on).
 fn game_module(job: &EvalJob, trained: Option<&GameConfig>) -> anyhow::Result<Option<GameModule>> {
     let needs_labels = job.samplers.iter().any(|s| matches!(s, Sampler::Nes { .. }));
-    load_game(job.utility.clone(), job.bandwidth, (job.kernel, job.min_mass), needs_labels, trained)
+    let options = GameOptions { kernel: job.kernel, min_mass: job.min_mass, score_every: job.score_every };
+    load_game(job.utility.clone(), job.bandwidth, options, needs_labels, trained)
+}
+
+/// The equilibria's settings an evaluation may override.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct GameOptions {
+    /// Mean Shift's window weights (by default the run's).
+    pub kernel: Option<nashformer_game::KernelWeights>,
+    /// The least probability mass an equilibrium must hold (by default the run's).
+    pub min_mass: Option<f32>,
+    /// Steps between scored steps (by default 1: every step).
+    pub score_every: Option<usize>,
 }
 
 /// The utility model `utility` (by default the run's, `trained`) with Mean Shift at
-/// `bandwidth`, and `kernel` and `min_mass` (by default the run's); an error when there is
-/// none and `needs_labels` (NES).
+/// `bandwidth` and `options`; an error when there is none and `needs_labels` (NES).
 pub(crate) fn load_game(
     utility: Option<PathBuf>,
     bandwidth: f32,
-    (kernel, min_mass): (Option<nashformer_game::KernelWeights>, Option<f32>),
+    GameOptions { kernel, min_mass, score_every }: GameOptions,
     needs_labels: bool,
     trained: Option<&GameConfig>,
 ) -> anyhow::Result<Option<GameModule>> {
@@ -163,7 +178,8 @@ pub(crate) fn load_game(
             let trained = trained.cloned().unwrap_or_else(|| GameConfig::new(&utility));
             let kernel = kernel.unwrap_or(trained.kernel);
             let min_mass = min_mass.unwrap_or(trained.min_mass);
-            let game = GameConfig { utility, gamma: 0.0, bandwidth, kernel, min_mass, ..trained };
+            let score_every = score_every.unwrap_or(1);
+            let game = GameConfig { utility, gamma: 0.0, bandwidth, kernel, min_mass, score_every, ..trained };
             game.check()?;
             Ok(Some(GameModule::load(&game)?))
         }

@@ -172,7 +172,7 @@ pub fn predict(job: &PredictJob) -> anyhow::Result<PredictSummary> {
     let game = crate::evaluation::run::load_game(
         job.utility.clone(),
         job.bandwidth,
-        (job.kernel, job.min_mass),
+        crate::evaluation::run::GameOptions { kernel: job.kernel, min_mass: job.min_mass, score_every: None },
         needs_labels,
         trained,
     )?;
