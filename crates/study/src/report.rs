@@ -453,7 +453,8 @@ fn markdown_intro(results: &StudyResults) -> String {
         md,
         "{} training, {} validation and {} test scenes of the built-in benchmark (seeds {}, {}, {}); \
          predictor preset `{}` with K = {} joint queries, {} steps of {} scenes for each predictor, {}; \
-         coverage loss weight gamma = {} for the game-aware one{}; Mean Shift bandwidth {} m{}. \
+         coverage loss weight gamma = {} for the game-aware one{}, its target's temperature rho = {}; Mean Shift \
+         bandwidth {} m{}. \
          Ran in {:.0} s on {} CPU core(s) ({}).\n",
         plan.train_scenes,
         plan.val_scenes,
@@ -481,6 +482,7 @@ fn markdown_intro(results: &StudyResults) -> String {
             ),
             _ => String::new(),
         },
+        plan.rho,
         plan.bandwidth,
         match plan.min_mass {
             m if m > 0.0 => format!(", equilibria holding at least {m} of the predictor's probability"),

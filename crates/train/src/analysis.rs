@@ -17,7 +17,7 @@ use nashformer_sampling::{nes, JointSamples};
 use nashformer_scene::Scenario;
 use serde_json::{json, Value};
 
-use crate::config::{DEFAULT_BANDWIDTH, DEFAULT_RHO};
+use crate::config::{DEFAULT_BANDWIDTH, LITERAL_RHO};
 use crate::evaluation::labels::scene_equilibria;
 use crate::evaluation::BenchmarkLabels;
 
@@ -230,7 +230,7 @@ fn settings(input: &Value, source: &str, bandwidth: Option<f32>) -> anyhow::Resu
     };
     let bandwidth =
         bandwidth.map_or_else(|| number("bandwidth", f64::from(DEFAULT_BANDWIDTH)), |b| Ok(f64::from(b)))? as f32;
-    let rho = number("rho", f64::from(DEFAULT_RHO))?;
+    let rho = number("rho", f64::from(LITERAL_RHO))?;
     if !(rho as f32).is_finite() {
         bail!("{source}: rho must be a finite number");
     }

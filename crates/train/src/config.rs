@@ -19,8 +19,15 @@ pub const DEFAULT_BANDWIDTH: f32 = 10.0;
 /// to 2.2 for 2.05 true outcomes).
 pub const DEFAULT_MIN_MASS: f32 = 0.05;
 
-/// The default temperature rho of the target histogram `q* = softmax(rho A_m)`.
-pub const DEFAULT_RHO: f32 = 1.0;
+/// The default temperature rho of the coverage loss's target `q* = softmax(rho z_m)` over
+/// the equilibria's standardised advantages (`GameConfig::rho`; docs/game.md: with the
+/// equilibria pruned by `min_mass`, rho = 0.1 costs the game-aware predictor +2 % minADE
+/// for +24 % N_modes over three seeds, where rho = 1 cost +33 % for +8 %).
+pub const DEFAULT_RHO: f32 = 0.1;
+
+/// The temperature eq. 14 is written with (DESIGN 5.3), which a config without the key
+/// (written before [`DEFAULT_RHO`] changed) reads, as it was trained; `analyze`'s default.
+pub const LITERAL_RHO: f32 = 1.0;
 
 /// Optimiser and schedule.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -120,8 +127,9 @@ pub struct GameConfig {
     /// Mean Shift bandwidth (m).
     #[serde(default = "default_bandwidth")]
     pub bandwidth: f32,
-    /// Temperature of the target histogram, `q* = softmax(rho A_m)`.
-    #[serde(default = "default_rho")]
+    /// Temperature of the target histogram, `q* = softmax(rho A_m)`: [`DEFAULT_RHO`] for
+    /// new configs ([`GameConfig::new`]); a config without the key reads [`LITERAL_RHO`].
+    #[serde(default = "literal_rho")]
     pub rho: f32,
     /// How the equilibria's advantages enter `q*`: `standardized` per scene (the default)
     /// or `raw` (eq. 14 literally, one-hot in practice; see docs/game.md).
@@ -159,8 +167,8 @@ fn default_bandwidth() -> f32 {
     DEFAULT_BANDWIDTH
 }
 
-fn default_rho() -> f32 {
-    DEFAULT_RHO
+fn literal_rho() -> f32 {
+    LITERAL_RHO
 }
 
 impl GameConfig {
@@ -300,9 +308,11 @@ mod tests {
     #[test]
     fn a_game_config_without_optional_keys_gets_the_defaults() {
         let game: GameConfig = serde_json::from_str(r#"{"utility": "u"}"#).unwrap();
-        // Every mode kept: a config written before `min_mass` existed reads as it trained.
-        assert_eq!(game, GameConfig { min_mass: 0.0, ..GameConfig::new("u") });
-        assert_eq!((game.gamma, game.bandwidth, game.rho), (DEFAULT_GAMMA, DEFAULT_BANDWIDTH, DEFAULT_RHO));
+        // Every mode kept and eq. 14's rho: a config written before `min_mass` existed (and
+        // before rho's default changed) reads as it trained.
+        assert_eq!(game, GameConfig { min_mass: 0.0, rho: LITERAL_RHO, ..GameConfig::new("u") });
+        assert_eq!((game.gamma, game.bandwidth, game.rho), (DEFAULT_GAMMA, DEFAULT_BANDWIDTH, LITERAL_RHO));
+        assert_eq!(GameConfig::new("u").rho, DEFAULT_RHO);
         assert_eq!(GameConfig::new("u").min_mass, DEFAULT_MIN_MASS);
         assert_eq!((game.score_every, GameConfig::new("u").score_every), (1, 1));
     }

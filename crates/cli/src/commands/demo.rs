@@ -44,6 +44,11 @@ pub struct PlanOverrides {
     /// default; 0 keeps every mode Mean Shift finds, eq. 12 as written).
     #[arg(long)]
     min_mass: Option<f32>,
+    /// Temperature of the coverage loss's target over the equilibria's standardised
+    /// advantages (0.1 by default; 1 is eq. 14's, which costs the game-aware predictor more
+    /// accuracy, docs/game.md).
+    #[arg(long)]
+    rho: Option<f32>,
     /// Predictors of each kind, from seeds seed, seed + 1, ... (1 by default): every cell
     /// of the report becomes a mean and standard deviation, and a claim needs a difference
     /// beyond both spreads. Each seed adds both predictors' training time.
@@ -68,6 +73,7 @@ impl PlanOverrides {
         plan.gamma = self.gamma.unwrap_or(plan.gamma);
         plan.bandwidth = self.bandwidth.unwrap_or(plan.bandwidth);
         plan.min_mass = self.min_mass.unwrap_or(plan.min_mass);
+        plan.rho = self.rho.unwrap_or(plan.rho);
         plan.seeds = self.seeds.unwrap_or(plan.seeds);
         plan
     }

@@ -69,6 +69,11 @@ pub struct TrainArgs {
     /// differently, docs/game.md).
     #[arg(long, requires = "utility")]
     score_every: Option<usize>,
+    /// Temperature of the coverage loss's target `q* = softmax(rho z_m)` over the
+    /// equilibria's standardised advantages (0.1 by default; 1 is eq. 14's; towards 0 the
+    /// target is uniform over the equilibria).
+    #[arg(long, requires = "utility")]
+    rho: Option<f32>,
     /// Intention points from `nashformer intention-points` (by default computed from --data).
     #[arg(long)]
     intention_points: Option<PathBuf>,
@@ -127,6 +132,7 @@ pub fn run_cli(args: TrainArgs) -> anyhow::Result<ExitCode> {
         game.gamma = args.gamma.unwrap_or(game.gamma);
         game.min_mass = args.min_mass.unwrap_or(game.min_mass);
         game.score_every = args.score_every.unwrap_or(game.score_every);
+        game.rho = args.rho.unwrap_or(game.rho);
         cfg.game = Some(game);
     }
     if let Some(steps) = args.steps {
