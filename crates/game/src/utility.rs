@@ -98,7 +98,7 @@ pub struct UtilityModel {
 const GRID_BLOCK_ROWS: usize = 128;
 
 /// `act(x W^T + b)` of a linear layer `[N, in] -> [N, out]`: candle's matrix product (as
-/// `Linear::forward` makes it), then the bias and the activation in one plain pass.
+/// `Linear::forward` makes it), then the bias and the activation in plain loops.
 fn layer_values(layer: &Linear, x: &Tensor, act: Activation) -> candle_core::Result<Tensor> {
     let y = x.matmul(&layer.weight().t()?)?;
     let bias = layer.bias().map(Tensor::to_vec1::<f32>).transpose()?;

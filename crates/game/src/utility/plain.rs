@@ -36,8 +36,8 @@ pub(crate) enum Activation {
 }
 
 /// `act(v + bias)` of every row of `values` (`[N, width]`, row-major), `bias` `[width]`
-/// (none: 0), as a new vector: one pass where candle would broadcast the bias and map
-/// the activation in two (its broadcast addition walks an index per value).
+/// (none: 0), as a new vector, in plain loops over contiguous rows (candle's broadcast
+/// addition walks an index per value and allocates a tensor per operation).
 pub(crate) fn bias_activation(values: &[f32], width: usize, bias: Option<&[f32]>, act: Activation) -> Vec<f32> {
     let mut out = values.to_vec();
     if let Some(bias) = bias {
