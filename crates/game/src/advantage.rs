@@ -82,7 +82,7 @@ pub fn cumulative_advantages_every(
     device: &Device,
 ) -> candle_core::Result<Vec<f32>> {
     if every == 0 {
-        candle_core::bail!("cumulative advantages: `every` must be at least 1 step");
+        candle_core::bail!("every = 0: must be at least 1 step between scored steps");
     }
     let now = scenario.current_time_index;
     let lanes = lane_index(scenario);
@@ -101,10 +101,9 @@ pub fn cumulative_advantages_every(
         Kinematic { x: k.x + d * k.heading.cos(), y: k.y + d * k.heading.sin(), ..*k }
     };
     let longest = candidates.iter().map(|c| c[0].len().min(c[1].len())).max().unwrap_or(0);
-    // The other agents at each scored step: the same for every candidate.
-    let rest: Vec<Vec<Kinematic>> = (0..longest)
-        .map(|t| if t % every == 0 { others.iter().map(|k| extrapolate(k, t)).collect() } else { Vec::new() })
-        .collect();
+    // The other agents at each scored step `t` (at `t / every`): the same for every candidate.
+    let rest: Vec<Vec<Kinematic>> =
+        (0..longest).step_by(every).map(|t| others.iter().map(|k| extrapolate(k, t)).collect()).collect();
     let scored_rows = 2 * longest.div_ceil(every) * candidates.len();
     let mut features = Vec::with_capacity(scored_rows * STATE_DIM);
     let mut actions = Vec::with_capacity(scored_rows * 2);
@@ -118,7 +117,7 @@ pub fn cumulative_advantages_every(
             for i in 0..2 {
                 let me = &states[i][t];
                 let prev = if t == 0 { previous[i] } else { Some(states[i][t - 1]) };
-                state_features(me, prev.as_ref(), Some(&states[1 - i][t]), &rest[t], &lanes, dt, &mut features);
+                state_features(me, prev.as_ref(), Some(&states[1 - i][t]), &rest[t / every], &lanes, dt, &mut features);
                 actions.extend_from_slice(&cfg.clamp(action(me, &states[i][t + 1], dt)));
             }
         }

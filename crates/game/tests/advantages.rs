@@ -154,5 +154,5 @@ fn every_zero_is_an_error() {
     let scenario = synthetic_crossing(0);
     let c = candidate(&scenario, [1.0, 1.0], [0.0, 0.0], 10);
     let err = cumulative_advantages_every(&model(), &scenario, [0, 1], &[c], DT, 0, &Device::Cpu).unwrap_err();
-    assert!(err.to_string().contains("`every` must be at least 1"), "{err}");
+    assert!(err.to_string().contains("every = 0: must be at least 1 step"), "{err}");
 }

@@ -395,9 +395,6 @@ impl UtilityModel {
         every: usize,
     ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
         let t = self::trajectories("candidates", &candidates)?;
-        if every == 0 {
-            return Err(value_error("every: 0 must be at least 1 step between scored steps"));
-        }
         if t.agents != 2 {
             return Err(value_error(format!(
                 "candidates: have {} agents, expected the 2 targets [K, 2, T, 2]",

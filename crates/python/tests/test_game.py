@@ -256,7 +256,7 @@ def test_the_utility_model_scores_as_analyze_does(cli, generated, tmp_path):
     first = model.cumulative_advantages(s, rows[:, :, :2], every=2)
     np.testing.assert_allclose(sparse, 40 * first, rtol=1e-5)
     assert not np.allclose(sparse, model.cumulative_advantages(s, rows), rtol=1e-3)
-    with pytest.raises(ValueError, match="every: 0"):
+    with pytest.raises(ValueError, match="every = 0: must be at least 1 step"):
         model.cumulative_advantages(s, rows, every=0)
 
 

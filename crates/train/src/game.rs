@@ -74,9 +74,8 @@ impl GameModule {
 
     /// The equilibria of K joint candidates of one scene (world frame, every future step):
     /// their cumulative advantages under the utility model (from every `score_every`-th
-    /// step), then Mean Shift, then (with
-    /// `min_mass` > 0) only the modes holding that share of the candidates' `probabilities`
-    /// (`[K]`, the predictor's).
+    /// step), then Mean Shift, then (with `min_mass` > 0) only the modes holding that share
+    /// of the candidates' `probabilities` (`[K]`, the predictor's).
     pub fn equilibria(
         &self,
         scenario: &Scenario,

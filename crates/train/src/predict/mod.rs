@@ -172,7 +172,7 @@ pub fn predict(job: &PredictJob) -> anyhow::Result<PredictSummary> {
     let game = crate::evaluation::run::load_game(
         job.utility.clone(),
         job.bandwidth,
-        crate::evaluation::run::GameOptions { kernel: job.kernel, min_mass: job.min_mass, score_every: None },
+        crate::evaluation::run::GameOptions { kernel: job.kernel, min_mass: job.min_mass, ..Default::default() },
         needs_labels,
         trained,
     )?;
