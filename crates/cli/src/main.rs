@@ -10,6 +10,14 @@ use clap::Parser;
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> std::process::ExitCode {
+    // candle asks the system for the number of CPUs at every matrix product (a system call
+    // each: 2 % of a game-aware training step by perf) unless RAYON_NUM_THREADS says it,
+    // so say it once, as rayon would count: before any thread exists.
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        if let Ok(n) = std::thread::available_parallelism() {
+            std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+        }
+    }
     let args = commands::Cli::parse();
     match commands::run(args) {
         Ok(code) => code,

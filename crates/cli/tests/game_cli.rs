@@ -80,13 +80,26 @@ fn training_with_the_coverage_loss_runs_and_reports_it() {
     let data = dir.path().join("data");
     ok(bin().args(["generate", "--scenes", "16", "--seed", "9", "--out"]).arg(&data).output().unwrap());
     let util = dir.path().join("util");
+    // A smaller utility model than the default (the coverage loss trains with any).
     ok(bin()
-        .args(["train-utility", "--steps", "40", "--batch-size", "512", "--data"])
+        .args(["train-utility", "--steps", "40", "--batch-size", "512", "--hidden", "16", "--grid", "11", "--data"])
         .arg(&data)
         .arg("--out")
         .arg(&util)
         .output()
         .unwrap());
+    let ucfg: Value =
+        serde_json::from_str(&std::fs::read_to_string(util.join("utility").join("config.json")).unwrap()).unwrap();
+    assert_eq!((ucfg["hidden"].as_u64(), ucfg["grid"].as_u64()), (Some(16), Some(11)), "{ucfg}");
+    let bad = bin()
+        .args(["train-utility", "--steps", "2", "--grid", "1", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(dir.path().join("bad"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("grid"), "{err}");
     let run = dir.path().join("run");
     ok(bin()
         .args(["train", "--preset", "tiny", "--max-steps", "6", "--gamma", "10", "--utility"])

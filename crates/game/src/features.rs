@@ -6,8 +6,6 @@
 //! the nearest lane centreline. Its action: (longitudinal acceleration, yaw rate) from
 //! finite differences of the next step.
 
-use std::collections::HashMap;
-
 use nashformer_scene::{MapFeatureKind, Scenario};
 
 /// Nearest other agents described in a state.
@@ -35,39 +33,87 @@ fn wrap(a: f32) -> f32 {
 
 /// Lane centreline points of a scenario with their directions, `(x, y, heading)`, in a
 /// uniform grid for nearest-point queries.
+///
+/// The grid is dense over the points' bounding box (a cell's points are one slice of a
+/// cell-sorted copy), so a query reads cells by index; cells are [`LANE_CELL`] m wide,
+/// wider (doubling) where the box would otherwise hold more than about four cells a point.
 #[derive(Debug, Clone, Default)]
 pub struct LaneIndex {
     points: Vec<[f32; 3]>,
-    cells: HashMap<(i32, i32), Vec<u32>>,
-    /// The lowest and highest occupied cell on each axis: `[min_x, min_y, max_x, max_y]`.
-    bounds: [i32; 4],
+    /// The points sorted by cell, as `(x, y, index into points)`.
+    sorted: Vec<(f32, f32, u32)>,
+    /// Cell `c`'s points are `sorted[starts[c]..starts[c + 1]]`; cells row by row from
+    /// `origin`, `dims[0]` to a row.
+    starts: Vec<u32>,
+    /// The lowest occupied cell on each axis.
+    origin: [i32; 2],
+    /// Cells on each axis.
+    dims: [i32; 2],
+    /// Cell width (m).
+    cell: f32,
 }
 
-/// Grid cell size of [`LaneIndex`] (m).
-const LANE_CELL: f32 = 8.0;
+/// Narrowest grid cell of [`LaneIndex`] (m).
+const LANE_CELL: f32 = 4.0;
 
 impl LaneIndex {
     /// Indexes points `(x, y, heading)`.
     pub fn new(points: Vec<[f32; 3]>) -> Self {
-        let mut cells: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
-        let mut bounds = [i32::MAX, i32::MAX, i32::MIN, i32::MIN];
-        for (i, p) in points.iter().enumerate() {
-            let (cx, cy) = Self::cell(p[0], p[1]);
-            bounds = [bounds[0].min(cx), bounds[1].min(cy), bounds[2].max(cx), bounds[3].max(cy)];
-            cells.entry((cx, cy)).or_default().push(i as u32);
+        if points.is_empty() {
+            return Self { cell: LANE_CELL, ..Self::default() };
         }
-        Self { points, cells, bounds }
+        let finite: Vec<&[f32; 3]> = points.iter().filter(|p| p[0].is_finite() && p[1].is_finite()).collect();
+        let lo = finite.iter().fold([f32::INFINITY; 2], |m, p| [m[0].min(p[0]), m[1].min(p[1])]);
+        let hi = finite.iter().fold([f32::NEG_INFINITY; 2], |m, p| [m[0].max(p[0]), m[1].max(p[1])]);
+        let mut cell = LANE_CELL;
+        let budget = 4.0 * points.len() as f64 + 1024.0;
+        // Widen the cells until the box fits the budget (and cell numbers an `i32`).
+        while finite.len() > 1
+            && ((((hi[0] - lo[0]) / cell) as f64 + 1.0) * (((hi[1] - lo[1]) / cell) as f64 + 1.0) > budget)
+        {
+            cell *= 2.0;
+        }
+        let cell_of = |x: f32, y: f32| ((x / cell).floor() as i32, (y / cell).floor() as i32);
+        let (origin, dims) = if finite.is_empty() {
+            ([0, 0], [1, 1])
+        } else {
+            let (x0, y0) = cell_of(lo[0], lo[1]);
+            let (x1, y1) = cell_of(hi[0], hi[1]);
+            ([x0, y0], [x1 - x0 + 1, y1 - y0 + 1])
+        };
+        // Points that are not finite are never the nearest: not indexed.
+        let slot = |p: &[f32; 3]| {
+            let (cx, cy) = cell_of(p[0], p[1]);
+            ((cy - origin[1]) * dims[0] + (cx - origin[0])) as usize
+        };
+        let n_cells = (dims[0] * dims[1]) as usize;
+        let mut starts = vec![0u32; n_cells + 1];
+        for p in &finite {
+            starts[slot(p) + 1] += 1;
+        }
+        for c in 0..n_cells {
+            starts[c + 1] += starts[c];
+        }
+        let mut fill = starts.clone();
+        let mut sorted = vec![(0.0, 0.0, 0u32); finite.len()];
+        for (i, p) in points.iter().enumerate().filter(|(_, p)| p[0].is_finite() && p[1].is_finite()) {
+            let c = slot(p);
+            sorted[fill[c] as usize] = (p[0], p[1], i as u32);
+            fill[c] += 1;
+        }
+        Self { points, sorted, starts, origin, dims, cell }
     }
 
-    fn cell(x: f32, y: f32) -> (i32, i32) {
-        ((x / LANE_CELL).floor() as i32, (y / LANE_CELL).floor() as i32)
-    }
-
-    /// Keeps in `best` (squared distance, index) the nearer of it and the points of `cell`.
-    fn scan_cell(&self, cell: (i32, i32), x: f32, y: f32, best: &mut Option<(f32, u32)>) {
-        for &i in self.cells.get(&cell).map_or(&[][..], |v| &v[..]) {
-            let p = self.points[i as usize];
-            let d = (p[0] - x).powi(2) + (p[1] - y).powi(2);
+    /// Keeps in `best` (squared distance, index) the nearer of it and the points of cell
+    /// `(cx, cy)` (nothing outside the grid).
+    fn scan_cell(&self, cx: i32, cy: i32, x: f32, y: f32, best: &mut Option<(f32, u32)>) {
+        let (gx, gy) = (cx - self.origin[0], cy - self.origin[1]);
+        if gx < 0 || gy < 0 || gx >= self.dims[0] || gy >= self.dims[1] {
+            return;
+        }
+        let c = (gy * self.dims[0] + gx) as usize;
+        for &(px, py, i) in &self.sorted[self.starts[c] as usize..self.starts[c + 1] as usize] {
+            let d = (px - x).powi(2) + (py - y).powi(2);
             if best.is_none_or(|(bd, bi)| d < bd || (d == bd && i < bi)) {
                 *best = Some((d, i));
             }
@@ -75,45 +121,53 @@ impl LaneIndex {
     }
 
     /// The point nearest to `(x, y)` (ties: the earlier point), searched ring by ring of
-    /// cells around the query's cell until no nearer point can remain. A query far outside
-    /// the indexed cells (where the rings up to the first point would visit more cells
-    /// than there are points, or cell numbers would not fit an `i32`) scans every point:
-    /// the same answer, in bounded time.
+    /// cells around the query's cell until no nearer point can remain (every unscanned
+    /// point lies outside the square of rings done, at least the query's distance from
+    /// that square's edge away). A query far outside the indexed cells (where the rings
+    /// up to the first point would visit more cells than there are points, or cell
+    /// numbers would not fit an `i32`) scans every point: the same answer, in bounded time.
     pub fn nearest(&self, x: f32, y: f32) -> Option<[f32; 3]> {
-        if self.points.is_empty() {
+        if self.sorted.is_empty() {
             return None;
         }
-        let [x0, y0, x1, y1] = self.bounds;
-        let (fx, fy) = (x / LANE_CELL, y / LANE_CELL);
+        let cell = self.cell;
+        let [x0, y0] = self.origin;
+        let (x1, y1) = (x0 + self.dims[0] - 1, y0 + self.dims[1] - 1);
+        let (fx, fy) = (x / cell, y / cell);
         let outside = (x0 as f32 - fx).max(fx - x1 as f32).max(y0 as f32 - fy).max(fy - y1 as f32);
-        let rings_worth_it = (self.points.len() as f32 / 8.0).max(4.0);
+        let rings_worth_it = (self.sorted.len() as f32 / 8.0).max(4.0);
         // NaN (a non-finite query) compares false: scanned too.
         if outside.partial_cmp(&rings_worth_it) != Some(std::cmp::Ordering::Less) {
             return self.nearest_by_scan(x, y);
         }
-        let (cx, cy) = Self::cell(x, y);
+        let (cx, cy) = (fx.floor() as i32, fy.floor() as i32);
         // Rings before `first` and after `last` hold no occupied cell.
         let first = (x0 - cx).max(cx - x1).max(y0 - cy).max(cy - y1).max(0);
         let last = (cx - x0).max(x1 - cx).max(cy - y0).max(y1 - cy);
         let mut best: Option<(f32, u32)> = None;
-        let visit = |dx: i32, dy: i32, best: &mut Option<(f32, u32)>| self.scan_cell((cx + dx, cy + dy), x, y, best);
         for ring in first..=last {
             if ring == 0 {
-                visit(0, 0, &mut best);
+                self.scan_cell(cx, cy, x, y, &mut best);
             } else {
                 // The ring's perimeter: its top and bottom rows, then its side columns.
                 for d in -ring..=ring {
-                    visit(d, -ring, &mut best);
-                    visit(d, ring, &mut best);
+                    self.scan_cell(cx + d, cy - ring, x, y, &mut best);
+                    self.scan_cell(cx + d, cy + ring, x, y, &mut best);
                 }
                 for d in 1 - ring..ring {
-                    visit(-ring, d, &mut best);
-                    visit(ring, d, &mut best);
+                    self.scan_cell(cx - ring, cy + d, x, y, &mut best);
+                    self.scan_cell(cx + ring, cy + d, x, y, &mut best);
                 }
             }
-            // Every point in a later ring is at least `ring * LANE_CELL` away.
-            let reach = ring as f32 * LANE_CELL;
-            if best.is_some_and(|(bd, _)| bd < reach * reach) {
+            // The distance from the query to the edge of the square of rings done (less a
+            // centimetre for rounding: stopping later is always right).
+            let r = ring as f32;
+            let reach = (x - (cx as f32 - r) * cell)
+                .min((cx as f32 + r + 1.0) * cell - x)
+                .min(y - (cy as f32 - r) * cell)
+                .min((cy as f32 + r + 1.0) * cell - y)
+                - 0.01;
+            if reach > 0.0 && best.is_some_and(|(bd, _)| bd < reach * reach) {
                 break;
             }
         }
@@ -123,7 +177,7 @@ impl LaneIndex {
     /// [`LaneIndex::nearest`] by looking at every point.
     fn nearest_by_scan(&self, x: f32, y: f32) -> Option<[f32; 3]> {
         let mut best: Option<(f32, usize)> = None;
-        for (i, p) in self.points.iter().enumerate() {
+        for (i, p) in self.points.iter().enumerate().filter(|(_, p)| p[0].is_finite() && p[1].is_finite()) {
             let d = (p[0] - x).powi(2) + (p[1] - y).powi(2);
             if best.is_none_or(|(bd, _)| d < bd) {
                 best = Some((d, i));
@@ -283,6 +337,42 @@ mod tests {
         // point straight along ring 65 is 524 m away.
         let (corner, straight) = ([508.0, 508.0, 0.0], [524.0, 4.0, 1.0]);
         assert_eq!(LaneIndex::new(vec![corner, straight]).nearest(4.0, 4.0), Some(straight));
+    }
+
+    #[test]
+    fn wide_maps_and_points_that_are_not_finite() {
+        // Two clusters 60 km apart (the grid widens its cells to stay small) and a point
+        // that is not finite (never the answer): against a brute force over finite points.
+        let mut state = 777u64;
+        let mut rand = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut points: Vec<[f32; 3]> = (0..300)
+            .map(|i| {
+                let off = if i % 2 == 0 { 0.0 } else { 60_000.0 };
+                [off + 100.0 * rand(), 80.0 * rand() - 40.0, i as f32]
+            })
+            .collect();
+        points.insert(7, [f32::NAN, 3.0, -1.0]);
+        points.insert(9, [f32::INFINITY, 0.0, -2.0]);
+        let index = LaneIndex::new(points.clone());
+        assert!(index.starts.len() <= 4 * points.len() + 1026, "{} cells", index.starts.len() - 1);
+        for _ in 0..300 {
+            let (x, y) = (61_000.0 * rand() - 500.0, 200.0 * rand() - 100.0);
+            let brute = points
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| p[0].is_finite())
+                .min_by(|a, b| {
+                    ((a.1[0] - x).powi(2) + (a.1[1] - y).powi(2))
+                        .total_cmp(&((b.1[0] - x).powi(2) + (b.1[1] - y).powi(2)))
+                        .then(a.0.cmp(&b.0))
+                })
+                .map(|(_, p)| *p);
+            assert_eq!(index.nearest(x, y), brute, "query ({x}, {y})");
+        }
+        assert_eq!(LaneIndex::new(vec![[f32::NAN, 0.0, 0.0]]).nearest(0.0, 0.0), None);
     }
 
     #[test]

@@ -292,6 +292,7 @@ fn utility_stage(plan: &Plan, dir: &Path, splits: &Splits, stages: &mut Stages) 
                 data: tfrecord_files(std::slice::from_ref(&splits.train))?,
                 val: tfrecord_files(std::slice::from_ref(&splits.val))?,
                 out: utility_dir.clone(),
+                utility: nashformer_game::UtilityConfig::default(),
                 steps: plan.utility_steps,
                 batch_size: 2048,
                 learning_rate: 3e-3,

@@ -91,6 +91,8 @@ pub struct UtilityJob {
     pub val: Vec<PathBuf>,
     /// Output directory.
     pub out: PathBuf,
+    /// The model (hidden width, action grid) of a new run; a resumed run keeps its own.
+    pub utility: UtilityConfig,
     /// Optimiser steps.
     pub steps: usize,
     /// (state, action) pairs per step.
@@ -131,6 +133,7 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
     if !(job.learning_rate.is_finite() && job.learning_rate > 0.0) {
         bail!("--learning-rate {}: must be a positive number", job.learning_rate);
     }
+    job.utility.check()?;
     let device = Device::Cpu;
     let (x, u) = pairs(&job.data)?;
     let n = u.len() / 2;
@@ -141,7 +144,7 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
     let run_cfg = match run.saved_config::<UtilityRunConfig>()? {
         Some(saved) => saved,
         None => UtilityRunConfig {
-            utility: UtilityConfig::default(),
+            utility: job.utility.clone(),
             steps: job.steps,
             batch_size: job.batch_size,
             learning_rate: job.learning_rate,
@@ -149,6 +152,8 @@ pub fn train_utility(job: &UtilityJob) -> anyhow::Result<UtilitySummary> {
         },
     };
     let cfg = run_cfg.utility.clone();
+    // A resumed run's saved model (it may come from elsewhere).
+    cfg.check()?;
     eprintln!("training the utility model on {n} logged (state, action) pairs");
     let mut map = VarMap::new();
     let model = UtilityModel::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &device))?;

@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use nashformer_game::UtilityConfig;
 use nashformer_train::data::tfrecord_files;
 use nashformer_train::utility::{train_utility, UtilityJob};
 
@@ -19,6 +20,13 @@ pub struct TrainUtilityArgs {
     /// Output directory: `utility/` (weights.safetensors, config.json) and metrics.jsonl.
     #[arg(long)]
     out: PathBuf,
+    /// Hidden width of the state and action networks.
+    #[arg(long, default_value_t = UtilityConfig::default().hidden)]
+    hidden: usize,
+    /// Points per action dimension of the grid the utility is normalised over (a grid of
+    /// `grid x grid` (acceleration, yaw rate) actions).
+    #[arg(long, default_value_t = UtilityConfig::default().grid)]
+    grid: usize,
     /// Optimiser steps.
     #[arg(long, default_value_t = 400)]
     steps: usize,
@@ -51,6 +59,7 @@ pub fn run(args: TrainUtilityArgs) -> anyhow::Result<ExitCode> {
         data: tfrecord_files(&args.data)?,
         val: tfrecord_files(&args.val)?,
         out: args.out,
+        utility: UtilityConfig { hidden: args.hidden, grid: args.grid, ..UtilityConfig::default() },
         steps: args.steps,
         batch_size: args.batch_size,
         learning_rate: args.learning_rate,
