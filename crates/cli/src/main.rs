@@ -9,7 +9,29 @@ use clap::Parser;
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// mimalloc hands memory that stays free for a while back to the system, and training
+/// frees and reallocates its graphs every step: the pages then come back as page faults
+/// whose memory the kernel zeroes (measured: 48,000 faults and 1.1 s of system time in 200
+/// base training steps; without purging 1,500 faults and the steps 18 % faster). The
+/// option is read from the environment when the process loads, before `main`, so the
+/// binary starts itself again once with `MIMALLOC_PURGE_DELAY=-1` (never purge), unless
+/// the variable is set already; where that cannot be done it goes on as it is.
+fn keep_freed_memory() {
+    #[cfg(target_os = "linux")]
+    if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
+        use std::os::unix::process::CommandExt;
+        let mut args = std::env::args_os();
+        let mut me = std::process::Command::new("/proc/self/exe");
+        if let Some(arg0) = args.next() {
+            me.arg0(arg0);
+        }
+        // `exec` returns only when it failed.
+        let _failed = me.args(args).env("MIMALLOC_PURGE_DELAY", "-1").exec();
+    }
+}
+
 fn main() -> std::process::ExitCode {
+    keep_freed_memory();
     // candle asks the system for the number of CPUs at every matrix product (a system call
     // each: 2 % of a game-aware training step by perf) unless RAYON_NUM_THREADS says it,
     // so say it once, as rayon would count: before any thread exists.

@@ -220,6 +220,33 @@ fn main() -> anyhow::Result<()> {
         }
         scenes_with_counted_chosen += usize::from(chosen.counted > before);
     }
+    // How many routes each target could take (the lane graph's branches, as lane
+    // templates find them) against how many the scene's counted outcomes use.
+    let (mut n_targets, mut graph_routes, mut outcome_routes, mut certain_of_several) =
+        (0usize, 0usize, 0usize, 0usize);
+    for scenario in &data.scenarios {
+        let Some(l) = labels.get(&scenario.id) else { continue };
+        let classes = outcome_classes(l);
+        for (k, id) in l.target_ids.iter().enumerate() {
+            let Some(track) = scenario.tracks.iter().position(|t| t.id == *id) else { continue };
+            let Ok(routes) = nashformer_baselines::agent_routes(scenario, track, &Default::default()) else { continue };
+            let mut used: Vec<&String> =
+                classes.iter().filter(|(_, p)| *p >= MIN_P).map(|(c, _)| &c.routes[k]).collect();
+            used.sort();
+            used.dedup();
+            n_targets += 1;
+            graph_routes += routes.len();
+            outcome_routes += used.len();
+            certain_of_several += usize::from(used.len() == 1 && routes.len() >= 2);
+        }
+    }
+    let nt = n_targets.max(1) as f64;
+    println!(
+        "{n_targets} targets: lane-graph routes per target {:.2}, routes in the counted outcomes {:.2}; one counted route of two or more {:.3}",
+        graph_routes as f64 / nt,
+        outcome_routes as f64 / nt,
+        certain_of_several as f64 / nt
+    );
     println!("step {step} of {}, {} scenes", run.display(), details.len());
     all.print("all K samples");
     chosen.print("NMS 2.5 chosen 6");
