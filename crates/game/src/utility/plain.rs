@@ -193,6 +193,16 @@ fn log_sum_exp(row: &[f32]) -> f32 {
     }
     let mut sums = [0f32; LANES];
     for chunk in chunks {
+        // A chunk whose every value is negligible adds exactly 0 to each lane (`term`'s
+        // 0), so its exponentials are skipped: in a trained model most of the grid lies
+        // that far below its best cell, in whole chunks (the utility is smooth over it).
+        let mut any = false;
+        for &v in chunk {
+            any |= v - max >= NEGLIGIBLE;
+        }
+        if !any {
+            continue;
+        }
         for (s, &v) in sums.iter_mut().zip(chunk) {
             *s += term(v - max);
         }
