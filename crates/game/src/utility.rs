@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::features::STATE_DIM;
 
+mod grid;
 mod plain;
 
 use plain::Activation;
@@ -91,11 +92,6 @@ pub struct UtilityModel {
     grid: Tensor,
     log_cell: f64,
 }
-
-/// Rows of the action grid's product scored at a time by
-/// [`UtilityModel::advantage_values`]: 128 rows of a 441-point grid are 226 KB, within a
-/// core's L2.
-const GRID_BLOCK_ROWS: usize = 128;
 
 /// `act(x W^T + b)` of a linear layer `[N, in] -> [N, out]`: candle's matrix product (as
 /// `Linear::forward` makes it), then the bias and the activation in plain loops.
@@ -194,16 +190,13 @@ impl UtilityModel {
         let a = self.action_values(actions)?;
         let width = g.dim(1)?;
         let q = plain::with_values(&g, |g| plain::with_values(&a, |a| plain::row_dots(g, a, width)))??;
-        let grid_actions = self.action_values(&self.grid)?.t()?;
-        // The grid product and its log-sum-exp by blocks of rows: each block's `[rows, G]`
-        // values stay in cache and are read in place, instead of one `[N, G]` tensor
-        // (18 MB for a scene's 10,240 rows) written, copied and read again.
+        let grid_actions = self.action_values(&self.grid)?;
+        let n_grid = grid_actions.dim(0)?;
+        let grid = plain::with_values(&grid_actions, |h| grid::GridValues::new(h, n_grid, width))?;
+        // The grid product and its log-sum-exp in one pass by tiles of rows (no `[N, G]`
+        // values: 18 MB for a scene's 10,240 rows), on this thread.
         let mut value = vec![0f32; q.len()];
-        for (b, out) in value.chunks_mut(GRID_BLOCK_ROWS).enumerate() {
-            let block = g.narrow(0, b * GRID_BLOCK_ROWS, out.len())?.matmul(&grid_actions)?;
-            let width = block.dim(1)?;
-            plain::with_values(&block, |cells| plain::log_sum_exp_rows(cells, width, out))?;
-        }
+        plain::with_values(&g, |g| grid::grid_log_sum_exp(g, &grid, &mut value))?;
         let log_cell = self.log_cell as f32;
         Ok(q.iter().zip(&value).map(|(q, v)| q - (v + log_cell)).collect())
     }

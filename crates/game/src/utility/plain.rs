@@ -68,8 +68,12 @@ const LANES: usize = 16;
 /// (`[N]`). A row holding a NaN gives NaN; a row whose largest value is infinite gives
 /// that value (`+inf`, or `-inf` for a row of `-inf`).
 ///
+/// The scoring runs [`log_sum_exp`] inside the grid product's pass (`grid.rs`); this row
+/// form, dispatched the same way, is what the tests hold against f64.
+///
 /// # Panics
 /// Where `values.len() != out.len() * width` or `width` is 0 (the caller's shapes).
+#[cfg(test)]
 pub(crate) fn log_sum_exp_rows(values: &[f32], width: usize, out: &mut [f32]) {
     assert!(
         width > 0 && values.len() == out.len() * width,
@@ -82,12 +86,14 @@ pub(crate) fn log_sum_exp_rows(values: &[f32], width: usize, out: &mut [f32]) {
 
 /// One call, run inside [`pulp::Arch::dispatch`] so that the loops it inlines are
 /// compiled for the detected vector width.
+#[cfg(test)]
 struct Rows<'a> {
     values: &'a [f32],
     width: usize,
     out: &'a mut [f32],
 }
 
+#[cfg(test)]
 impl pulp::WithSimd for Rows<'_> {
     type Output = ();
 
@@ -163,7 +169,7 @@ fn term(d: f32) -> f32 {
 
 /// `ln sum_j e^{row_j}`, NaN for a row holding one, the maximum where it is infinite.
 #[inline(always)]
-fn log_sum_exp(row: &[f32]) -> f32 {
+pub(crate) fn log_sum_exp(row: &[f32]) -> f32 {
     let chunks = row.chunks_exact(LANES);
     let rest = chunks.remainder();
     // Lane-wise maxima, and a lane-wise flag for NaN (which `>` would skip).
