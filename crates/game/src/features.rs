@@ -307,6 +307,20 @@ pub fn logged_pairs(scenario: &Scenario, dt: f32) -> (Vec<f32>, Vec<f32>) {
 mod tests {
     use super::*;
 
+    /// The nearest finite point by looking at every one (ties: the earlier point).
+    fn brute_nearest(points: &[[f32; 3]], x: f32, y: f32) -> Option<[f32; 3]> {
+        points
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p[0].is_finite() && p[1].is_finite())
+            .min_by(|a, b| {
+                ((a.1[0] - x).powi(2) + (a.1[1] - y).powi(2))
+                    .total_cmp(&((b.1[0] - x).powi(2) + (b.1[1] - y).powi(2)))
+                    .then(a.0.cmp(&b.0))
+            })
+            .map(|(_, p)| *p)
+    }
+
     #[test]
     fn grid_nearest_equals_brute_force() {
         let mut state = 12345u64;
@@ -321,16 +335,7 @@ mod tests {
         for q in 0..400 {
             let span = if q < 300 { 900.0 } else { 8000.0 };
             let (x, y) = (span * rand() - span / 2.0, span * rand() - span / 2.0);
-            let brute = points
-                .iter()
-                .enumerate()
-                .min_by(|a, b| {
-                    ((a.1[0] - x).powi(2) + (a.1[1] - y).powi(2))
-                        .total_cmp(&((b.1[0] - x).powi(2) + (b.1[1] - y).powi(2)))
-                        .then(a.0.cmp(&b.0))
-                })
-                .map(|(_, p)| *p);
-            assert_eq!(index.nearest(x, y), brute, "query ({x}, {y})");
+            assert_eq!(index.nearest(x, y), brute_nearest(&points, x, y), "query ({x}, {y})");
         }
         assert_eq!(LaneIndex::new(Vec::new()).nearest(0.0, 0.0), None);
         // The first point found (a corner of ring 63, 718 m away) is not the nearest: a
@@ -360,17 +365,7 @@ mod tests {
         assert!(index.starts.len() <= 4 * points.len() + 1026, "{} cells", index.starts.len() - 1);
         for _ in 0..300 {
             let (x, y) = (61_000.0 * rand() - 500.0, 200.0 * rand() - 100.0);
-            let brute = points
-                .iter()
-                .enumerate()
-                .filter(|(_, p)| p[0].is_finite())
-                .min_by(|a, b| {
-                    ((a.1[0] - x).powi(2) + (a.1[1] - y).powi(2))
-                        .total_cmp(&((b.1[0] - x).powi(2) + (b.1[1] - y).powi(2)))
-                        .then(a.0.cmp(&b.0))
-                })
-                .map(|(_, p)| *p);
-            assert_eq!(index.nearest(x, y), brute, "query ({x}, {y})");
+            assert_eq!(index.nearest(x, y), brute_nearest(&points, x, y), "query ({x}, {y})");
         }
         assert_eq!(LaneIndex::new(vec![[f32::NAN, 0.0, 0.0]]).nearest(0.0, 0.0), None);
     }
@@ -383,13 +378,7 @@ mod tests {
         let index = LaneIndex::new(points.clone());
         let start = std::time::Instant::now();
         for (x, y) in [(1e6, 0.0), (-1e6, 5e5), (1e30, -1e30), (0.0, f32::MAX)] {
-            let brute = points
-                .iter()
-                .min_by(|a, b| {
-                    ((a[0] - x).powi(2) + (a[1] - y).powi(2)).total_cmp(&((b[0] - x).powi(2) + (b[1] - y).powi(2)))
-                })
-                .copied();
-            assert_eq!(index.nearest(x, y), brute, "query ({x}, {y})");
+            assert_eq!(index.nearest(x, y), brute_nearest(&points, x, y), "query ({x}, {y})");
         }
         assert!(start.elapsed().as_secs_f64() < 1.0, "{:?}", start.elapsed());
     }

@@ -42,16 +42,22 @@ pub fn outcome_classes(labels: &SceneLabels) -> Vec<(OutcomeClass, f64)> {
 /// By default, a path farther than this (m) from a route's lanes at any point is not on it.
 pub const ROUTE_TOLERANCE_M: f32 = 2.0;
 
-/// Whether every point of `path` (`[T, 2]`) is within `tolerance` of the polylines of `lanes`.
-fn on_lanes(scenario: &Scenario, lanes: &[i64], path: &[f32], tolerance: f32) -> bool {
-    let polylines: Vec<Vec<[f32; 2]>> = lanes
+/// The centreline points of `lanes` (map lane ids, in their order), one polyline per lane;
+/// ids that are not lanes of the scenario are left out.
+pub fn lane_polylines(scenario: &Scenario, lanes: &[i64]) -> Vec<Vec<[f32; 2]>> {
+    lanes
         .iter()
         .filter_map(|id| scenario.map_features.iter().find(|f| f.id == *id))
         .filter_map(|f| match &f.kind {
             MapFeatureKind::Lane(l) => Some(l.polyline.iter().map(|p| [p.x as f32, p.y as f32]).collect()),
             _ => None,
         })
-        .collect();
+        .collect()
+}
+
+/// Whether every point of `path` (`[T, 2]`) is within `tolerance` of the polylines of `lanes`.
+fn on_lanes(scenario: &Scenario, lanes: &[i64], path: &[f32], tolerance: f32) -> bool {
+    let polylines = lane_polylines(scenario, lanes);
     let t2 = tolerance * tolerance;
     path.chunks_exact(2)
         .all(|p| polylines.iter().any(|line| line.iter().any(|q| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) < t2)))

@@ -15,7 +15,7 @@ use candle_core::Device;
 use nashformer_metrics::coverage::{yield_label, InteractionConfig, YieldLabel};
 use nashformer_sampling::Sampler;
 use nashformer_scene::{MapFeatureKind, Scenario};
-use nashformer_sim::{outcome_classes, realised_classes, SceneLabels};
+use nashformer_sim::{lane_polylines, outcome_classes, realised_classes, SceneLabels};
 use nashformer_train::data::{tfrecord_files, Dataset};
 use nashformer_train::evaluation::BenchmarkLabels;
 use nashformer_train::evaluation::{evaluate, EvalSettings};
@@ -28,14 +28,7 @@ const MIN_P: f64 = 0.05;
 /// At a path's first point beyond 2 m of `lanes`: whether its nearest route vertex is the
 /// route's last one (the path ran past the route's end), and its distance from any lane.
 fn off_kind(scenario: &Scenario, lanes: &[i64], p: [f32; 2]) -> (bool, f32) {
-    let lines: Vec<Vec<[f32; 2]>> = lanes
-        .iter()
-        .filter_map(|id| scenario.map_features.iter().find(|f| f.id == *id))
-        .filter_map(|f| match &f.kind {
-            MapFeatureKind::Lane(l) => Some(l.polyline.iter().map(|p| [p.x as f32, p.y as f32]).collect()),
-            _ => None,
-        })
-        .collect();
+    let lines = lane_polylines(scenario, lanes);
     let d2 = |q: &[f32; 2]| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
     let mut best = (f32::INFINITY, false);
     let nl = lines.len();
@@ -62,14 +55,7 @@ fn off_kind(scenario: &Scenario, lanes: &[i64], p: [f32; 2]) -> (bool, f32) {
 /// The largest distance (m) of any point of `path` from the vertices of `lanes`, and the
 /// first step farther than 2 m.
 fn off_lanes(scenario: &Scenario, lanes: &[i64], path: &[[f32; 2]]) -> (f32, Option<usize>) {
-    let lines: Vec<Vec<[f32; 2]>> = lanes
-        .iter()
-        .filter_map(|id| scenario.map_features.iter().find(|f| f.id == *id))
-        .filter_map(|f| match &f.kind {
-            MapFeatureKind::Lane(l) => Some(l.polyline.iter().map(|p| [p.x as f32, p.y as f32]).collect()),
-            _ => None,
-        })
-        .collect();
+    let lines = lane_polylines(scenario, lanes);
     let mut worst = 0.0f32;
     let mut first = None;
     for (t, p) in path.iter().enumerate() {
