@@ -3,7 +3,8 @@
 //! each scene's 6 samples chosen by NMS (2.5 m), sorted into realises a counted outcome
 //! (probability >= 0.05) / realises only a rarer one / both targets on the routes of a
 //! counted outcome but in another order / a target off every counted route (how far off,
-//! and from which step).
+//! and from which step); and per target, the predicted probability on its counted routes,
+//! on its other lane-graph routes and off every route.
 //!
 //! `cargo run --release -p nashformer-train --example outcome_misses -- RUN DATA`
 //! (DATA: a `generate` output directory with its `labels.jsonl`).
@@ -18,7 +19,7 @@ use nashformer_scene::{MapFeatureKind, Scenario};
 use nashformer_sim::{lane_polylines, outcome_classes, realised_classes, SceneLabels};
 use nashformer_train::data::{tfrecord_files, Dataset};
 use nashformer_train::evaluation::BenchmarkLabels;
-use nashformer_train::evaluation::{evaluate, EvalSettings};
+use nashformer_train::evaluation::{evaluate, EvalSettings, SceneDetail};
 
 type JointPath = [Vec<[f32; 2]>; 2];
 
@@ -194,6 +195,7 @@ fn main() -> anyhow::Result<()> {
     let (_, details) = evaluate(&model, &data, &settings, &mut |_, _| {})?;
     let (mut all, mut chosen) = (Tally::default(), Tally::default());
     let mut scenes_with_counted_chosen = 0;
+    let mut route_mass = [(0f64, 0usize, 0usize, 0f64); 2];
     for d in &details {
         let scenario = &data.scenarios[d.index];
         let Some(l) = labels.get(&scenario.id) else { continue };
@@ -205,6 +207,18 @@ fn main() -> anyhow::Result<()> {
             chosen.add(l, scenario, &d.samples[i]);
         }
         scenes_with_counted_chosen += usize::from(chosen.counted > before);
+        add_route_mass(&mut route_mass, l, scenario, d);
+    }
+    for (name, (mass, top, n, any)) in
+        ["one counted route of several", "two or more counted routes"].iter().zip(route_mass)
+    {
+        let nf = n.max(1) as f64;
+        println!(
+            "targets with {name}: {n}; predicted probability on its counted routes {:.3} (on any of its lane-graph routes {:.3}), most probable sample on a counted one {:.3}",
+            mass / nf,
+            any / nf,
+            top as f64 / nf
+        );
     }
     // How many routes each target could take (the lane graph's branches, as lane
     // templates find them) against how many the scene's counted outcomes use.
@@ -238,4 +252,36 @@ fn main() -> anyhow::Result<()> {
     chosen.print("NMS 2.5 chosen 6");
     println!("scenes where some chosen sample realises a counted outcome: {scenes_with_counted_chosen}");
     Ok(())
+}
+
+/// Per target with two lane-graph routes or more, into `acc[slot]` (slot 0: the labels leave
+/// it one route, 1: two or more): the predicted probability on samples whose path keeps to
+/// one of its counted routes, whether the most probable sample does, the count, and the
+/// probability on samples that keep to any of its lane-graph routes.
+fn add_route_mass(acc: &mut [(f64, usize, usize, f64); 2], l: &SceneLabels, scenario: &Scenario, d: &SceneDetail) {
+    let classes = outcome_classes(l);
+    for (k, id) in l.target_ids.iter().enumerate() {
+        let Some(track) = scenario.tracks.iter().position(|t| t.id == *id) else { continue };
+        let Ok(routes) = nashformer_baselines::agent_routes(scenario, track, &Default::default()) else { continue };
+        if routes.len() < 2 {
+            continue;
+        }
+        let mut counted: Vec<&Vec<i64>> =
+            classes.iter().filter(|(_, p)| *p >= MIN_P).map(|(c, _)| &c.lanes[k]).collect();
+        counted.sort();
+        counted.dedup();
+        let on = |i: usize| counted.iter().any(|lanes| off_lanes(scenario, lanes, &d.samples[i][k]).1.is_none());
+        let total: f32 = d.probabilities.iter().sum();
+        let mass: f32 = (0..d.samples.len()).filter(|&i| on(i)).map(|i| d.probabilities[i]).sum::<f32>() / total;
+        let top = (0..d.samples.len()).max_by(|&a, &b| d.probabilities[a].total_cmp(&d.probabilities[b])).unwrap_or(0);
+        let on_any = |i: usize| {
+            routes.iter().any(|r| !r.lanes.is_empty() && off_lanes(scenario, &r.lanes, &d.samples[i][k]).1.is_none())
+        };
+        let any: f32 = (0..d.samples.len()).filter(|&i| on_any(i)).map(|i| d.probabilities[i]).sum::<f32>() / total;
+        let slot = usize::from(counted.len() >= 2);
+        acc[slot].0 += f64::from(mass);
+        acc[slot].1 += usize::from(on(top));
+        acc[slot].2 += 1;
+        acc[slot].3 += f64::from(any);
+    }
 }
