@@ -12,7 +12,8 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 /// mimalloc hands memory that stays free for a while back to the system, and training
 /// frees and reallocates its graphs every step: the pages then come back as page faults
 /// whose memory the kernel zeroes (measured: 48,000 faults and 1.1 s of system time in 200
-/// base training steps; without purging 1,500 faults and the steps 18 % faster). The
+/// base training steps; without purging 1,500 faults, and the steps 18 % faster in one
+/// A/B, the same in another: it helps where the host makes faults expensive). The
 /// option is read from the environment when the process loads, before `main`, so the
 /// binary starts itself again once with `MIMALLOC_PURGE_DELAY=-1` (never purge), unless
 /// the variable is set already; where that cannot be done it goes on as it is.
