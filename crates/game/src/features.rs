@@ -307,6 +307,15 @@ pub fn logged_pairs(scenario: &Scenario, dt: f32) -> (Vec<f32>, Vec<f32>) {
 mod tests {
     use super::*;
 
+    /// Numbers in [0, 1) from a fixed linear congruential sequence.
+    fn uniform(seed: u64) -> impl FnMut() -> f32 {
+        let mut state = seed;
+        move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        }
+    }
+
     /// The nearest finite point by looking at every one (ties: the earlier point).
     fn brute_nearest(points: &[[f32; 3]], x: f32, y: f32) -> Option<[f32; 3]> {
         points
@@ -323,11 +332,7 @@ mod tests {
 
     #[test]
     fn grid_nearest_equals_brute_force() {
-        let mut state = 12345u64;
-        let mut rand = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (state >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut rand = uniform(12345);
         let points: Vec<[f32; 3]> =
             (0..500).map(|_| [400.0 * rand() - 200.0, 300.0 * rand() - 150.0, rand()]).collect();
         let index = LaneIndex::new(points.clone());
@@ -338,8 +343,8 @@ mod tests {
             assert_eq!(index.nearest(x, y), brute_nearest(&points, x, y), "query ({x}, {y})");
         }
         assert_eq!(LaneIndex::new(Vec::new()).nearest(0.0, 0.0), None);
-        // The first point found (a corner of ring 63, 718 m away) is not the nearest: a
-        // point straight along ring 65 is 524 m away.
+        // Of two far points the one straight along an axis (520 m away) is nearer than the
+        // diagonal one (713 m), though the diagonal one's cells lie fewer rings out.
         let (corner, straight) = ([508.0, 508.0, 0.0], [524.0, 4.0, 1.0]);
         assert_eq!(LaneIndex::new(vec![corner, straight]).nearest(4.0, 4.0), Some(straight));
     }
@@ -348,11 +353,7 @@ mod tests {
     fn wide_maps_and_points_that_are_not_finite() {
         // Two clusters 60 km apart (the grid widens its cells to stay small) and a point
         // that is not finite (never the answer): against a brute force over finite points.
-        let mut state = 777u64;
-        let mut rand = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (state >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut rand = uniform(777);
         let mut points: Vec<[f32; 3]> = (0..300)
             .map(|i| {
                 let off = if i % 2 == 0 { 0.0 } else { 60_000.0 };
