@@ -59,9 +59,6 @@ const LANE_CELL: f32 = 4.0;
 impl LaneIndex {
     /// Indexes points `(x, y, heading)`.
     pub fn new(points: Vec<[f32; 3]>) -> Self {
-        if points.is_empty() {
-            return Self { cell: LANE_CELL, ..Self::default() };
-        }
         let finite: Vec<&[f32; 3]> = points.iter().filter(|p| p[0].is_finite() && p[1].is_finite()).collect();
         let lo = finite.iter().fold([f32::INFINITY; 2], |m, p| [m[0].min(p[0]), m[1].min(p[1])]);
         let hi = finite.iter().fold([f32::NEG_INFINITY; 2], |m, p| [m[0].max(p[0]), m[1].max(p[1])]);

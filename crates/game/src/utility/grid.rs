@@ -51,10 +51,6 @@ impl GridValues {
 /// Where `g.len() != out.len() * width` (the caller's shapes).
 pub(crate) fn grid_log_sum_exp(g: &[f32], grid: &GridValues, out: &mut [f32]) {
     assert_eq!(g.len(), out.len() * grid.width, "grid log-sum-exp: {} state values for {} rows", g.len(), out.len());
-    if grid.cols == 0 {
-        out.fill(f32::NEG_INFINITY);
-        return;
-    }
     pulp::Arch::new().dispatch(Kernel { g, grid, out })
 }
 
@@ -164,5 +160,9 @@ mod tests {
         assert_eq!(out[1], f32::INFINITY);
         let want = (0.25f64.exp() + (-0.25f64).exp() + 1.0).ln();
         assert!((f64::from(out[2]) - want).abs() < 1e-6, "{} vs {want}", out[2]);
+        // No grid points: the log of an empty sum.
+        let mut empty = [0f32; 3];
+        grid_log_sum_exp(&g, &GridValues::new(&[], 0, width), &mut empty);
+        assert_eq!(empty, [f32::NEG_INFINITY; 3]);
     }
 }
