@@ -26,7 +26,7 @@ fn config(dir: &Path, steps: usize, batch_size: usize, lr: f64) -> std::path::Pa
     let cfg = json!({
         "model": model,
         "optim": { "learning_rate": lr, "warmup_steps": 10, "steps": steps, "batch_size": batch_size, "log_every": 5,
-                   "validate_every": 0, "checkpoint_every": 1000 },
+                   "validate_every": 0, "checkpoint_every": 1000, "average_fraction": 0.2 },
         "seed": 3,
     });
     let path = dir.join("train.json");
@@ -110,6 +110,8 @@ fn a_resumed_run_ends_with_the_same_weights() {
     let a = std::fs::read(whole.join("checkpoint/weights.safetensors")).unwrap();
     let b = std::fs::read(parts.join("checkpoint/weights.safetensors")).unwrap();
     assert!(a == b, "weights differ after resuming");
+    let average = |run: &Path| std::fs::read(run.join("checkpoint/average.safetensors")).unwrap();
+    assert!(average(&whole) == average(&parts), "the weight average differs after resuming");
     // A run stopped before its first checkpoint (only its config.json written) resumes
     // from step 0 with that config, and says so.
     let early = dir.path().join("early");
@@ -247,6 +249,8 @@ fn a_branched_run_continues_the_run_it_branched_from() {
     let a = std::fs::read(whole.join("checkpoint/weights.safetensors")).unwrap();
     let b = std::fs::read(copy.join("checkpoint/weights.safetensors")).unwrap();
     assert!(a == b, "weights differ after branching");
+    let average = |run: &Path| std::fs::read(run.join("checkpoint/average.safetensors")).unwrap();
+    assert!(average(&whole) == average(&copy), "the weight average differs after branching");
     assert_eq!(losses(&copy), losses(&whole));
     assert_eq!(step_of(&trunk), 10);
     // More steps are allowed; a different seed (another data order) is not, nor a branch
@@ -371,7 +375,7 @@ fn the_gpu_follows_the_cpu() {
 }
 
 /// The predictor's regression guard: a run that the default recipe (the `tiny` preset's
-/// model, losses and learning rate; only the sizes and schedule set here, 32 map segments
+/// model, losses, learning rate and weight average; only the sizes and schedule set here, 32 map segments
 /// instead of 48 to save time) must pass, and the floor of its mode spread. With
 /// candle-nn's layer norm (no gradient into the encoder), the positive mode chosen per
 /// layer by the nearest prediction and fixed anchors, the same run failed: validation
@@ -414,6 +418,7 @@ fn the_default_recipe_beats_the_braking_baseline_without_collapsing() {
         "model": model,
         "optim": { "learning_rate": 3e-3, "steps": GUARD_STEPS, "warmup_steps": 50,
                    "decay_steps": [GUARD_STEPS * 2 / 3, GUARD_STEPS * 5 / 6], "log_every": 10,
+                   "average_fraction": nashformer_train::config::TINY_AVERAGE_FRACTION,
                    "validate_every": 0, "checkpoint_every": GUARD_STEPS },
         "seed": 7,
     });

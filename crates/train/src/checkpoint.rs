@@ -1,5 +1,6 @@
 //! Checkpoints: `RUN_DIR/checkpoint/` holds `weights.safetensors`, `optimizer.safetensors`,
-//! `state.json` and `config.json`. A new one is written to a temporary directory and
+//! `state.json`, `config.json` and, for a run that averages its weights,
+//! `average.safetensors` (the weights it is evaluated with). A new one is written to a temporary directory and
 //! swapped in by renames, so a crash leaves either the old or the new one complete.
 
 use std::path::{Path, PathBuf};
@@ -23,6 +24,9 @@ pub struct RunState {
     pub data: Option<serde_json::Value>,
 }
 
+/// The averaged weights' file in a checkpoint (same names as `weights.safetensors`).
+pub const AVERAGE_FILE: &str = "average.safetensors";
+
 fn dir(run: &Path) -> PathBuf {
     run.join("checkpoint")
 }
@@ -32,6 +36,9 @@ pub fn save(run: &Path, map: &VarMap, optimizer: &AdamW, cfg: &impl Serialize, s
     write_dir(&dir(run), |tmp| {
         map.save(tmp.join("weights.safetensors"))?;
         candle_core::safetensors::save(&optimizer.state(), tmp.join("optimizer.safetensors"))?;
+        if let Some(average) = optimizer.average() {
+            candle_core::safetensors::save(&average, tmp.join(AVERAGE_FILE))?;
+        }
         std::fs::write(tmp.join("state.json"), serde_json::to_string_pretty(&state)?)?;
         std::fs::write(tmp.join("config.json"), serde_json::to_string_pretty(cfg)?)?;
         Ok(())
@@ -144,8 +151,33 @@ pub fn load(
         if let Err(e) = opt.load_state(&tensors, state.step) {
             bail!("{}: {e}", checkpoint.display());
         }
+        if opt.keeps_average() && state.step > 0 {
+            let path = checkpoint.join(AVERAGE_FILE);
+            if !path.is_file() {
+                bail!(
+                    "{}: the run averages its weights (optim.average_fraction) but has no {AVERAGE_FILE}",
+                    checkpoint.display()
+                );
+            }
+            let saved = candle_core::safetensors::load(&path, device)
+                .with_context(|| format!("loading the weight average from {}", path.display()))?;
+            if let Err(e) = opt.load_average(&saved) {
+                bail!("{}: {e}", path.display());
+            }
+        }
     }
     Ok(state)
+}
+
+/// Loads the averaged weights of a checkpoint into `map` where it has them (a run with
+/// `optim.average_fraction`); returns whether it did. `map` is left as it was otherwise.
+pub fn load_average(checkpoint: &Path, map: &mut VarMap) -> anyhow::Result<bool> {
+    let path = checkpoint.join(AVERAGE_FILE);
+    if !path.is_file() {
+        return Ok(false);
+    }
+    map.load(&path).with_context(|| format!("loading the averaged weights from {}", path.display()))?;
+    Ok(true)
 }
 
 /// Starts the run `out` where the run `from` stands: a copy of `from`'s newest checkpoint
@@ -186,7 +218,10 @@ pub fn branch(from: &Path, out: &Path, cfg: &TrainConfig) -> anyhow::Result<usiz
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_dir(&dir(out), |tmp| {
-        for file in ["weights.safetensors", "optimizer.safetensors", "state.json"] {
+        for file in ["weights.safetensors", "optimizer.safetensors", "state.json", AVERAGE_FILE] {
+            if file == AVERAGE_FILE && !source.join(file).is_file() {
+                continue;
+            }
             std::fs::copy(source.join(file), tmp.join(file))
                 .with_context(|| format!("copying {}", source.join(file).display()))?;
         }

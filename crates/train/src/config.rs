@@ -8,6 +8,10 @@ use serde::{Deserialize, Serialize};
 /// The `tiny` preset's peak learning rate.
 pub const TINY_LEARNING_RATE: f64 = 3e-3;
 
+/// The `tiny` preset's weight average: about the last 5 % of the steps done
+/// (`OptimConfig::average_fraction`; measured in docs/model.md).
+pub const TINY_AVERAGE_FRACTION: f64 = 0.05;
+
 /// The coverage loss's default weight gamma (the paper's 10).
 pub const DEFAULT_GAMMA: f64 = 10.0;
 
@@ -64,6 +68,12 @@ pub struct OptimConfig {
     /// instead of holding them all in memory (0: load them all and draw each epoch as a
     /// seeded permutation). By default, 0.
     pub shuffle_buffer: usize,
+    /// Keep a moving average of the weights over about this share of the steps done
+    /// (polynomial-decay averaging, `AdamW::with_average`: at step 8,000 and 0.05 about
+    /// the last 400 steps, at step 900 about the last 45) and validate, evaluate and
+    /// predict with it; training itself runs on the weights as they are. 0: none. By
+    /// default, 0 ([`TINY_AVERAGE_FRACTION`] in the `tiny` preset).
+    pub average_fraction: f64,
 }
 
 impl Default for OptimConfig {
@@ -82,6 +92,7 @@ impl Default for OptimConfig {
             validate_every: 100,
             checkpoint_every: 100,
             shuffle_buffer: 0,
+            average_fraction: 0.0,
         }
     }
 }
@@ -217,12 +228,14 @@ impl TrainConfig {
     /// learning rate of 3e-3 (measured against 1e-3 in docs/model.md), the others at the
     /// default 1e-3.
     pub fn preset(name: &str) -> anyhow::Result<Self> {
-        let learning_rate = if name == "tiny" { TINY_LEARNING_RATE } else { OptimConfig::default().learning_rate };
+        let tiny = name == "tiny";
+        let learning_rate = if tiny { TINY_LEARNING_RATE } else { OptimConfig::default().learning_rate };
+        let average_fraction = if tiny { TINY_AVERAGE_FRACTION } else { OptimConfig::default().average_fraction };
         Ok(Self {
             model: ModelConfig::preset(name)?,
             game: None,
             loss: LossConfig::default(),
-            optim: OptimConfig { learning_rate, ..OptimConfig::default() },
+            optim: OptimConfig { learning_rate, average_fraction, ..OptimConfig::default() },
             seed: 0,
         })
     }
@@ -241,6 +254,12 @@ impl TrainConfig {
         positive("decay_factor", o.decay_factor)?;
         if !(o.weight_decay.is_finite() && o.weight_decay >= 0.0) {
             bail!("invalid train config optim.weight_decay = {}: must be >= 0", o.weight_decay);
+        }
+        if !(0.0..=1.0).contains(&o.average_fraction) {
+            bail!(
+                "invalid train config optim.average_fraction = {}: must be a share of the steps in [0, 1] (0: no weight average)",
+                o.average_fraction
+            );
         }
         if !(o.grad_clip.is_finite() && o.grad_clip >= 0.0) {
             bail!("invalid train config optim.grad_clip = {}: must be >= 0 (0 disables clipping)", o.grad_clip);

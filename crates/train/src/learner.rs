@@ -69,6 +69,11 @@ pub trait Learner: Sync {
     fn data_state(&self) -> anyhow::Result<Option<serde_json::Value>> {
         Ok(None)
     }
+    /// Whether [`Learner::after_step`] evaluates the model at step `step` (it then runs
+    /// with the optimiser's weight average in place, where one is kept). By default, never.
+    fn evaluates(&self, _step: usize, _last_step: usize) -> bool {
+        false
+    }
     /// Work after step `step`'s update, before its checkpoint (validation), logging to `log`.
     fn after_step(&mut self, _step: usize, _last_step: usize, _log: &Path) -> anyhow::Result<()> {
         Ok(())
@@ -250,7 +255,12 @@ pub fn fit<L: Learner>(
                 L::ROWS
             ));
         }
-        learner.after_step(step, schedule.last_step, &log)?;
+        let averaged = learner.evaluates(step, schedule.last_step) && optimizer.swap_average()?;
+        let after = learner.after_step(step, schedule.last_step, &log);
+        if averaged {
+            optimizer.swap_average()?;
+        }
+        after?;
         let due = step % schedule.checkpoint_every.max(1) == 0 || step == schedule.last_step;
         if due || last_checkpoint.elapsed() >= CHECKPOINT_INTERVAL {
             let state = RunState { step, data: learner.data_state()? };

@@ -143,6 +143,7 @@ pub fn load_trained_sized(run: &Path, device: &Device) -> anyhow::Result<(NashFo
     let mut map = VarMap::new();
     let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, device))?;
     let state = checkpoint::load(&found, &mut map, None, device)?;
+    checkpoint::load_average(&found, &mut map)?;
     let n_parameters = map.all_vars().iter().map(|v| v.elem_count()).sum();
     Ok((model, cfg, state.step, n_parameters))
 }
@@ -223,7 +224,7 @@ pub fn train_predictor(mut job: TrainRun) -> anyhow::Result<PathBuf> {
     let mut map = VarMap::new();
     let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, &device))?;
     deterministic_init(&map, cfg.seed)?;
-    let mut optimizer = AdamW::new(&map, cfg.optim.weight_decay)?;
+    let mut optimizer = AdamW::new(&map, cfg.optim.weight_decay)?.with_average(cfg.optim.average_fraction);
     let game = cfg.game.as_ref().map(GameModule::load).transpose()?;
     let restored = run.restore(&mut map, &mut optimizer, &device)?;
     let train = match &in_memory {
@@ -399,9 +400,13 @@ impl Learner for Predictor<'_> {
         step % self.cfg.optim.log_every == 0 || step == last_step
     }
 
-    fn after_step(&mut self, step: usize, last_step: usize, log: &Path) -> anyhow::Result<()> {
+    fn evaluates(&self, step: usize, last_step: usize) -> bool {
         let every = self.cfg.optim.validate_every;
-        if let Some(val) = self.val.filter(|_| (every > 0 && step % every == 0) || step == last_step) {
+        self.val.is_some() && ((every > 0 && step % every == 0) || step == last_step)
+    }
+
+    fn after_step(&mut self, step: usize, last_step: usize, log: &Path) -> anyhow::Result<()> {
+        if let Some(val) = self.val.filter(|_| self.evaluates(step, last_step)) {
             let metrics = validate(self.model, val, self.batch_size, &self.device, self.game)?;
             log_line(log, &serde_json::json!({ "step": step, "validation": metrics }))?;
         }
