@@ -16,7 +16,7 @@ use nashformer_train::predictor::TrainRun;
 use nashformer_train::train_predictor;
 
 /// Generates `n_scenes` benchmark scenes into `dir` with `seed`.
-fn split(dir: &Path, n_scenes: u64, seed: u64) -> anyhow::Result<PathBuf> {
+pub fn split(dir: &Path, n_scenes: u64, seed: u64) -> anyhow::Result<PathBuf> {
     let opts = GenerateOptions {
         out: dir.to_path_buf(),
         n_scenes,

@@ -1,27 +1,17 @@
 //! The weight average (`optim.average_fraction`): it leaves training as it was, and validation
 //! during training and a loaded run both score the averaged weights.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use candle_core::Device;
-use nashformer_sim::{generate, GenerateOptions, SimConfig};
 use nashformer_train::config::TrainConfig;
 use nashformer_train::data::{tfrecord_files, Dataset};
 use nashformer_train::predictor::{validate, TrainRun};
 use nashformer_train::{load_trained, train_predictor};
 
-fn scenes(dir: &Path, n_scenes: u64, seed: u64) -> PathBuf {
-    let opts = GenerateOptions {
-        out: dir.to_path_buf(),
-        n_scenes,
-        seed,
-        shard_size: 500,
-        config: SimConfig::default(),
-        overwrite: false,
-    };
-    generate(&opts, &mut |_, _| {}).unwrap();
-    dir.to_path_buf()
-}
+#[allow(dead_code)]
+#[path = "../examples/tiny.rs"]
+mod tiny;
 
 /// The last validation line of a run's log.
 fn last_validation(run: &Path) -> serde_json::Value {
@@ -38,8 +28,8 @@ fn last_validation(run: &Path) -> serde_json::Value {
 #[test]
 fn the_average_leaves_training_alone_and_is_what_gets_scored() {
     let dir = tempfile::tempdir().unwrap();
-    let train = scenes(&dir.path().join("train"), 12, 4);
-    let val = scenes(&dir.path().join("val"), 6, 5);
+    let train = tiny::split(&dir.path().join("train"), 12, 4).unwrap();
+    let val = tiny::split(&dir.path().join("val"), 6, 5).unwrap();
     let run = |average_fraction: f64, name: &str| {
         let mut cfg = TrainConfig::preset("tiny").unwrap();
         cfg.model.n_queries = 8;
