@@ -1,7 +1,8 @@
 //! Checkpoints: `RUN_DIR/checkpoint/` holds `weights.safetensors`, `optimizer.safetensors`,
 //! `state.json`, `config.json` and, for a run that averages its weights,
-//! `average.safetensors` (the weights it is evaluated with). A new one is written to a temporary directory and
-//! swapped in by renames, so a crash leaves either the old or the new one complete.
+//! `average.safetensors` (the weights it is evaluated with). A new one is written to a
+//! temporary directory and swapped in by renames, so a crash leaves either the old or the
+//! new one complete.
 
 use std::path::{Path, PathBuf};
 

@@ -1,6 +1,6 @@
 //! AdamW with its state in the open, so that a checkpoint holds everything needed to
-//! resume exactly, and an optional exponential moving average of the weights (the ones
-//! a trained predictor is evaluated with, docs/model.md).
+//! resume exactly, and an optional moving average of the weights (the ones a trained
+//! predictor is evaluated with, docs/model.md).
 
 use std::collections::HashMap;
 
