@@ -83,12 +83,15 @@ impl AdamW {
             var.set(&(decayed - (update * lr)?)?)?;
         }
         if let Some((fraction, average)) = &mut self.average {
+            // Detached, or each step's average would hold the last one through the
+            // autograd graph (a chain of every step's tensors, never freed).
+            let weights = self.vars.iter().map(|(_, v)| v.as_tensor().detach());
             let decay = Self::average_decay(*fraction, self.step);
             if average.is_empty() || decay == 0.0 {
-                *average = self.vars.iter().map(|(_, v)| v.as_tensor().copy()).collect::<candle_core::Result<_>>()?;
+                *average = weights.map(|w| w.copy()).collect::<candle_core::Result<_>>()?;
             } else {
-                for ((_, var), avg) in self.vars.iter().zip(average.iter_mut()) {
-                    *avg = ((&*avg * decay)? + (var.as_tensor() * (1.0 - decay))?)?;
+                for (w, avg) in weights.zip(average.iter_mut()) {
+                    *avg = ((&*avg * decay)? + (w * (1.0 - decay))?)?;
                 }
             }
         }
@@ -125,7 +128,7 @@ impl AdamW {
     pub fn swap_average(&mut self) -> candle_core::Result<bool> {
         let Some((_, average)) = self.average.as_mut().filter(|(_, a)| !a.is_empty()) else { return Ok(false) };
         for ((_, var), avg) in self.vars.iter().zip(average.iter_mut()) {
-            let weights = var.as_tensor().copy()?;
+            let weights = var.as_tensor().detach().copy()?;
             var.set(avg)?;
             *avg = weights;
         }
@@ -188,8 +191,12 @@ mod tests {
         for (got, want) in average.iter().zip(&expected) {
             assert!((f64::from(*got) - want).abs() < 1e-6, "{average:?} against {expected:?}");
         }
+        // No autograd graph: an average that tracked its inputs would keep every step's
+        // tensors alive.
+        assert!(!opt.average().unwrap()["w"].track_op(), "the average holds a graph");
         let weights = w.to_vec1::<f32>().unwrap();
         assert!(opt.swap_average().unwrap());
+        assert!(!opt.average().unwrap()["w"].track_op(), "the swapped-out weights hold a graph");
         assert_eq!(w.to_vec1::<f32>().unwrap(), average);
         assert!(opt.swap_average().unwrap());
         assert_eq!(w.to_vec1::<f32>().unwrap(), weights);
