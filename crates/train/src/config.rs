@@ -8,9 +8,9 @@ use serde::{Deserialize, Serialize};
 /// The `tiny` preset's peak learning rate.
 pub const TINY_LEARNING_RATE: f64 = 3e-3;
 
-/// The `tiny` preset's weight average: about the last 5 % of the steps done
+/// The `tiny` preset's weight average: about the last 3 % of the steps done
 /// (`OptimConfig::average_fraction`; measured in docs/model.md).
-pub const TINY_AVERAGE_FRACTION: f64 = 0.05;
+pub const TINY_AVERAGE_FRACTION: f64 = 0.03;
 
 /// The coverage loss's default weight gamma (the paper's 10).
 pub const DEFAULT_GAMMA: f64 = 10.0;
