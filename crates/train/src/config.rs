@@ -69,8 +69,8 @@ pub struct OptimConfig {
     /// seeded permutation). By default, 0.
     pub shuffle_buffer: usize,
     /// Keep a moving average of the weights over about this share of the steps done
-    /// (polynomial-decay averaging, `AdamW::with_average`: at step 8,000 and 0.05 about
-    /// the last 400 steps, at step 900 about the last 45) and validate, evaluate and
+    /// (polynomial-decay averaging, `AdamW::with_average`: at step 8,000 and 0.03 about
+    /// the last 240 steps, at step 900 about the last 27) and validate, evaluate and
     /// predict with it; training itself runs on the weights as they are. 0: none. By
     /// default, 0 ([`TINY_AVERAGE_FRACTION`] in the `tiny` preset).
     pub average_fraction: f64,
