@@ -159,4 +159,8 @@ fn seeds_give_every_cell_a_spread_and_every_claim_a_verdict() {
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(md.contains(" ± "), "cells show mean ± standard deviation");
     assert!(md.contains("over the 2 seeds"), "the claims say the spread is part of the margin");
+    // The equilibria's table too: per scene, precision, recall and weighted recall.
+    let equilibria = md.split("### The equilibria against the true outcomes").nth(1).expect("the equilibria's table");
+    let base = equilibria.lines().find(|l| l.starts_with("| base |")).expect("the base predictor's row");
+    assert!(base.matches(" ± ").count() >= 5, "{base}");
 }

@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::baselines;
 use super::figures::Picture;
 use super::{sampler_index, StudyResults, MODELS};
-use nashformer_train::evaluation::{EvalReport, SamplerReport};
+use nashformer_train::evaluation::{EquilibriumMeans, EvalReport, SamplerReport};
 
 /// The report's columns, in order.
 pub const COLUMNS: [&str; 13] = [
@@ -517,29 +517,39 @@ fn markdown_tables(results: &StudyResults, rows: &[Row]) -> String {
 }
 
 /// The markdown's section on the equilibria themselves: how Mean Shift's modes of each
-/// model's K samples map to the benchmark's true outcomes.
+/// model's K samples map to the benchmark's true outcomes (each cell a mean ± standard
+/// deviation over the seeds where there are several).
 fn equilibria_section(results: &StudyResults) -> String {
     let mut md = String::from(
         "### The equilibria against the true outcomes\n\n| model | equilibria per scene | true outcomes per scene \
          | precision | recall | weighted recall | equilibria per realised outcome | scenes |\n|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
-    for (model, report) in MODELS.iter().zip(&results.reports) {
-        let rows = [
-            (String::from(*model), &report.equilibrium_outcomes),
-            (format!("{model}: its K samples, each its own"), &report.sample_outcomes),
+    let seeds: Vec<&Vec<EvalReport>> = std::iter::once(&results.reports).chain(&results.seed_reports).collect();
+    for (m, model) in MODELS.iter().enumerate() {
+        let pick: [(String, fn(&EvalReport) -> Option<&EquilibriumMeans>); 2] = [
+            (String::from(*model), |r| r.equilibrium_outcomes.as_ref()),
+            (format!("{model}: its K samples, each its own"), |r| r.sample_outcomes.as_ref()),
         ];
-        for (name, e) in rows {
-            let Some(e) = e else { continue };
+        for (name, get) in pick {
+            let found: Vec<&EquilibriumMeans> = seeds.iter().filter_map(|r| r.get(m).and_then(get)).collect();
+            let Some(first) = found.first() else { continue };
+            let cell = |value: fn(&EquilibriumMeans) -> Option<f64>, digits: usize| -> String {
+                match mean_and_spread(found.iter().map(|e| value(e))) {
+                    (Some(mean), Some(sd)) => format!("{mean:.digits$} ± {sd:.digits$}"),
+                    (Some(mean), None) => format!("{mean:.digits$}"),
+                    _ => "-".into(),
+                }
+            };
             let _ = writeln!(
                 md,
-                "| {name} | {:.2} | {:.2} | {} | {} | {} | {} | {} |",
-                e.n_equilibria,
-                e.n_outcomes,
-                fmt(Some(e.precision)),
-                fmt(Some(e.recall)),
-                fmt(Some(e.weighted_recall)),
-                fmt(e.duplicates),
-                e.n_scenes
+                "| {name} | {} | {} | {} | {} | {} | {} | {} |",
+                cell(|e| Some(e.n_equilibria), 2),
+                cell(|e| Some(e.n_outcomes), 2),
+                cell(|e| Some(e.precision), 3),
+                cell(|e| Some(e.recall), 3),
+                cell(|e| Some(e.weighted_recall), 3),
+                cell(|e| e.duplicates, 3),
+                first.n_scenes
             );
         }
     }
