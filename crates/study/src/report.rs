@@ -516,6 +516,9 @@ fn markdown_tables(results: &StudyResults, rows: &[Row]) -> String {
     md
 }
 
+/// Which equilibria of a model's evaluation a row of the equilibria's table shows.
+type OutcomesOf = fn(&EvalReport) -> Option<&EquilibriumMeans>;
+
 /// The markdown's section on the equilibria themselves: how Mean Shift's modes of each
 /// model's K samples map to the benchmark's true outcomes (each cell a mean ± standard
 /// deviation over the seeds where there are several).
@@ -526,7 +529,7 @@ fn equilibria_section(results: &StudyResults) -> String {
     );
     let seeds: Vec<&Vec<EvalReport>> = std::iter::once(&results.reports).chain(&results.seed_reports).collect();
     for (m, model) in MODELS.iter().enumerate() {
-        let pick: [(String, fn(&EvalReport) -> Option<&EquilibriumMeans>); 2] = [
+        let pick: [(String, OutcomesOf); 2] = [
             (String::from(*model), |r| r.equilibrium_outcomes.as_ref()),
             (format!("{model}: its K samples, each its own"), |r| r.sample_outcomes.as_ref()),
         ];
