@@ -272,14 +272,7 @@ const COVERAGE_MAX_RATIO: f64 = 0.7;
 
 /// The last validation of a run's `metrics.jsonl`.
 fn last_validation(run: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
-    let line = text
-        .lines()
-        .rev()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
-        .find(|v| v.get("validation").is_some())
-        .expect("a validation line");
-    line["validation"].clone()
+    nashformer_train::predictor::last_validation(run).unwrap().expect("a validation line")
 }
 
 /// The final validation's coverage KL and equilibria per scene of a run.

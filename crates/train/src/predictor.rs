@@ -112,6 +112,22 @@ pub fn validate(
     Ok(metrics)
 }
 
+/// The last validation a run logged in its `metrics.jsonl` (the metrics of [`validate`]),
+/// `None` when it logged none.
+pub fn last_validation(run: &Path) -> anyhow::Result<Option<serde_json::Value>> {
+    let path = run.join("metrics.jsonl");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let lines: Vec<&str> = text.lines().collect();
+    for (i, line) in lines.iter().enumerate().rev() {
+        let value: serde_json::Value =
+            serde_json::from_str(line).with_context(|| format!("{}: line {}: not JSON", path.display(), i + 1))?;
+        if let Some(v) = value.get("validation") {
+            return Ok(Some(v.clone()));
+        }
+    }
+    Ok(None)
+}
+
 /// Each scene's joint ADE of every mode, `[B][K]` metres: `trajectories [B, 2, K, F, 7]`
 /// (each view's own agent in its frame) against `targets.future [B, 2, F, 4]` at its valid
 /// steps, the mean of the two agents.

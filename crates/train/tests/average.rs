@@ -6,24 +6,12 @@ use std::path::Path;
 use candle_core::Device;
 use nashformer_train::config::TrainConfig;
 use nashformer_train::data::{tfrecord_files, Dataset};
-use nashformer_train::predictor::{validate, TrainRun};
+use nashformer_train::predictor::{last_validation, validate, TrainRun};
 use nashformer_train::{load_trained, train_predictor};
 
 #[allow(dead_code)]
 #[path = "../examples/tiny.rs"]
 mod tiny;
-
-/// The last validation line of a run's log.
-fn last_validation(run: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
-    let line = text
-        .lines()
-        .rev()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
-        .find(|v| v.get("validation").is_some())
-        .expect("a validation line");
-    line["validation"].clone()
-}
 
 #[test]
 fn the_average_leaves_training_alone_and_is_what_gets_scored() {
@@ -54,8 +42,12 @@ fn the_average_leaves_training_alone_and_is_what_gets_scored() {
     assert_eq!(step, 20);
     let data = Dataset::load(&tfrecord_files(&[val]).unwrap(), &cfg.model).unwrap();
     let again = validate(&model, &data, cfg.optim.batch_size, &Device::Cpu, None).unwrap();
-    let logged = last_validation(&averaged);
+    let logged = last_validation(&averaged).unwrap().expect("a validation line");
     assert_eq!(again["min_ade"], logged["min_ade"], "{again} against the logged {logged}");
     assert_eq!(again["mode_entropy"], logged["mode_entropy"]);
-    assert_ne!(logged["min_ade"], last_validation(&plain)["min_ade"], "the average scored as the plain weights");
+    assert_ne!(
+        logged["min_ade"],
+        last_validation(&plain).unwrap().expect("a validation line")["min_ade"],
+        "the average scored as the plain weights"
+    );
 }
