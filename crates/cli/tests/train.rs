@@ -368,12 +368,13 @@ fn the_gpu_follows_the_cpu() {
 }
 
 /// The predictor's regression guard: a run that the default recipe (the `tiny` preset's
-/// model, losses, learning rate and weight average; only the sizes and schedule set here, 32 map segments
-/// instead of 48 to save time) must pass, and the floor of its mode spread. With
-/// candle-nn's layer norm (no gradient into the encoder), the positive mode chosen per
-/// layer by the nearest prediction and fixed anchors, the same run failed: validation
-/// minADE 4.39 m at the old learning rate 1e-3 and 3.48 m at 3e-3, against cv-braking's
-/// 3.19 m; the recipe of 2026-12-18 reached 2.62 m (release build, 2026-12-18).
+/// model, losses, learning rate and weight average; only the sizes and schedule set here,
+/// 32 map segments instead of 48 to save time) must pass, and the floor of its mode
+/// spread. With candle-nn's layer norm (no gradient into the encoder), the positive mode
+/// chosen per layer by the nearest prediction and fixed anchors, the same run failed:
+/// validation minADE 4.39 m at the old learning rate 1e-3 and 3.48 m at 3e-3, against
+/// cv-braking's 3.19 m; the recipe of 2026-12-18 reached 2.62 m (release build), that of
+/// 2026-12-24 2.74 m without the weight average and 2.52 m with it.
 const GUARD_TRAIN_SCENES: u32 = 600;
 const GUARD_VAL_SCENES: u32 = 60;
 const GUARD_STEPS: usize = 900;

@@ -182,14 +182,18 @@ fn row_values(kl: Option<f64>, s: &SamplerReport) -> Vec<Option<f64>> {
     ]
 }
 
+/// Model `m`'s (`MODELS` order) evaluation of every seed, the first seed's first.
+fn model_reports(results: &StudyResults, m: usize) -> Vec<&EvalReport> {
+    std::iter::once(&results.reports[m]).chain(results.seed_reports.iter().map(|r| &r[m])).collect()
+}
+
 /// The table's rows: (GT loss off, on) x the study's samplers; with several seeds, each
 /// cell's mean and standard deviation over them.
 pub fn rows(results: &StudyResults) -> Vec<Row> {
     let mut rows = Vec::new();
     for (m, _) in MODELS.iter().enumerate() {
         let report = &results.reports[m];
-        let seeds: Vec<&EvalReport> =
-            std::iter::once(report).chain(results.seed_reports.iter().map(|r| &r[m])).collect();
+        let seeds = model_reports(results, m);
         for (i, s) in report.samplers.iter().enumerate() {
             let per_seed: Vec<Vec<Option<f64>>> =
                 seeds.iter().map(|r| row_values(r.coverage_kl, &r.samplers[i])).collect();
@@ -527,14 +531,14 @@ fn equilibria_section(results: &StudyResults) -> String {
         "### The equilibria against the true outcomes\n\n| model | equilibria per scene | true outcomes per scene \
          | precision | recall | weighted recall | equilibria per realised outcome | scenes |\n|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
-    let seeds: Vec<&Vec<EvalReport>> = std::iter::once(&results.reports).chain(&results.seed_reports).collect();
     for (m, model) in MODELS.iter().enumerate() {
+        let seeds = model_reports(results, m);
         let pick: [(String, OutcomesOf); 2] = [
             (String::from(*model), |r| r.equilibrium_outcomes.as_ref()),
             (format!("{model}: its K samples, each its own"), |r| r.sample_outcomes.as_ref()),
         ];
         for (name, get) in pick {
-            let found: Vec<&EquilibriumMeans> = seeds.iter().filter_map(|r| r.get(m).and_then(get)).collect();
+            let found: Vec<&EquilibriumMeans> = seeds.iter().filter_map(|r| get(r)).collect();
             let Some(first) = found.first() else { continue };
             let cell = |value: fn(&EquilibriumMeans) -> Option<f64>, digits: usize| -> String {
                 match mean_and_spread(found.iter().map(|e| value(e))) {

@@ -219,10 +219,8 @@ pub fn branch(from: &Path, out: &Path, cfg: &TrainConfig) -> anyhow::Result<usiz
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_dir(&dir(out), |tmp| {
-        for file in ["weights.safetensors", "optimizer.safetensors", "state.json", AVERAGE_FILE] {
-            if file == AVERAGE_FILE && !source.join(file).is_file() {
-                continue;
-            }
+        let average = Some(AVERAGE_FILE).filter(|f| source.join(f).is_file());
+        for file in ["weights.safetensors", "optimizer.safetensors", "state.json"].into_iter().chain(average) {
             std::fs::copy(source.join(file), tmp.join(file))
                 .with_context(|| format!("copying {}", source.join(file).display()))?;
         }

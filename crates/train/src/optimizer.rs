@@ -48,7 +48,7 @@ impl AdamW {
     }
 
     /// The old average's share at step `step` for an average over `fraction` of the steps.
-    pub fn average_decay(fraction: f64, step: usize) -> f64 {
+    fn average_decay(fraction: f64, step: usize) -> f64 {
         1.0 - 1.0 / (fraction * step as f64).max(1.0)
     }
 

@@ -158,8 +158,13 @@ pub fn load_trained_sized(run: &Path, device: &Device) -> anyhow::Result<(NashFo
     let cfg = checkpoint::load_config(&found)?;
     let mut map = VarMap::new();
     let model = NashFormer::new(&cfg.model, VarBuilder::from_varmap(&map, DType::F32, device))?;
-    let state = checkpoint::load(&found, &mut map, None, device)?;
-    checkpoint::load_average(&found, &mut map)?;
+    // A run that averages its weights is scored with the average (its trained weights
+    // are for resuming), so only one of the two is read.
+    let state = if checkpoint::load_average(&found, &mut map)? {
+        checkpoint::load_state(&found)?
+    } else {
+        checkpoint::load(&found, &mut map, None, device)?
+    };
     let n_parameters = map.all_vars().iter().map(|v| v.elem_count()).sum();
     Ok((model, cfg, state.step, n_parameters))
 }
