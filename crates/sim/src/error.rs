@@ -23,6 +23,14 @@ pub enum Error {
         /// Attempts made.
         attempts: usize,
     },
+    /// A scene was asked for an outcome that is not among its feasible ones.
+    #[error("scene {index} has no feasible outcome named {outcome:?}")]
+    UnknownOutcome {
+        /// The scene's index in the run.
+        index: u64,
+        /// The name asked for.
+        outcome: String,
+    },
     /// Writing a file of the split failed.
     #[error("{}: {source}", path.display())]
     Io {

@@ -38,6 +38,6 @@ pub use generate::{generate, GenerateOptions, GenerateSummary, Manifest};
 pub use layout::LayoutKind;
 pub use recall::{lane_polylines, outcome_classes, realised_classes, OutcomeClass, ROUTE_TOLERANCE_M};
 pub use scene::{
-    generate_scene, generate_scene_with_draw, GeneratedScene, InteractionLabels, OutcomeRecord, SceneLabels, N_HISTORY,
-    N_STEPS,
+    generate_scene, generate_scene_as, generate_scene_with_draw, GeneratedScene, InteractionLabels, OutcomeRecord,
+    SceneLabels, N_HISTORY, N_STEPS,
 };

@@ -4,7 +4,10 @@
 //! which target passes the conflict point first. Timing variants of one order
 //! (`tight`, `gap`, `stop`) are one class, their probabilities summed. A sample is
 //! consistent with a route when it stays on that route's lanes; a sample that has not
-//! left the approach shared by several routes is consistent with all of them.
+//! left the approach shared by several routes is consistent with all of them. Who passes
+//! first is read along the routes: where the two routes' centrelines first meet (the
+//! conflict point, as the generator's game finds it), and which target's path reaches that
+//! point's arc length first; a target that never does within the horizon passes second.
 
 use nashformer_metrics::coverage::{yield_label, InteractionConfig, YieldLabel};
 use nashformer_scene::{MapFeatureKind, Scenario};
@@ -63,17 +66,130 @@ fn on_lanes(scenario: &Scenario, lanes: &[i64], path: &[f32], tolerance: f32) ->
         .all(|p| polylines.iter().any(|line| line.iter().any(|q| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) < t2)))
 }
 
+/// The centreline of a route: its lanes' polylines end to end, with arc lengths.
+struct Centreline {
+    points: Vec<[f32; 2]>,
+    /// `s[i]`: arc length (m) of `points[i]`.
+    s: Vec<f32>,
+}
+
+impl Centreline {
+    fn new(scenario: &Scenario, lanes: &[i64]) -> Self {
+        let points: Vec<[f32; 2]> = lane_polylines(scenario, lanes).into_iter().flatten().collect();
+        let mut s = Vec::with_capacity(points.len());
+        let mut total = 0.0f32;
+        for (i, p) in points.iter().enumerate() {
+            if i > 0 {
+                total += dist(points[i - 1], *p);
+            }
+            s.push(total);
+        }
+        Self { points, s }
+    }
+
+    /// The arc length of `p`'s projection onto the segments between points `lo..hi`, and
+    /// its distance from them.
+    fn project(&self, p: [f32; 2], lo: usize, hi: usize) -> (f32, f32) {
+        let mut best = (f32::INFINITY, 0.0f32);
+        for i in lo..hi.saturating_sub(1) {
+            let (a, b) = (self.points[i], self.points[i + 1]);
+            let d = [b[0] - a[0], b[1] - a[1]];
+            let len2 = d[0] * d[0] + d[1] * d[1];
+            let u =
+                if len2 > 0.0 { (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0) } else { 0.0 };
+            let q = [a[0] + u * d[0], a[1] + u * d[1]];
+            let e = dist(p, q);
+            if e < best.0 {
+                best = (e, self.s[i] + u * (self.s[i + 1] - self.s[i]));
+            }
+        }
+        (best.1, best.0)
+    }
+
+    /// When (in steps from the first future one, fractional) the path (`[T, 2]` flat,
+    /// `dt` s apart) reaches arc length `at`: the first step whose projection onto the
+    /// centreline within [`ORDER_WINDOW_M`] of `at` lies at or beyond it; past the
+    /// horizon, its last step's speed along the route held (a path slower than
+    /// [`MIN_SPEED`] at the end never arrives). `None` if it never does.
+    fn arrival(&self, at: f32, path: &[f32], dt: f32) -> Option<f32> {
+        let lo = self.s.partition_point(|&s| s < at - ORDER_WINDOW_M).saturating_sub(1);
+        let hi = (self.s.partition_point(|&s| s <= at + ORDER_WINDOW_M) + 1).min(self.points.len());
+        let points: Vec<[f32; 2]> = path.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+        if let Some(t) = points.iter().position(|&p| {
+            let (s, off) = self.project(p, lo, hi);
+            off <= ORDER_WINDOW_M && s >= at
+        }) {
+            return Some(t as f32);
+        }
+        let [.., before, last] = points[..] else { return None };
+        let (s_before, _) = self.project(before, 0, self.points.len());
+        let (s_last, _) = self.project(last, 0, self.points.len());
+        let speed = (s_last - s_before) / dt;
+        (speed >= MIN_SPEED && s_last < at).then(|| (points.len() - 1) as f32 + (at - s_last) / (speed * dt))
+    }
+}
+
+/// A target slower than this (m/s) at the horizon's end is waiting: it reaches nothing after it.
+const MIN_SPEED: f32 = 0.5;
+
+fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// Routes whose centrelines come this close (m) share a conflict point (the generator's
+/// game uses the same radius on its paths).
+pub const CONFLICT_RADIUS_M: f32 = 1.0;
+
+/// How far (m) around the conflict point a path's points are projected to find when it
+/// gets there.
+const ORDER_WINDOW_M: f32 = 6.0;
+
+/// The arc lengths on `a` and on `b` of the first point of `a` (in order) that has a point
+/// of `b` within [`CONFLICT_RADIUS_M`], with the nearest such point of `b`.
+fn conflict_point(a: &Centreline, b: &Centreline) -> Option<(f32, f32)> {
+    a.points.iter().enumerate().find_map(|(i, pa)| {
+        b.points
+            .iter()
+            .enumerate()
+            .map(|(j, pb)| (dist(*pa, *pb), j))
+            .filter(|(d, _)| *d < CONFLICT_RADIUS_M)
+            .min_by(|x, y| x.0.total_cmp(&y.0))
+            .map(|(_, j)| (a.s[i], b.s[j]))
+    })
+}
+
+/// Which target (0 or 1) passes the conflict point of its route `lanes` first along its
+/// path (`[T, 2]` flat each, `dt` s apart): the one that reaches it earlier (ties: 0;
+/// beyond the horizon at its last speed), or the only one that reaches it. `None` when
+/// the routes do not meet or neither path gets there.
+fn first_along_routes(scenario: &Scenario, lanes: &[Vec<i64>; 2], paths: [&[f32]; 2], dt: f32) -> Option<usize> {
+    let routes = [Centreline::new(scenario, &lanes[0]), Centreline::new(scenario, &lanes[1])];
+    let at = conflict_point(&routes[0], &routes[1])?;
+    match (routes[0].arrival(at.0, paths[0], dt), routes[1].arrival(at.1, paths[1], dt)) {
+        (Some(a), Some(b)) => Some(usize::from(b < a)),
+        (Some(_), None) => Some(0),
+        (None, Some(_)) => Some(1),
+        (None, None) => None,
+    }
+}
+
 /// The classes a predicted joint sample is consistent with.
 ///
 /// `futures`: each target's predicted positions `[T, 2]` in the scenario's world frame,
-/// `dt` s apart, from the step after the current one. The order comes from the post-hoc
-/// yield labeler; route pairs that never conflict have one class whatever it says.
+/// `dt` s apart, from the step after the current one. A class needs both targets on its
+/// routes' lanes (within [`ROUTE_TOLERANCE_M`] at every point) and, where the scene's
+/// outcomes give those routes an order, the same target first along them
+/// (`first_along_routes`; where the routes' centrelines do not meet, the post-hoc yield
+/// labeler's order); route pairs that never conflict have one class whatever the order.
 pub fn realised_classes(labels: &SceneLabels, scenario: &Scenario, futures: [&[f32]; 2], dt: f32) -> Vec<OutcomeClass> {
     let classes = outcome_classes(labels);
-    let first = match yield_label(futures[0], futures[1], dt, &InteractionConfig::default()) {
-        YieldLabel::SecondYields => Some(0),
-        YieldLabel::FirstYields => Some(1),
-        YieldLabel::NoConflict => None,
+    let mut labelled: Option<Option<usize>> = None;
+    let mut yield_order = || -> Option<usize> {
+        *labelled.get_or_insert_with(|| match yield_label(futures[0], futures[1], dt, &InteractionConfig::default()) {
+            YieldLabel::SecondYields => Some(0),
+            YieldLabel::FirstYields => Some(1),
+            YieldLabel::NoConflict => None,
+        })
     };
     let mut on_route: Vec<(usize, Vec<i64>, bool)> = Vec::new();
     let mut consistent = |k: usize, lanes: &Vec<i64>| -> bool {
@@ -84,13 +200,31 @@ pub fn realised_classes(labels: &SceneLabels, scenario: &Scenario, futures: [&[f
         on_route.push((k, lanes.clone(), v));
         v
     };
+    let mut orders: Vec<([Vec<i64>; 2], Option<usize>)> = Vec::new();
     let mut out = Vec::new();
     for (class, _) in &classes {
         if !(consistent(0, &class.lanes[0]) && consistent(1, &class.lanes[1])) {
             continue;
         }
         let conflicting = classes.iter().any(|(c, _)| c.lanes == class.lanes && c.first.is_some());
-        if !conflicting || class.first == first {
+        if !conflicting {
+            out.push(class.clone());
+            continue;
+        }
+        let first = match orders.iter().find(|(l, _)| *l == class.lanes) {
+            Some((_, first)) => *first,
+            None => {
+                let routes = [Centreline::new(scenario, &class.lanes[0]), Centreline::new(scenario, &class.lanes[1])];
+                let first = if conflict_point(&routes[0], &routes[1]).is_some() {
+                    first_along_routes(scenario, &class.lanes, futures, dt)
+                } else {
+                    yield_order()
+                };
+                orders.push((class.lanes.clone(), first));
+                first
+            }
+        };
+        if class.first == first {
             out.push(class.clone());
         }
     }

@@ -160,23 +160,57 @@ pub fn generate_scene(cfg: &SimConfig, seed: u64, index: u64) -> Result<Generate
     generate_scene_with_draw(cfg, seed, index, seed ^ DRAW_STREAM)
 }
 
-/// Like [`generate_scene`], but the outcome is drawn with its own `draw_seed`: the same
-/// `(seed, index)` with different draw seeds gives the same layout, history and feasible
-/// outcomes, and only the drawn outcome (and so the future) differs.
+/// Like [`generate_scene`], but the outcome is drawn with its own `draw_seed`. A draw the
+/// scene cannot hold (a target would leave the map) makes the generator start over with
+/// another layout, so other draw seeds give the same layout, history and feasible outcomes
+/// only where the first layout holds every draw; [`generate_scene_as`] gives the scene of
+/// [`generate_scene`] with any of its outcomes.
 pub fn generate_scene_with_draw(
     cfg: &SimConfig,
     seed: u64,
     index: u64,
     draw_seed: u64,
 ) -> Result<GeneratedScene, crate::Error> {
+    generate(cfg, seed, index, draw_seed, None)
+}
+
+/// The scene of [`generate_scene`] (same map, history and context traffic) with the future
+/// of `outcome`, one of its labels' `outcomes` by name, instead of the drawn one; its
+/// labels' `outcome` is that name. What the benchmark's future could have been.
+pub fn generate_scene_as(
+    cfg: &SimConfig,
+    seed: u64,
+    index: u64,
+    outcome: &str,
+) -> Result<GeneratedScene, crate::Error> {
+    generate(cfg, seed, index, seed ^ DRAW_STREAM, Some(outcome))
+}
+
+/// Scene `index`: attempts until one holds an interaction and its drawn outcome; with
+/// `outcome`, the accepted attempt is built again with that outcome instead.
+fn generate(
+    cfg: &SimConfig,
+    seed: u64,
+    index: u64,
+    draw_seed: u64,
+    outcome: Option<&str>,
+) -> Result<GeneratedScene, crate::Error> {
     let kind = cfg.layouts[index as usize % cfg.layouts.len()];
     let mut rng = Rng::new(seed, index);
     let mut draw_rng = Rng::new(draw_seed, index);
     const ATTEMPTS: usize = 50;
     for _attempt in 0..ATTEMPTS {
-        if let Some(scene) = try_scene(cfg, kind, seed, index, &mut rng, &mut draw_rng) {
-            return Ok(scene);
-        }
+        let (mut again, mut draw_again) = (rng.clone(), draw_rng.clone());
+        let Some(scene) = try_scene(cfg, kind, seed, index, &mut rng, &mut draw_rng, None) else {
+            continue;
+        };
+        return match outcome {
+            Some(name) if name != scene.labels.outcome => {
+                try_scene(cfg, kind, seed, index, &mut again, &mut draw_again, Some(name))
+                    .ok_or_else(|| crate::Error::UnknownOutcome { index, outcome: name.to_string() })
+            }
+            _ => Ok(scene),
+        };
     }
     Err(crate::Error::NoInteraction { index, layout: kind.name(), attempts: ATTEMPTS })
 }
@@ -188,6 +222,7 @@ fn try_scene(
     index: u64,
     rng: &mut Rng,
     draw_rng: &mut Rng,
+    outcome: Option<&str>,
 ) -> Option<GeneratedScene> {
     let limits = Limits::default();
     let layout = kind.build(rng);
@@ -254,7 +289,10 @@ fn try_scene(
     if all.len() < 2 || conflict_mass < 0.25 {
         return None;
     }
-    let drawn = &all[draw_rng.weighted(&all.iter().map(|o| o.probability).collect::<Vec<_>>())];
+    let mut drawn = &all[draw_rng.weighted(&all.iter().map(|o| o.probability).collect::<Vec<_>>())];
+    if let Some(name) = outcome {
+        drawn = all.iter().find(|o| o.name == name)?;
+    }
     // Everything after the draw uses a stream of its own, so that the context traffic is
     // the same whichever outcome was drawn.
     let mut context_rng = rng.clone();
@@ -262,20 +300,32 @@ fn try_scene(
     let route_of = |k: usize, o: &Outcome| players[k].routes[o.routes[k]].0;
 
     let ids = distinct_ids(rng, 2 + cfg.max_other_vehicles + cfg.max_pedestrians + 2);
-    let mut agents: Vec<Agent> = Vec::new();
-    let mut motions: Vec<(usize, Vec<MotionState>)> = Vec::new();
-    for k in 0..2 {
-        let mut motion = histories[k].clone();
-        motion.extend_from_slice(&drawn.motion[k][1..]);
-        let route = route_of(k, drawn);
-        let agent = Agent::on_path(ids[k], sizes[k], route.path(), &motion, rng);
-        if agent.valid.iter().any(|v| !v) {
-            // A target must stay on the map for the whole scene.
+    // Both targets driving an outcome, `None` where the scene cannot hold it: a target
+    // must stay on the map for the whole scene, and the realised boxes must not touch
+    // (the game's clash test is on lane centres).
+    let targets = |o: &Outcome, rng: &mut Rng| -> Option<(Vec<Agent>, Vec<Vec<MotionState>>)> {
+        let mut agents = Vec::new();
+        let mut motions = Vec::new();
+        for k in 0..2 {
+            let mut motion = histories[k].clone();
+            motion.extend_from_slice(&o.motion[k][1..]);
+            let agent = Agent::on_path(ids[k], sizes[k], route_of(k, o).path(), &motion, rng);
+            if agent.valid.iter().any(|v| !v) {
+                return None;
+            }
+            agents.push(agent);
+            motions.push(motion);
+        }
+        if (0..N_STEPS).any(|t| overlaps(&agents[0], &agents[1], t)) {
             return None;
         }
-        agents.push(agent);
-        motions.push((k, motion));
-    }
+        Some((agents, motions))
+    };
+    // Which outcomes this scene can hold, each built from the same stream the drawn one
+    // is: a drawn outcome it cannot hold sends the generator to another layout, so given
+    // this map and history the future is one of these.
+    let holds: Vec<bool> = all.iter().map(|o| targets(o, &mut rng.clone()).is_some()).collect();
+    let (mut agents, motions) = targets(drawn, rng)?;
     // Followers behind the targets, in their lanes.
     let mut next_id = 2;
     for k in 0..2 {
@@ -283,7 +333,7 @@ fn try_scene(
             continue;
         }
         let route = route_of(k, drawn);
-        let lead = &motions[k].1;
+        let lead = &motions[k];
         let size = vehicle_size(rng);
         let gap = lead[0].v * rng.range(1.2, 2.5) + 6.0;
         let start_s = lead[0].s - sizes[k][0] / 2.0 - size[0] / 2.0 - gap;
@@ -313,21 +363,20 @@ fn try_scene(
         agents.push(Agent::on_path(ids[next_id], size, route.path(), &motion, rng));
         next_id += 1;
     }
-    // The clash test of the game is on lane centres; the realised boxes must not touch either.
-    if (0..N_STEPS).any(|t| overlaps(&agents[0], &agents[1], t)) {
-        return None;
-    }
     add_other_traffic(&layout, cfg, rng, &ids, &mut next_id, &mut agents, [app_a, app_b]);
     drop_colliding_context(&mut agents);
 
     let labels_routes = |o: &Outcome| -> BTreeMap<String, String> {
         (0..2).map(|k| (ids[k].to_string(), route_of(k, o).maneuver.name().to_string())).collect()
     };
+    let held_mass: f64 = all.iter().zip(&holds).filter(|(_, h)| **h).map(|(o, _)| o.probability).sum();
     let records: Vec<OutcomeRecord> = all
         .iter()
-        .map(|o| OutcomeRecord {
+        .zip(&holds)
+        .filter(|(_, h)| **h)
+        .map(|(o, _)| OutcomeRecord {
             name: o.name.clone(),
-            probability: o.probability,
+            probability: o.probability / held_mass,
             first: o.first.map(|f| ids[f]),
             routes: labels_routes(o),
             lanes: (0..2).map(|k| (ids[k].to_string(), route_of(k, o).lanes.clone())).collect(),

@@ -180,7 +180,7 @@ mod tests {
             assert_eq!((none.recall, none.weighted_recall), (0.0, 0.0));
         }
         // The realised-class classifier recovers the drawn class from the true future in
-        // about 94 % of scenes (crates/sim tests); rare drawn outcomes (< 0.05) are not counted.
+        // 599 of 600 scenes (crates/sim tests); rare drawn outcomes (< 0.05) are not counted.
         assert!(covered >= 15, "the logged future covered an outcome in {covered} of 20 scenes");
     }
 
