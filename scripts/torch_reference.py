@@ -19,6 +19,11 @@ RUN/checkpoint/weights.safetensors, RUN/checkpoint/config.json and the batch fil
     torch_reference.py time --run RUN --batch BATCH --threads T --repeats R
         median forward (no grad) and training step (forward, loss, backward, AdamW) in
         ms, peak RSS; the last line is one JSON object.
+    torch_reference.py flops --run RUN --batch BATCH
+        floating-point operations of one forward and one training step (forward, loss,
+        backward) on the batch, as torch.utils.flop_counter counts them: matrix
+        products and attention only (2 per multiply-add), no element-wise work; the
+        last line is one JSON object.
     torch_reference.py selftest [--preset tiny|small]
         random weights and inputs of a preset's shapes: shapes, a finite loss, every
         variable's gradient (and a float64 finite-difference probe of a few).
@@ -798,6 +803,15 @@ def float64_gradients(model, inp, targets, m, lc):
 # time
 # ---------------------------------------------------------------------------
 
+def backward(model, inp, targets, lc):
+    """Forward, the total loss and its backward pass, the parameters' gradients set afresh."""
+    out = model(inp)
+    total, _, _ = total_loss(out, targets, lc)
+    for p in model.parameters():
+        p.grad = None
+    total.backward()
+
+
 def cmd_time(args):
     global CANDLE_OPS
     CANDLE_OPS = args.candle_ops
@@ -811,11 +825,7 @@ def cmd_time(args):
             model(inp)
 
     def train_step():
-        out = model(inp)
-        total, _, _ = total_loss(out, targets, lc)
-        for p in model.parameters():
-            p.grad = None
-        total.backward()
+        backward(model, inp, targets, lc)
         opt.step(learning_rate_at(optim, step0 + opt.step_count + 1), optim["grad_clip"])
 
     results = {}
@@ -837,13 +847,34 @@ def cmd_time(args):
     return 0
 
 
+def cmd_flops(args):
+    from torch.utils.flop_counter import FlopCounterMode
+    model, m, lc, optim, inp, targets, _, meta = load_run(args.run, args.batch)
+
+    def counted(fn):
+        counter = FlopCounterMode(display=False)
+        with counter:
+            fn()
+        return counter.get_total_flops()
+
+    def forward():
+        with torch.no_grad():
+            model(inp)
+
+    fwd, step = counted(forward), counted(lambda: backward(model, inp, targets, lc))
+    scenes = inp["agents"].shape[0] // 2
+    print(f"{scenes} scenes: forward {fwd / 1e9:.3f} GFLOP, training step (forward, loss, backward) {step / 1e9:.3f} GFLOP")
+    print(json.dumps({"fwd_gflop": round(fwd / 1e9, 4), "step_gflop": round(step / 1e9, 4), "scenes": scenes}))
+    return 0
+
+
 # ---------------------------------------------------------------------------
 # selftest (random weights and inputs; no Rust files needed)
 # ---------------------------------------------------------------------------
 
 PRESETS = {
     "tiny": dict(agents=16, segments=48, hidden=64, map_hidden=64, n_heads=4, encoder_layers=2, attention="dense",
-                 fusion_hidden=128, decoder_layers=1, n_queries=16, dense_future=False),
+                 fusion_hidden=128, decoder_layers=2, n_queries=16, dense_future=False),
     "small": dict(agents=32, segments=128, hidden=128, map_hidden=128, n_heads=4, encoder_layers=4,
                   attention={"local": {"k": 16}}, fusion_hidden=256, decoder_layers=2, n_queries=32, dense_future=True),
 }
@@ -986,6 +1017,9 @@ def main():
     t.add_argument("--repeats", type=int, default=20)
     t.add_argument("--warmup", type=int, default=3)
     t.add_argument("--candle-ops", action="store_true", help="time candle's relu / max conventions (as check)")
+    f = sub.add_parser("flops", help="count the matrix products' floating-point operations")
+    f.add_argument("--run", required=True)
+    f.add_argument("--batch", required=True)
     s = sub.add_parser("selftest", help="random weights and inputs of a preset's shapes")
     s.add_argument("--preset", choices=sorted(PRESETS), default="tiny")
     s.add_argument("--scenes", type=int, default=2)
@@ -994,7 +1028,7 @@ def main():
     s.add_argument("--fd-eps", type=float, default=1e-6, help="finite-difference step (float64)")
     args = ap.parse_args()
     torch.set_default_dtype(torch.float32)
-    sys.exit({"check": cmd_check, "time": cmd_time, "selftest": cmd_selftest}[args.cmd](args))
+    sys.exit({"check": cmd_check, "time": cmd_time, "flops": cmd_flops, "selftest": cmd_selftest}[args.cmd](args))
 
 
 if __name__ == "__main__":

@@ -374,7 +374,8 @@ fn the_gpu_follows_the_cpu() {
 /// chosen per layer by the nearest prediction and fixed anchors, the same run failed:
 /// validation minADE 4.39 m at the old learning rate 1e-3 and 3.48 m at 3e-3, against
 /// cv-braking's 3.19 m; the recipe of 2026-12-18 reached 2.62 m (release build), that of
-/// 2026-12-24 2.74 m without the weight average and 2.52 m with it.
+/// 2026-12-24 2.74 m without the weight average and 2.52 m with it, 2.24 m with the
+/// preset's second decoder layer before the final one (the same day).
 const GUARD_TRAIN_SCENES: u32 = 600;
 const GUARD_VAL_SCENES: u32 = 60;
 const GUARD_STEPS: usize = 900;

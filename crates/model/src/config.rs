@@ -164,7 +164,7 @@ impl ModelConfig {
                 encoder_layers: 2,
                 attention: Attention::Dense,
                 fusion_hidden: 128,
-                decoder_layers: 1,
+                decoder_layers: 2,
                 n_queries: 16,
                 dense_future: false,
                 decoder: DecoderRecipe::default(),

@@ -80,22 +80,10 @@ fn ground_truth_realises_the_drawn_outcome() {
         let scene = generate_scene(&SimConfig::default(), 77, index).unwrap();
         let l = &scene.labels;
         let s = &scene.scenario;
-        let track = |id: i32| s.tracks.iter().find(|t| t.id == id).unwrap();
-        let future =
-            |id: i32| -> Vec<f32> { track(id).states[11..].iter().flat_map(|st| [st.x as f32, st.y as f32]).collect() };
-        let (fa, fb) = (future(l.target_ids[0]), future(l.target_ids[1]));
-        let drawn = l.outcomes.iter().find(|o| o.name == l.outcome).unwrap();
+        let [fa, fb] = futures(s, l.target_ids);
         let classes = outcome_classes(l);
         assert!((classes.iter().map(|(_, p)| p).sum::<f64>() - 1.0).abs() < 1e-9);
-        let want = classes
-            .iter()
-            .map(|(c, _)| c)
-            .find(|c| {
-                c.lanes[0] == drawn.lanes[&l.target_ids[0].to_string()]
-                    && c.lanes[1] == drawn.lanes[&l.target_ids[1].to_string()]
-                    && c.first == drawn.first.map(|id| usize::from(id == l.target_ids[1]))
-            })
-            .unwrap();
+        let want = &class_of(l, &l.outcome);
         let got = realised_classes(l, s, [&fa, &fb], 0.1);
         total += 1;
         if got.contains(want) {

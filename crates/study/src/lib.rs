@@ -24,7 +24,7 @@ use nashformer_model::{intention_points, ModelConfig};
 use nashformer_sampling::Sampler;
 use nashformer_sim::{generate, GenerateOptions, SimConfig};
 
-use nashformer_train::config::{GameConfig, TrainConfig};
+use nashformer_train::config::{GameConfig, TrainConfig, DEFAULT_CANDIDATE_LAYERS};
 use nashformer_train::data::{tfrecord_files, Dataset};
 use nashformer_train::evaluation::{self, BenchmarkLabels, EvalReport, EvalSettings, SceneDetail};
 use nashformer_train::game::GameModule;
@@ -162,6 +162,7 @@ fn predictor_config(plan: &Plan, points: &[[f32; 4]], utility: &Path, gamma: f64
         kernel: Default::default(),
         min_mass: plan.min_mass,
         score_every: 1,
+        candidate_layers: DEFAULT_CANDIDATE_LAYERS,
     });
     Ok(cfg)
 }
@@ -407,6 +408,7 @@ fn evaluate_models(
         kernel: Default::default(),
         min_mass: plan.min_mass,
         score_every: 1,
+        candidate_layers: DEFAULT_CANDIDATE_LAYERS,
     };
     let game = GameModule::load(&game_cfg)?;
     let keep: Vec<usize> = (0..test.len().min(40)).collect();

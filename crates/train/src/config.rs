@@ -164,7 +164,17 @@ pub struct GameConfig {
     /// training: docs/game.md measures 5 against 1.
     #[serde(default = "one")]
     pub score_every: usize,
+    /// How many of the decoder's earlier layers (those before the final one, counted back
+    /// from it) give Mean Shift its candidates: [`DEFAULT_CANDIDATE_LAYERS`] for new
+    /// configs, the layer just before the final one; 0 takes every earlier layer. A config
+    /// without the key (written before it existed) reads 0, as it was trained.
+    #[serde(default)]
+    pub candidate_layers: usize,
 }
+
+/// [`GameConfig::candidate_layers`] of new configs: the last layer before the final one,
+/// so that Mean Shift scores K candidates a scene however deep the decoder (docs/game.md).
+pub const DEFAULT_CANDIDATE_LAYERS: usize = 1;
 
 fn one() -> usize {
     1
@@ -185,7 +195,8 @@ fn literal_rho() -> f32 {
 impl GameConfig {
     /// The coverage loss with the frozen utility model in `utility` and the defaults:
     /// [`DEFAULT_GAMMA`], [`DEFAULT_BANDWIDTH`], [`DEFAULT_RHO`], standardized advantages,
-    /// eq. 12's window weights, [`DEFAULT_MIN_MASS`], every step scored.
+    /// eq. 12's window weights, [`DEFAULT_MIN_MASS`], every step scored, the candidates of
+    /// [`DEFAULT_CANDIDATE_LAYERS`] layer(s).
     pub fn new(utility: impl Into<std::path::PathBuf>) -> Self {
         Self {
             utility: utility.into(),
@@ -196,6 +207,7 @@ impl GameConfig {
             kernel: Default::default(),
             min_mass: DEFAULT_MIN_MASS,
             score_every: 1,
+            candidate_layers: DEFAULT_CANDIDATE_LAYERS,
         }
     }
 
@@ -329,10 +341,11 @@ mod tests {
         let game: GameConfig = serde_json::from_str(r#"{"utility": "u"}"#).unwrap();
         // Every mode kept and eq. 14's rho: a config written before `min_mass` existed (and
         // before rho's default changed) reads as it trained.
-        assert_eq!(game, GameConfig { min_mass: 0.0, rho: LITERAL_RHO, ..GameConfig::new("u") });
+        assert_eq!(game, GameConfig { min_mass: 0.0, rho: LITERAL_RHO, candidate_layers: 0, ..GameConfig::new("u") });
         assert_eq!((game.gamma, game.bandwidth, game.rho), (DEFAULT_GAMMA, DEFAULT_BANDWIDTH, LITERAL_RHO));
         assert_eq!(GameConfig::new("u").rho, DEFAULT_RHO);
         assert_eq!(GameConfig::new("u").min_mass, DEFAULT_MIN_MASS);
         assert_eq!((game.score_every, GameConfig::new("u").score_every), (1, 1));
+        assert_eq!(GameConfig::new("u").candidate_layers, DEFAULT_CANDIDATE_LAYERS);
     }
 }

@@ -118,8 +118,7 @@ impl GameModule {
         scenes: &[(&Scenario, [usize; 2])],
     ) -> anyhow::Result<(Tensor, f64)> {
         let mut n_modes = 0usize;
-        let n = out.layers.len();
-        let earlier = if n > 1 { &out.layers[..n - 1] } else { &out.layers[..] };
+        let earlier = candidate_layers(&out.layers, self.cfg.candidate_layers);
         let final_layer = out.prediction();
         let per_layer: Vec<Vec<Vec<JointPath>>> =
             earlier.iter().map(|l| world_paths(batch, &l.trajectories)).collect::<anyhow::Result<_>>()?;
@@ -150,5 +149,34 @@ impl GameModule {
         }
         let loss = coverage_loss(&final_layer.logits, &labels, &targets, PredictedHistogram::SummedProbabilities)?;
         Ok((loss, n_modes as f64 / scenes.len().max(1) as f64))
+    }
+}
+
+/// The layers whose outputs are Mean Shift's candidates: the last `n` of those before the
+/// final one (every one of them for `n = 0` or more than there are), or the final layer
+/// of a decoder that has no other.
+pub fn candidate_layers<T>(layers: &[T], n: usize) -> &[T] {
+    let earlier = layers.len().saturating_sub(1);
+    if earlier == 0 {
+        return layers;
+    }
+    let take = if n == 0 { earlier } else { n.min(earlier) };
+    &layers[earlier - take..earlier]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::candidate_layers;
+
+    #[test]
+    fn candidates_come_from_the_layers_before_the_final_one() {
+        let layers = [0, 1, 2, 3];
+        assert_eq!(candidate_layers(&layers, 1), &[2]);
+        assert_eq!(candidate_layers(&layers, 2), &[1, 2]);
+        assert_eq!(candidate_layers(&layers, 0), &[0, 1, 2]);
+        assert_eq!(candidate_layers(&layers, 9), &[0, 1, 2]);
+        // A decoder of one layer scores its final layer's outputs.
+        assert_eq!(candidate_layers(&layers[..1], 1), &[0]);
+        assert_eq!(candidate_layers(&layers[..2], 0), &[0]);
     }
 }
