@@ -88,6 +88,11 @@ fn quick_demo_writes_every_row_column_and_picture() {
     }
     assert!(report["baseline_fit"]["n_fit_scenes"].as_u64().unwrap() > 0);
     assert!(report["baseline_margins"][0]["ratio"].as_f64().is_some_and(f64::is_finite));
+    // The benchmark's ceiling on the same scenes: its most probable outcomes, exactly.
+    let ceiling = &report["ceiling"];
+    assert_eq!(ceiling["n_scenes"].as_u64(), Some(n_test), "{ceiling}");
+    assert!(ceiling["miss_rate"].as_f64().is_some_and(|m| m <= 0.1), "{ceiling}");
+    assert!(ceiling["weighted_recall"].as_f64().is_some_and(|r| r >= 0.9), "{ceiling}");
 
     let md = std::fs::read_to_string(&report_md).unwrap();
     assert!(md.contains("## Baselines"), "{md}");
@@ -95,6 +100,7 @@ fn quick_demo_writes_every_row_column_and_picture() {
         assert!(md.contains(row), "report.md's baselines table has {row}");
     }
     assert!(md.contains("base predictor (NMS 2.5 m) minADE = "), "{md}");
+    assert!(md.contains("| the benchmark's ceiling: its 6 most probable outcomes, exactly |"), "{md}");
     assert!(md.contains("| baselines |"), "the Stages table times the baselines");
     // The equilibria against the true outcomes, each model's K samples beside them (32 each).
     for model in ["base", "game"] {

@@ -1,7 +1,8 @@
 //! The study's baselines stage and its report section: `cv`, `cv-braking` and
 //! `lane-templates` (templates fitted on the training split's logged futures, no labels)
 //! scored on the test scenes the models are scored on, and their rows beside both models'
-//! under NMS (2.5 m).
+//! under NMS (2.5 m); below them the benchmark's ceiling (`evaluation::ceiling`: its most
+//! probable outcomes, exactly), which no predictor is expected to reach.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -12,8 +13,10 @@ use serde::Serialize;
 
 use super::report::{fmt, value, Row};
 use super::{StudyResults, MODELS};
+use nashformer_sim::SimConfig;
 use nashformer_train::data::Dataset;
 use nashformer_train::evaluation::baselines::{load_scenarios, score_all, table, BaselineScore};
+use nashformer_train::evaluation::ceiling::{score_ceiling, CeilingScore};
 
 /// The sampling method the models' rows beside the baselines use.
 pub const COMPARED_SAMPLER: &str = "NMS 2.5";
@@ -30,6 +33,8 @@ pub struct StudyBaselines {
     pub n_fit_scenes: usize,
     /// Training scenes the fit skipped (no target pair, or no logged future of both).
     pub n_fit_skipped: usize,
+    /// The benchmark's ceiling on the same test scenes, 6 modes a scene.
+    pub ceiling: CeilingScore,
 }
 
 /// How a model's minADE compares with the best baseline's.
@@ -50,8 +55,14 @@ pub struct Margin {
 }
 
 /// Fits the lane templates on the scenarios of `train_dir` (writing them to
-/// `templates_path`) and scores every baseline on the scenes of `test`.
-pub fn run(train_dir: &Path, test: &Dataset, templates_path: &Path) -> anyhow::Result<StudyBaselines> {
+/// `templates_path`) and scores every baseline on the scenes of `test`, and the ceiling on
+/// the same scenes (`test_split`: the seed and scene count it was generated with).
+pub fn run(
+    train_dir: &Path,
+    test: &Dataset,
+    test_split: (u64, u64),
+    templates_path: &Path,
+) -> anyhow::Result<StudyBaselines> {
     let train = load_scenarios(&[train_dir.to_path_buf()])?;
     let templates = fit_templates(&train, &LaneTemplateParams::default())
         .with_context(|| format!("fitting the lane templates on {}", train_dir.display()))?;
@@ -70,7 +81,25 @@ pub fn run(train_dir: &Path, test: &Dataset, templates_path: &Path) -> anyhow::R
         );
     }
     eprint!("{}", table(&scores));
-    Ok(StudyBaselines { scores, n_fit_scenes: templates.n_fit_scenes, n_fit_skipped: templates.n_skipped_scenes })
+    let ceiling = score_ceiling(&SimConfig::default(), test_split.0, test_split.1, 6)?;
+    if ceiling.n_scenes != test.len() {
+        bail!(
+            "the ceiling scored {} test scenes, the models {}: they must be the same scenes",
+            ceiling.n_scenes,
+            test.len()
+        );
+    }
+    eprintln!(
+        "the benchmark's ceiling (its 6 most probable outcomes): minADE {} miss rate {}",
+        fmt(ceiling.min_ade.map(f64::from)),
+        fmt(ceiling.miss_rate.map(f64::from))
+    );
+    Ok(StudyBaselines {
+        scores,
+        n_fit_scenes: templates.n_fit_scenes,
+        n_fit_skipped: templates.n_skipped_scenes,
+        ceiling,
+    })
 }
 
 /// Model `m`'s minADE, minFDE, miss rate and mAP under [`COMPARED_SAMPLER`]: its table
@@ -142,6 +171,16 @@ pub fn section(results: &StudyResults, rows: &[Row]) -> String {
         let name = if *model == "game" { "game-aware" } else { model };
         let _ = writeln!(md, "| {name} ({COMPARED_SAMPLER}{seeds}) | {ade} | {fde} | {miss} | {map} |");
     }
+    let c = &b.ceiling;
+    let _ = writeln!(
+        md,
+        "| the benchmark's ceiling: its {} most probable outcomes, exactly | {} | {} | {} | {} |",
+        c.n_modes,
+        f(c.min_ade),
+        f(c.min_fde),
+        f(c.miss_rate),
+        f(c.map)
+    );
     let margins = margins(results, rows);
     let ratio = |m: &Margin| m.ratio.map_or("-".to_string(), |r| format!("{r:.2}"));
     if let [base, game] = margins.as_slice() {
@@ -153,5 +192,12 @@ pub fn section(results: &StudyResults, rows: &[Row]) -> String {
             ratio(game)
         );
     }
+    let _ = writeln!(
+        md,
+        "The ceiling is not a predictor: it reads the generator's hidden state (each driver's desired speed, the \
+         game's outcomes), which a predictor must infer from 1.1 s of history, so it bounds the models from above \
+         (its weighted outcome recall {}; docs/results.md).\n",
+        fmt(c.weighted_recall)
+    );
     md
 }

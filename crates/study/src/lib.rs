@@ -465,8 +465,11 @@ pub fn run(plan: &Plan, dir: &Path) -> anyhow::Result<PathBuf> {
     let (test, reports, details, seed_reports) =
         evaluate_models(plan, dir, &splits, &model_cfg, &utility_model, &mut stages)?;
 
-    let t = stages.start("the baselines on the test split (lane templates fitted on the training split)");
-    let baselines = baselines::run(&splits.train, &test, &dir.join(baselines::TEMPLATES_FILE))?;
+    let t = stages.start(
+        "the baselines on the test split (lane templates fitted on the training split) and the benchmark's ceiling",
+    );
+    let test_split = (plan.seed + 2, plan.test_scenes);
+    let baselines = baselines::run(&splits.train, &test, test_split, &dir.join(baselines::TEMPLATES_FILE))?;
     stages.finish("baselines", t, false);
 
     let t = stages.start("the report and pictures");

@@ -664,6 +664,7 @@ fn report_json(
         "claims": claims,
         "evaluations": evaluations,
         "baselines": results.baselines.scores,
+        "ceiling": results.baselines.ceiling,
         "baseline_fit": { "split": "train", "n_fit_scenes": results.baselines.n_fit_scenes,
                           "n_skipped": results.baselines.n_fit_skipped },
         "baseline_margins": baselines::margins(results, rows),

@@ -5,6 +5,7 @@
 //! the number of chosen samples (the paper's Fig. 5).
 
 pub mod baselines;
+pub mod ceiling;
 pub mod labels;
 pub mod predictions;
 pub mod run;
