@@ -7,8 +7,8 @@
 //!   passes the conflict point first, how the other yields, route choice) realised as
 //!   trajectories, their payoffs (progress, comfort, safety margin, right of way), and a
 //!   Boltzmann draw; context traffic around.
-//! - [`realised_classes`]: which ground-truth outcomes (routes and order) a predicted
-//!   joint sample realises, for outcome recall.
+//! - [`OutcomeMatcher`] ([`realised_classes`] for one sample): which ground-truth outcomes
+//!   (routes and order) a predicted joint sample realises, for outcome recall.
 //! - [`generate`]: many scenes in parallel into WOMD TFRecord shards, `labels.jsonl` and
 //!   `manifest.json`.
 //!
@@ -36,7 +36,7 @@ pub use config::SimConfig;
 pub use error::Error;
 pub use generate::{generate, GenerateOptions, GenerateSummary, Manifest};
 pub use layout::LayoutKind;
-pub use recall::{lane_polylines, outcome_classes, realised_classes, OutcomeClass, ROUTE_TOLERANCE_M};
+pub use recall::{lane_polylines, outcome_classes, realised_classes, OutcomeClass, OutcomeMatcher, ROUTE_TOLERANCE_M};
 pub use scene::{
     generate_scene, generate_scene_as, generate_scene_with_draw, GeneratedScene, InteractionLabels, OutcomeRecord,
     SceneLabels, N_HISTORY, N_STEPS,

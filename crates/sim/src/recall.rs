@@ -7,7 +7,9 @@
 //! left the approach shared by several routes is consistent with all of them. Who passes
 //! first is read along the routes: where the two routes' centrelines first meet (the
 //! conflict point, as the generator's game finds it), and which target's path reaches that
-//! point's arc length first; a target that never does within the horizon passes second.
+//! point's arc length first (after the horizon, at its last speed along the route).
+//! [`OutcomeMatcher`] holds what this needs of a scene (its classes, each route's lanes and
+//! centreline, each ordered route pair's conflict point), computed once for all its samples.
 
 use nashformer_metrics::coverage::{yield_label, InteractionConfig, YieldLabel};
 use nashformer_scene::{MapFeatureKind, Scenario};
@@ -58,9 +60,8 @@ pub fn lane_polylines(scenario: &Scenario, lanes: &[i64]) -> Vec<Vec<[f32; 2]>> 
         .collect()
 }
 
-/// Whether every point of `path` (`[T, 2]`) is within `tolerance` of the polylines of `lanes`.
-fn on_lanes(scenario: &Scenario, lanes: &[i64], path: &[f32], tolerance: f32) -> bool {
-    let polylines = lane_polylines(scenario, lanes);
+/// Whether every point of `path` (`[T, 2]`) is within `tolerance` of `polylines`.
+fn on_lanes(polylines: &[Vec<[f32; 2]>], path: &[f32], tolerance: f32) -> bool {
     let t2 = tolerance * tolerance;
     path.chunks_exact(2)
         .all(|p| polylines.iter().any(|line| line.iter().any(|q| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) < t2)))
@@ -74,8 +75,8 @@ struct Centreline {
 }
 
 impl Centreline {
-    fn new(scenario: &Scenario, lanes: &[i64]) -> Self {
-        let points: Vec<[f32; 2]> = lane_polylines(scenario, lanes).into_iter().flatten().collect();
+    fn new(polylines: &[Vec<[f32; 2]>]) -> Self {
+        let points: Vec<[f32; 2]> = polylines.iter().flatten().copied().collect();
         let mut s = Vec::with_capacity(points.len());
         let mut total = 0.0f32;
         for (i, p) in points.iter().enumerate() {
@@ -138,7 +139,7 @@ fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
 
 /// Routes whose centrelines come this close (m) share a conflict point (the generator's
 /// game uses the same radius on its paths).
-pub const CONFLICT_RADIUS_M: f32 = 1.0;
+const CONFLICT_RADIUS_M: f32 = 1.0;
 
 /// How far (m) around the conflict point a path's points are projected to find when it
 /// gets there.
@@ -158,13 +159,11 @@ fn conflict_point(a: &Centreline, b: &Centreline) -> Option<(f32, f32)> {
     })
 }
 
-/// Which target (0 or 1) passes the conflict point of its route `lanes` first along its
-/// path (`[T, 2]` flat each, `dt` s apart): the one that reaches it earlier (ties: 0;
-/// beyond the horizon at its last speed), or the only one that reaches it. `None` when
-/// the routes do not meet or neither path gets there.
-fn first_along_routes(scenario: &Scenario, lanes: &[Vec<i64>; 2], paths: [&[f32]; 2], dt: f32) -> Option<usize> {
-    let routes = [Centreline::new(scenario, &lanes[0]), Centreline::new(scenario, &lanes[1])];
-    let at = conflict_point(&routes[0], &routes[1])?;
+/// Which target (0 or 1) passes first the conflict point at arc lengths `at` of their
+/// routes along its path (`[T, 2]` flat each, `dt` s apart): the one that reaches it
+/// earlier (ties: 0; beyond the horizon at its last speed), or the only one that reaches
+/// it. `None` when neither path gets there.
+fn first_at(routes: [&Centreline; 2], at: (f32, f32), paths: [&[f32]; 2], dt: f32) -> Option<usize> {
     match (routes[0].arrival(at.0, paths[0], dt), routes[1].arrival(at.1, paths[1], dt)) {
         (Some(a), Some(b)) => Some(usize::from(b < a)),
         (Some(_), None) => Some(0),
@@ -173,60 +172,100 @@ fn first_along_routes(scenario: &Scenario, lanes: &[Vec<i64>; 2], paths: [&[f32]
     }
 }
 
-/// The classes a predicted joint sample is consistent with.
-///
-/// `futures`: each target's predicted positions `[T, 2]` in the scenario's world frame,
-/// `dt` s apart, from the step after the current one. A class needs both targets on its
-/// routes' lanes (within [`ROUTE_TOLERANCE_M`] at every point) and, where the scene's
-/// outcomes give those routes an order, the same target first along them
-/// (`first_along_routes`; where the routes' centrelines do not meet, the post-hoc yield
-/// labeler's order); route pairs that never conflict have one class whatever the order.
-pub fn realised_classes(labels: &SceneLabels, scenario: &Scenario, futures: [&[f32]; 2], dt: f32) -> Vec<OutcomeClass> {
-    let classes = outcome_classes(labels);
-    let mut labelled: Option<Option<usize>> = None;
-    let mut yield_order = || -> Option<usize> {
-        *labelled.get_or_insert_with(|| match yield_label(futures[0], futures[1], dt, &InteractionConfig::default()) {
-            YieldLabel::SecondYields => Some(0),
-            YieldLabel::FirstYields => Some(1),
-            YieldLabel::NoConflict => None,
-        })
-    };
-    let mut on_route: Vec<(usize, Vec<i64>, bool)> = Vec::new();
-    let mut consistent = |k: usize, lanes: &Vec<i64>| -> bool {
-        if let Some((_, _, v)) = on_route.iter().find(|(kk, l, _)| *kk == k && l == lanes) {
-            return *v;
-        }
-        let v = on_lanes(scenario, lanes, futures[k], ROUTE_TOLERANCE_M);
-        on_route.push((k, lanes.clone(), v));
-        v
-    };
-    let mut orders: Vec<([Vec<i64>; 2], Option<usize>)> = Vec::new();
-    let mut out = Vec::new();
-    for (class, _) in &classes {
-        if !(consistent(0, &class.lanes[0]) && consistent(1, &class.lanes[1])) {
-            continue;
-        }
-        let conflicting = classes.iter().any(|(c, _)| c.lanes == class.lanes && c.first.is_some());
-        if !conflicting {
-            out.push(class.clone());
-            continue;
-        }
-        let first = match orders.iter().find(|(l, _)| *l == class.lanes) {
-            Some((_, first)) => *first,
-            None => {
-                let routes = [Centreline::new(scenario, &class.lanes[0]), Centreline::new(scenario, &class.lanes[1])];
-                let first = if conflict_point(&routes[0], &routes[1]).is_some() {
-                    first_along_routes(scenario, &class.lanes, futures, dt)
-                } else {
-                    yield_order()
-                };
-                orders.push((class.lanes.clone(), first));
-                first
+/// A scene's outcome classes and what matching a predicted joint sample against them
+/// needs, computed once for all of the scene's samples.
+pub struct OutcomeMatcher {
+    classes: Vec<(OutcomeClass, f64)>,
+    /// Each distinct route of the classes (lane ids): its lanes' polylines and centreline.
+    routes: Vec<(Vec<i64>, Vec<Vec<[f32; 2]>>, Centreline)>,
+    /// Each route pair (indices into `routes`) some class of which has an order, with
+    /// where their centrelines meet (`None`: they do not).
+    ordered: Vec<([usize; 2], Option<(f32, f32)>)>,
+}
+
+impl OutcomeMatcher {
+    /// The matcher of a scene's labels on its map.
+    pub fn new(labels: &SceneLabels, scenario: &Scenario) -> Self {
+        let classes = outcome_classes(labels);
+        let mut routes: Vec<(Vec<i64>, Vec<Vec<[f32; 2]>>, Centreline)> = Vec::new();
+        let mut index = |lanes: &Vec<i64>| -> usize {
+            if let Some(i) = routes.iter().position(|(l, _, _)| l == lanes) {
+                return i;
             }
+            let polylines = lane_polylines(scenario, lanes);
+            let centreline = Centreline::new(&polylines);
+            routes.push((lanes.clone(), polylines, centreline));
+            routes.len() - 1
         };
-        if class.first == first {
-            out.push(class.clone());
+        let pairs: Vec<([usize; 2], bool)> =
+            classes.iter().map(|(c, _)| ([index(&c.lanes[0]), index(&c.lanes[1])], c.first.is_some())).collect();
+        let mut ordered: Vec<([usize; 2], Option<(f32, f32)>)> = Vec::new();
+        for (pair, has_order) in pairs {
+            if has_order && !ordered.iter().any(|(p, _)| *p == pair) {
+                ordered.push((pair, conflict_point(&routes[pair[0]].2, &routes[pair[1]].2)));
+            }
         }
+        Self { classes, routes, ordered }
     }
-    out
+
+    /// The scene's classes with their probabilities ([`outcome_classes`]).
+    pub fn classes(&self) -> &[(OutcomeClass, f64)] {
+        &self.classes
+    }
+
+    /// The classes a predicted joint sample is consistent with.
+    ///
+    /// `futures`: each target's predicted positions `[T, 2]` in the scenario's world
+    /// frame, `dt` s apart, from the step after the current one. A class needs both targets
+    /// on its routes' lanes (within [`ROUTE_TOLERANCE_M`] at every point) and, where the
+    /// scene's outcomes give those routes an order, the same target first along them
+    /// (where the routes' centrelines do not meet, the post-hoc yield labeler's order);
+    /// route pairs that never conflict have one class whatever the order.
+    pub fn realised(&self, futures: [&[f32]; 2], dt: f32) -> Vec<OutcomeClass> {
+        let route = |lanes: &Vec<i64>| self.routes.iter().position(|(l, _, _)| l == lanes).expect("a class's route");
+        let mut on_route: Vec<(usize, usize, bool)> = Vec::new();
+        let mut consistent = |k: usize, r: usize| -> bool {
+            if let Some((_, _, v)) = on_route.iter().find(|(kk, rr, _)| *kk == k && *rr == r) {
+                return *v;
+            }
+            let v = on_lanes(&self.routes[r].1, futures[k], ROUTE_TOLERANCE_M);
+            on_route.push((k, r, v));
+            v
+        };
+        let mut labelled: Option<Option<usize>> = None;
+        let mut yield_order = || -> Option<usize> {
+            *labelled.get_or_insert_with(|| {
+                match yield_label(futures[0], futures[1], dt, &InteractionConfig::default()) {
+                    YieldLabel::SecondYields => Some(0),
+                    YieldLabel::FirstYields => Some(1),
+                    YieldLabel::NoConflict => None,
+                }
+            })
+        };
+        let mut out = Vec::new();
+        for (class, _) in &self.classes {
+            let pair = [route(&class.lanes[0]), route(&class.lanes[1])];
+            if !(consistent(0, pair[0]) && consistent(1, pair[1])) {
+                continue;
+            }
+            let first = match self.ordered.iter().find(|(p, _)| *p == pair) {
+                None => {
+                    out.push(class.clone());
+                    continue;
+                }
+                Some((_, Some(at))) => first_at([&self.routes[pair[0]].2, &self.routes[pair[1]].2], *at, futures, dt),
+                Some((_, None)) => yield_order(),
+            };
+            if class.first == first {
+                out.push(class.clone());
+            }
+        }
+        out
+    }
+}
+
+/// The classes a predicted joint sample is consistent with ([`OutcomeMatcher::realised`];
+/// a scene with many samples builds its matcher once instead).
+pub fn realised_classes(labels: &SceneLabels, scenario: &Scenario, futures: [&[f32]; 2], dt: f32) -> Vec<OutcomeClass> {
+    OutcomeMatcher::new(labels, scenario).realised(futures, dt)
 }

@@ -10,7 +10,7 @@ use nashformer_metrics::coverage::{
     equilibrium_outcomes, outcome_recall, EquilibriumOutcomes, OutcomeRecall, DEFAULT_MIN_OUTCOME_PROBABILITY,
 };
 use nashformer_scene::Scenario;
-use nashformer_sim::{outcome_classes, realised_classes, OutcomeClass, SceneLabels};
+use nashformer_sim::{OutcomeMatcher, SceneLabels};
 
 use crate::evaluation::predictions::JointPath;
 
@@ -68,33 +68,34 @@ impl BenchmarkLabels {
 
 /// A scene's outcome classes numbered (the ids the recall metrics read) with their
 /// probabilities, and which of them a joint path realises.
-struct Outcomes<'a> {
-    labels: &'a SceneLabels,
-    classes: Vec<(OutcomeClass, f64)>,
+struct Outcomes {
+    matcher: OutcomeMatcher,
 }
 
-impl<'a> Outcomes<'a> {
-    fn new(labels: &'a SceneLabels) -> Self {
-        Self { labels, classes: outcome_classes(labels) }
+impl Outcomes {
+    fn new(labels: &SceneLabels, scenario: &Scenario) -> Self {
+        Self { matcher: OutcomeMatcher::new(labels, scenario) }
     }
 
     /// Each class's id and probability.
     fn feasible(&self) -> Vec<(u32, f32)> {
-        self.classes.iter().enumerate().map(|(i, (_, p))| (i as u32, *p as f32)).collect()
+        self.matcher.classes().iter().enumerate().map(|(i, (_, p))| (i as u32, *p as f32)).collect()
     }
 
     /// The ids of the classes the joint path (each target's flat `[T, 2]` points) realises.
-    fn realised(&self, scenario: &Scenario, paths: [&[f32]; 2], dt: f32) -> Vec<u32> {
-        realised_classes(self.labels, scenario, paths, dt)
+    fn realised(&self, paths: [&[f32]; 2], dt: f32) -> Vec<u32> {
+        let classes = self.matcher.classes();
+        self.matcher
+            .realised(paths, dt)
             .into_iter()
-            .filter_map(|class| self.classes.iter().position(|(c, _)| *c == class).map(|i| i as u32))
+            .filter_map(|class| classes.iter().position(|(c, _)| *c == class).map(|i| i as u32))
             .collect()
     }
 
     /// [`Outcomes::realised`] of a joint sample at every future step.
-    fn realised_sample(&self, scenario: &Scenario, sample: &JointPath, dt: f32) -> Vec<u32> {
+    fn realised_sample(&self, sample: &JointPath, dt: f32) -> Vec<u32> {
         let flat = |path: &[[f32; 2]]| -> Vec<f32> { path.iter().flatten().copied().collect() };
-        self.realised(scenario, [&flat(&sample[0]), &flat(&sample[1])], dt)
+        self.realised([&flat(&sample[0]), &flat(&sample[1])], dt)
     }
 }
 
@@ -107,9 +108,9 @@ pub fn scene_recall(
     chosen: &[&JointPath],
     dt: f32,
 ) -> Option<OutcomeRecall> {
-    let outcomes = Outcomes::new(labels);
+    let outcomes = Outcomes::new(labels, scenario);
     let realised: Vec<Option<u32>> =
-        chosen.iter().flat_map(|sample| outcomes.realised_sample(scenario, sample, dt)).map(Some).collect();
+        chosen.iter().flat_map(|sample| outcomes.realised_sample(sample, dt)).map(Some).collect();
     outcome_recall(&outcomes.feasible(), &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
 }
 
@@ -124,12 +125,12 @@ pub fn scene_equilibria(
     n_steps: usize,
     dt: f32,
 ) -> Option<EquilibriumOutcomes> {
-    let outcomes = Outcomes::new(labels);
+    let outcomes = Outcomes::new(labels, scenario);
     let realised: Vec<Vec<u32>> = modes
         .iter()
         .map(|m| {
             let (a, b) = m.trajectory.split_at(n_steps * 2);
-            outcomes.realised(scenario, [a, b], dt)
+            outcomes.realised([a, b], dt)
         })
         .collect();
     equilibrium_outcomes(&outcomes.feasible(), &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
@@ -146,8 +147,8 @@ pub fn scene_samples(
     paths: &[JointPath],
     dt: f32,
 ) -> Option<EquilibriumOutcomes> {
-    let outcomes = Outcomes::new(labels);
-    let realised: Vec<Vec<u32>> = paths.iter().map(|p| outcomes.realised_sample(scenario, p, dt)).collect();
+    let outcomes = Outcomes::new(labels, scenario);
+    let realised: Vec<Vec<u32>> = paths.iter().map(|p| outcomes.realised_sample(p, dt)).collect();
     equilibrium_outcomes(&outcomes.feasible(), &realised, DEFAULT_MIN_OUTCOME_PROBABILITY)
 }
 
@@ -155,7 +156,7 @@ pub fn scene_samples(
 mod tests {
     use super::*;
     use nashformer_game::MeanShift;
-    use nashformer_sim::{generate_scene, generate_scene_with_draw, SimConfig};
+    use nashformer_sim::{generate_scene, generate_scene_with_draw, outcome_classes, realised_classes, SimConfig};
 
     /// Each target's logged future (the steps after the current one) as one joint sample.
     fn logged_future(scenario: &Scenario, target_ids: [i32; 2], shift: f32) -> JointPath {
