@@ -176,33 +176,45 @@ fn first_at(routes: [&Centreline; 2], at: (f32, f32), paths: [&[f32]; 2], dt: f3
 /// needs, computed once for all of the scene's samples.
 pub struct OutcomeMatcher {
     classes: Vec<(OutcomeClass, f64)>,
-    /// Each distinct route of the classes (lane ids): its lanes' polylines and centreline.
-    routes: Vec<(Vec<i64>, Vec<Vec<[f32; 2]>>, Centreline)>,
-    /// Each route pair (indices into `routes`) some class of which has an order, with
-    /// where their centrelines meet (`None`: they do not).
-    ordered: Vec<([usize; 2], Option<(f32, f32)>)>,
+    /// Each distinct route of the classes.
+    routes: Vec<Route>,
+    /// Each route pair some class of which has an order.
+    ordered: Vec<OrderedPair>,
+}
+
+/// A route of a scene's classes: its lane ids, their polylines and its centreline.
+struct Route {
+    lanes: Vec<i64>,
+    polylines: Vec<Vec<[f32; 2]>>,
+    centreline: Centreline,
+}
+
+/// A route pair (indices into [`OutcomeMatcher`]'s routes) whose outcomes have an order,
+/// and the arc lengths on each where their centrelines meet (`None`: they do not).
+struct OrderedPair {
+    routes: [usize; 2],
+    conflict: Option<(f32, f32)>,
 }
 
 impl OutcomeMatcher {
     /// The matcher of a scene's labels on its map.
     pub fn new(labels: &SceneLabels, scenario: &Scenario) -> Self {
         let classes = outcome_classes(labels);
-        let mut routes: Vec<(Vec<i64>, Vec<Vec<[f32; 2]>>, Centreline)> = Vec::new();
-        let mut index = |lanes: &Vec<i64>| -> usize {
-            if let Some(i) = routes.iter().position(|(l, _, _)| l == lanes) {
-                return i;
-            }
-            let polylines = lane_polylines(scenario, lanes);
-            let centreline = Centreline::new(&polylines);
-            routes.push((lanes.clone(), polylines, centreline));
-            routes.len() - 1
-        };
-        let pairs: Vec<([usize; 2], bool)> =
-            classes.iter().map(|(c, _)| ([index(&c.lanes[0]), index(&c.lanes[1])], c.first.is_some())).collect();
-        let mut ordered: Vec<([usize; 2], Option<(f32, f32)>)> = Vec::new();
-        for (pair, has_order) in pairs {
-            if has_order && !ordered.iter().any(|(p, _)| *p == pair) {
-                ordered.push((pair, conflict_point(&routes[pair[0]].2, &routes[pair[1]].2)));
+        let mut routes: Vec<Route> = Vec::new();
+        let mut ordered: Vec<OrderedPair> = Vec::new();
+        for (class, _) in &classes {
+            let pair = class.lanes.clone().map(|lanes| match routes.iter().position(|r| r.lanes == lanes) {
+                Some(i) => i,
+                None => {
+                    let polylines = lane_polylines(scenario, &lanes);
+                    let centreline = Centreline::new(&polylines);
+                    routes.push(Route { lanes, polylines, centreline });
+                    routes.len() - 1
+                }
+            });
+            if class.first.is_some() && !ordered.iter().any(|o| o.routes == pair) {
+                let conflict = conflict_point(&routes[pair[0]].centreline, &routes[pair[1]].centreline);
+                ordered.push(OrderedPair { routes: pair, conflict });
             }
         }
         Self { classes, routes, ordered }
@@ -222,13 +234,13 @@ impl OutcomeMatcher {
     /// (where the routes' centrelines do not meet, the post-hoc yield labeler's order);
     /// route pairs that never conflict have one class whatever the order.
     pub fn realised(&self, futures: [&[f32]; 2], dt: f32) -> Vec<OutcomeClass> {
-        let route = |lanes: &Vec<i64>| self.routes.iter().position(|(l, _, _)| l == lanes).expect("a class's route");
+        let route = |lanes: &Vec<i64>| self.routes.iter().position(|r| r.lanes == *lanes).expect("a class's route");
         let mut on_route: Vec<(usize, usize, bool)> = Vec::new();
         let mut consistent = |k: usize, r: usize| -> bool {
             if let Some((_, _, v)) = on_route.iter().find(|(kk, rr, _)| *kk == k && *rr == r) {
                 return *v;
             }
-            let v = on_lanes(&self.routes[r].1, futures[k], ROUTE_TOLERANCE_M);
+            let v = on_lanes(&self.routes[r].polylines, futures[k], ROUTE_TOLERANCE_M);
             on_route.push((k, r, v));
             v
         };
@@ -248,13 +260,13 @@ impl OutcomeMatcher {
             if !(consistent(0, pair[0]) && consistent(1, pair[1])) {
                 continue;
             }
-            let first = match self.ordered.iter().find(|(p, _)| *p == pair) {
-                None => {
-                    out.push(class.clone());
-                    continue;
-                }
-                Some((_, Some(at))) => first_at([&self.routes[pair[0]].2, &self.routes[pair[1]].2], *at, futures, dt),
-                Some((_, None)) => yield_order(),
+            let Some(order) = self.ordered.iter().find(|o| o.routes == pair) else {
+                out.push(class.clone());
+                continue;
+            };
+            let first = match order.conflict {
+                Some(at) => first_at(pair.map(|r| &self.routes[r].centreline), at, futures, dt),
+                None => yield_order(),
             };
             if class.first == first {
                 out.push(class.clone());
