@@ -74,6 +74,18 @@ pub struct GeneratedScene {
     pub labels: SceneLabels,
 }
 
+impl GeneratedScene {
+    /// Each target's world-frame positions after the current step (`[T, 2]`, in the labels'
+    /// `target_ids` order): the scene's future, the drawn outcome's.
+    pub fn target_futures(&self) -> [Vec<[f32; 2]>; 2] {
+        let now = self.scenario.current_time_index;
+        self.labels.target_ids.map(|id| {
+            let track = self.scenario.tracks.iter().find(|t| t.id == id).expect("a generated scene holds its targets");
+            track.states[now + 1..].iter().map(|s| [s.x as f32, s.y as f32]).collect()
+        })
+    }
+}
+
 /// An agent's full trajectory in the layout frame.
 struct Agent {
     id: i32,

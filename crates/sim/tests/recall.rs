@@ -4,15 +4,13 @@
 
 use nashformer_scene::Scenario;
 use nashformer_sim::{
-    generate_scene, generate_scene_as, outcome_classes, realised_classes, OutcomeClass, SceneLabels, SimConfig,
+    generate_scene, generate_scene_as, outcome_classes, realised_classes, GeneratedScene, OutcomeClass, SceneLabels,
+    SimConfig,
 };
 
-/// Each target's positions after the current step, `[T, 2]` flat.
-fn futures(s: &Scenario, ids: [i32; 2]) -> [Vec<f32>; 2] {
-    ids.map(|id| {
-        let track = s.tracks.iter().find(|t| t.id == id).unwrap();
-        track.states[s.current_time_index + 1..].iter().flat_map(|st| [st.x as f32, st.y as f32]).collect()
-    })
+/// Each target's future positions, `[T, 2]` flat.
+fn futures(scene: &GeneratedScene) -> [Vec<f32>; 2] {
+    scene.target_futures().map(|f| f.into_iter().flatten().collect())
 }
 
 /// The class of the labels' outcome `name`.
@@ -59,14 +57,15 @@ fn every_outcome_a_scene_could_have_had_realises_its_class() {
                 // Not counted by outcome recall (DEFAULT_MIN_OUTCOME_PROBABILITY).
                 continue;
             }
-            let [a, b] = futures(&other.scenario, l.target_ids);
+            let [a, b] = futures(&other);
             total += 1;
             let ok = realised_classes(l, &scene.scenario, [&a, &b], 0.1).contains(&class_of(l, &o.name));
             right += usize::from(ok);
         }
     }
     // Measured: 407 of 408 with the order read along the routes; with the post-hoc yield
-    // labeler's order instead, 350 (the one left is a merge neither target reaches in 8 s).
+    // labeler's order instead, 350 (the one left: two left turns into one exit lane, both
+    // reaching the merge after 8 s).
     eprintln!("{right} of {total} counted outcomes realise their class");
     assert!(right as f64 >= 0.99 * total as f64, "{right} of {total}");
     let unknown = generate_scene_as(&cfg, 78, 0, "no_such_outcome").unwrap_err();
@@ -80,7 +79,7 @@ fn ground_truth_realises_the_drawn_outcome() {
         let scene = generate_scene(&SimConfig::default(), 77, index).unwrap();
         let l = &scene.labels;
         let s = &scene.scenario;
-        let [fa, fb] = futures(s, l.target_ids);
+        let [fa, fb] = futures(&scene);
         let classes = outcome_classes(l);
         assert!((classes.iter().map(|(_, p)| p).sum::<f64>() - 1.0).abs() < 1e-9);
         let want = &class_of(l, &l.outcome);

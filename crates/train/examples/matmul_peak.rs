@@ -1,8 +1,9 @@
 //! The machine's f32 matrix-product rate through candle (the gemm crate its CPU backend
 //! calls, on rayon's threads: `RAYON_NUM_THREADS`), for the cost model of
-//! docs/performance.md: square products of several sizes, and products of the shapes a
-//! `tiny` training step is made of (inner and outer sizes of 64 and 128 against many
-//! rows). Each size runs for about a second after a warm-up; the best rate of its runs.
+//! docs/performance.md: square products of several sizes, and products of the row counts
+//! of one `tiny` micro-batch of 2 scenes (4 views: 3,840 map points of 48 segments x 20
+//! points, 704 agent steps of 16 agents x 11) against 64 and 128 columns, the `tiny`
+//! widths. Each size runs for about a second after a warm-up; the best rate of its runs.
 //!
 //! `cargo run --release -p nashformer-train --example matmul_peak`
 //! The last line is one JSON object: `{"threads", "peak_gflops", "shapes": {...}}`.
@@ -39,7 +40,7 @@ fn main() -> candle_core::Result<()> {
         peak = peak.max(r);
     }
     let mut shapes = Vec::new();
-    for (m, k, n) in [(14_080, 64, 64), (14_080, 64, 128), (14_080, 128, 64), (64, 14_080, 64), (2_048, 64, 64)] {
+    for (m, k, n) in [(3_840, 64, 64), (3_840, 64, 128), (3_840, 128, 64), (64, 3_840, 64), (704, 64, 64)] {
         let r = rate(m, k, n)?;
         println!("{m} x {k} x {n}: {r:.1} GFLOP/s");
         shapes.push(format!("\"{m}x{k}x{n}\": {r:.1}"));

@@ -8,7 +8,7 @@
 
 use anyhow::Context;
 use nashformer_metrics::womd::{MetricsAccumulator, MotionMetricsConfig};
-use nashformer_scene::{target_pair, Scenario};
+use nashformer_scene::target_pair;
 use nashformer_sim::{generate_scene, generate_scene_as, SimConfig};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -37,20 +37,6 @@ pub struct CeilingScore {
     pub weighted_recall: Option<f64>,
 }
 
-/// Each target's positions after the current step (`[T, 2]` world frame), by track id.
-fn future(scenario: &Scenario, ids: [i32; 2]) -> anyhow::Result<JointPath> {
-    let now = scenario.current_time_index;
-    let path = |id: i32| -> anyhow::Result<Vec<[f32; 2]>> {
-        let track = scenario
-            .tracks
-            .iter()
-            .find(|t| t.id == id)
-            .with_context(|| format!("scenario {}: no track {id}", scenario.id))?;
-        Ok(track.states[now + 1..].iter().map(|s| [s.x as f32, s.y as f32]).collect())
-    };
-    Ok([path(ids[0])?, path(ids[1])?])
-}
-
 /// One scene's most probable `n_modes` outcomes as joint modes: the metrics input and the
 /// outcome recall of their full-rate futures.
 fn scene(
@@ -67,7 +53,7 @@ fn scene(
     outcomes.truncate(n_modes);
     let futures: Vec<JointPath> = outcomes
         .iter()
-        .map(|o| future(&generate_scene_as(cfg, seed, index, &o.name)?.scenario, ids))
+        .map(|o| Ok(generate_scene_as(cfg, seed, index, &o.name)?.target_futures()))
         .collect::<anyhow::Result<_>>()?;
     // The metrics take the targets in `target_pair`'s order, at the 2 Hz prediction steps.
     let ordered = |f: &JointPath| -> JointPath {
