@@ -75,7 +75,8 @@ RHO_LIMIT = 0.5
 # Channel layout (crates/scene/src/token/config.rs).
 AC_X, AC_Y, AC_Z, AC_LENGTH, AC_WIDTH, AC_HEIGHT, AC_TIME_ONE_HOT = 0, 1, 2, 3, 4, 5, 11
 AT_VX, AT_VY, AT_AX, AT_AY = 3, 4, 5, 6  # after the time one-hot
-MC_X, MC_Y, MC_Z, MC_TYPE_ID, MC_PREV_X, MC_PREV_Y, MAP_CHANNELS = 0, 1, 2, 8, 9, 10, 12
+MC_X, MC_Y, MC_Z, MC_TYPE_ID, MC_PREV_X, MC_PREV_Y, MC_SPEED_LIMIT, MAP_CHANNELS = 0, 1, 2, 8, 9, 10, 12, 13
+LEGACY_MAP_CHANNELS = 12  # the channels before the speed limit; a model without `map_speed_limit` reads these
 N_MAP_TYPES = 21
 
 # True: candle's derivative conventions where they differ from PyTorch's on a set of
@@ -273,7 +274,8 @@ class SceneEncoder(nn.Module):
         super().__init__()
         d, h = m["hidden"], m["tokenizer"]["n_history"]
         self.ca = AC_TIME_ONE_HOT + h + 8
-        cm = MAP_CHANNELS - 1 + N_MAP_TYPES if m["map_type_one_hot"] else MAP_CHANNELS
+        self.cm_in = MAP_CHANNELS if m.get("map_speed_limit", False) else LEGACY_MAP_CHANNELS
+        cm = self.cm_in - 1 + N_MAP_TYPES if m["map_type_one_hot"] else self.cm_in
         self.agent_encoder = PolylineEncoder(self.ca, d, d)
         self.map_encoder = PolylineEncoder(cm, m["map_hidden"], m["map_hidden"])
         self.map_projection = nn.Linear(m["map_hidden"], d)
@@ -288,7 +290,7 @@ class SceneEncoder(nn.Module):
             after = AC_TIME_ONE_HOT + h
             fa[[AC_X, AC_Y, AC_Z, AC_LENGTH, AC_WIDTH, AC_HEIGHT] + [after + c for c in (AT_VX, AT_VY, AT_AX, AT_AY)]] = inv
             fm = torch.ones(MAP_CHANNELS)
-            fm[[MC_X, MC_Y, MC_Z, MC_PREV_X, MC_PREV_Y]] = inv
+            fm[[MC_X, MC_Y, MC_Z, MC_PREV_X, MC_PREV_Y, MC_SPEED_LIMIT]] = inv
             self.factors = (fa, fm)
 
     def forward(self, inp):  # -> tokens [V, N, d], agents first, then map segments
@@ -298,6 +300,7 @@ class SceneEncoder(nn.Module):
         if self.factors is not None:
             agents = agents * self.factors[0].to(agents.dtype)
             mp = mp * self.factors[1].to(mp.dtype)
+        mp = mp[..., :self.cm_in]
         if self.map_type_one_hot:  # the type id channel replaced by a one-hot appended at the end
             ids = torch.arange(N_MAP_TYPES, dtype=mp.dtype)
             one_hot = (mp[..., MC_TYPE_ID:MC_TYPE_ID + 1] == ids).to(mp.dtype)

@@ -134,6 +134,12 @@ pub struct ModelConfig {
     /// before). By default, this is false.
     #[serde(default)]
     pub polyline_norm: bool,
+    /// The map encoder reads each lane point's speed limit
+    /// ([`nashformer_scene::token::map_channel::SPEED_LIMIT`]); without it, only the
+    /// channels before it. A config without it reads false (as it trained, before the
+    /// channel existed).
+    #[serde(default)]
+    pub map_speed_limit: bool,
     /// Joint intention points, `[n_queries][4]`: both targets' endpoints, each in its
     /// own frame (see `intention_points`). Empty until computed.
     #[serde(default)]
@@ -171,6 +177,7 @@ impl ModelConfig {
                 input_scale: 1.0,
                 map_type_one_hot: false,
                 polyline_norm: false,
+                map_speed_limit: false,
                 intention_points: Vec::new(),
                 intention_unit: IntentionUnit::CurrentSpeed,
             },
@@ -189,6 +196,7 @@ impl ModelConfig {
                 input_scale: 1.0,
                 map_type_one_hot: false,
                 polyline_norm: false,
+                map_speed_limit: false,
                 intention_points: Vec::new(),
                 intention_unit: IntentionUnit::Metres,
             },
@@ -207,6 +215,7 @@ impl ModelConfig {
                 input_scale: 1.0,
                 map_type_one_hot: false,
                 polyline_norm: false,
+                map_speed_limit: false,
                 intention_points: Vec::new(),
                 intention_unit: IntentionUnit::Metres,
             },

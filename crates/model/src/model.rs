@@ -4,7 +4,7 @@
 
 use candle_core::{Module, Tensor, D};
 use candle_nn::VarBuilder;
-use nashformer_scene::token::map_channel::MAP_CHANNELS;
+use nashformer_scene::token::map_channel::{LEGACY_MAP_CHANNELS, MAP_CHANNELS};
 use nashformer_scene::token::N_MAP_TYPES;
 use rayon::prelude::*;
 
@@ -104,6 +104,9 @@ struct SceneEncoder {
     input_factors: Option<(Vec<f32>, Vec<f32>)>,
     /// `ModelConfig::map_type_one_hot`.
     map_type_one_hot: bool,
+    /// Map channels the map encoder reads (the first ones): all with
+    /// `ModelConfig::map_speed_limit`, else [`LEGACY_MAP_CHANNELS`].
+    map_channels: usize,
 }
 
 /// The map points with their type id channel replaced by a one-hot of the
@@ -134,7 +137,7 @@ fn input_factors(scale: f32, ca: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
         agents[c] = 1.0 / scale;
     }
     let mut map = vec![1.0; MAP_CHANNELS];
-    for c in [mc::X, mc::Y, mc::Z, mc::PREV_X, mc::PREV_Y] {
+    for c in [mc::X, mc::Y, mc::Z, mc::PREV_X, mc::PREV_Y, mc::SPEED_LIMIT] {
         map[c] = 1.0 / scale;
     }
     (agents, map)
@@ -144,10 +147,11 @@ impl SceneEncoder {
     fn new(cfg: &ModelConfig, vb: VarBuilder) -> Result<Self> {
         let d = cfg.hidden;
         let polyline = if cfg.polyline_norm { PolylineEncoder::with_norm } else { PolylineEncoder::new };
+        let map_channels = if cfg.map_speed_limit { MAP_CHANNELS } else { LEGACY_MAP_CHANNELS };
         Ok(Self {
             agent_encoder: polyline(cfg.tokenizer.agent_channels(), d, d, vb.pp("agent_encoder"))?,
             map_encoder: polyline(
-                if cfg.map_type_one_hot { MAP_CHANNELS - 1 + N_MAP_TYPES } else { MAP_CHANNELS },
+                if cfg.map_type_one_hot { map_channels - 1 + N_MAP_TYPES } else { map_channels },
                 cfg.map_hidden,
                 cfg.map_hidden,
                 vb.pp("map_encoder"),
@@ -159,6 +163,7 @@ impl SceneEncoder {
                 .collect::<Result<_>>()?,
             norm: LayerNorm::new(d, vb.pp("norm"))?,
             map_type_one_hot: cfg.map_type_one_hot,
+            map_channels,
             input_factors: (cfg.input_scale != 1.0)
                 .then(|| input_factors(cfg.input_scale, cfg.tokenizer.agent_channels(), cfg.tokenizer.n_history)),
         })
@@ -175,6 +180,10 @@ impl SceneEncoder {
                 input.map.broadcast_mul(&Tensor::new(fm.as_slice(), input.map.device())?)?,
             ),
             None => (input.agents.clone(), input.map.clone()),
+        };
+        let (map_in, cm) = match cm > self.map_channels {
+            true => (map_in.narrow(D::Minus1, 0, self.map_channels)?, self.map_channels),
+            false => (map_in, cm),
         };
         let (map_in, cm) = match self.map_type_one_hot {
             true => (map_type_one_hot(&map_in)?, cm - 1 + N_MAP_TYPES),
@@ -573,7 +582,7 @@ mod tests {
         assert_eq!(scaled, want);
         assert!(scaled.iter().all(|&c| agents[c] == 0.05));
         let scaled: Vec<usize> = (0..MAP_CHANNELS).filter(|&c| map[c] != 1.0).collect();
-        assert_eq!(scaled, vec![mc::X, mc::Y, mc::Z, mc::PREV_X, mc::PREV_Y]);
+        assert_eq!(scaled, vec![mc::X, mc::Y, mc::Z, mc::PREV_X, mc::PREV_Y, mc::SPEED_LIMIT]);
     }
 
     /// Two agents and four segments (the last padding); query 0 drives along +x to 80 m,

@@ -289,3 +289,32 @@ fn polyline_norm_is_in_both_encoders_and_trained() {
         }
     }
 }
+
+/// The map's last channel (the lane speed limit) reaches the prediction only with
+/// `map_speed_limit`: without it the map encoder reads the first 12 channels, as models
+/// trained before the channel existed did, and a config without the key reads false.
+#[test]
+fn the_speed_limit_channel_is_read_only_with_map_speed_limit() {
+    use nashformer_scene::token::map_channel as mc;
+    for reads in [false, true] {
+        let mut cfg = tiny();
+        cfg.map_speed_limit = reads;
+        let map = VarMap::new();
+        let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+        let inp = input(&cfg, 2);
+        let (v, s, p, c) = inp.map.dims4().unwrap();
+        assert_eq!(c, mc::MAP_CHANNELS);
+        let mut shift = vec![0f32; v * s * p * c];
+        shift.iter_mut().skip(mc::SPEED_LIMIT).step_by(c).for_each(|x| *x = 7.0);
+        let mut changed = inp.clone();
+        changed.map = (&inp.map + Tensor::from_vec(shift, (v, s, p, c), &Device::Cpu).unwrap()).unwrap();
+        let predict = |inp: &ModelInput| -> Vec<f32> {
+            model.forward(inp).unwrap().prediction().trajectories.flatten_all().unwrap().to_vec1().unwrap()
+        };
+        assert_eq!(predict(&inp) != predict(&changed), reads, "map_speed_limit {reads}");
+    }
+    let mut json = serde_json::to_value(tiny()).unwrap();
+    json.as_object_mut().unwrap().remove("map_speed_limit");
+    let old: ModelConfig = serde_json::from_value(json).unwrap();
+    assert!(!old.map_speed_limit);
+}

@@ -164,7 +164,7 @@ def test_tokenize_matches_the_tracks_in_each_targets_frame(shard):
         assert v["future"].shape == (2, cfg_future, 4)
         np.testing.assert_array_equal(v["future_valid"], seen)
         np.testing.assert_allclose(v["future"][..., :2][seen], to_frame(future[..., :2])[seen], atol=2e-3)
-        assert v["map"].shape == (v["map_valid"].shape[0], 20, 12)
+        assert v["map"].shape == (v["map_valid"].shape[0], 20, 13)
         assert v["map_feature_indices"].shape == (v["map"].shape[0],)
 
 

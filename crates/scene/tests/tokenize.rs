@@ -149,6 +149,38 @@ fn map_segments_follow_the_break_and_chunk_rules() {
     assert!(v0.map_valid[..p].iter().all(|&v| v));
 }
 
+/// The synthetic crossing's lanes have a 25 mph limit: 25 x 0.44704 = 11.176 m/s on every
+/// lane point; road lines, edges, the crosswalk and the stop sign have none (0). A lane
+/// whose limit is unknown (WOMD's 0), negative or not finite reads 0 too.
+#[test]
+fn lane_points_carry_their_speed_limit() {
+    let mut scene = synthetic_crossing(0);
+    let cfg = TokenizerConfig { max_map_segments: 100, ..Default::default() };
+    let limits_by_type = |scene: &Scenario| -> Vec<(f32, f32)> {
+        let view = &tokenize(scene, &cfg).unwrap().views[0];
+        view.map
+            .chunks_exact(mc::MAP_CHANNELS)
+            .zip(&view.map_valid)
+            .filter(|(_, &valid)| valid)
+            .map(|(row, _)| (row[mc::TYPE_ID], row[mc::SPEED_LIMIT]))
+            .collect()
+    };
+    let rows = limits_by_type(&scene);
+    assert!(rows.iter().any(|&(t, _)| t > 4.0), "other map types are in view");
+    for &(type_id, limit) in &rows {
+        let want = if (1.0..=4.0).contains(&type_id) { 11.176 } else { 0.0 };
+        assert!(close(limit, want, 1e-4), "type {type_id}: {limit} m/s, want {want}");
+    }
+    for bad in [0.0, -5.0, f64::NAN, f64::INFINITY, 1e300] {
+        for feature in &mut scene.map_features {
+            if let nashformer_scene::MapFeatureKind::Lane(lane) = &mut feature.kind {
+                lane.speed_limit_mph = bad;
+            }
+        }
+        assert!(limits_by_type(&scene).iter().all(|&(_, limit)| limit == 0.0), "limit {bad} mph reads 0");
+    }
+}
+
 #[test]
 fn padding_and_masks_in_batches() {
     let cfg = TokenizerConfig { max_agents: 8, max_map_segments: 100, ..Default::default() };

@@ -99,7 +99,7 @@ def read_scenarios(paths: Union[Path, Sequence[Path]], skip_corrupt: bool = Fals
 def tokenize(scenario: Scenario, config: Optional[dict] = None, pair: Optional[tuple[int, int]] = None) -> dict:
     """The model's inputs: {"scenario_id", "target_track_indices", "views": [view, view]},
     each view in its target's frame: "frame" (x, y, z, heading), "agent_track_indices" [A],
-    "agents" float32 [A, H, 19 + H], "agents_valid" bool [A, H], "map" float32 [S, P, 12],
+    "agents" float32 [A, H, 19 + H], "agents_valid" bool [A, H], "map" float32 [S, P, 13],
     "map_valid" bool [S, P], "map_feature_indices" int64 [S], "future" float32 [2, F, 4] (x, y, vx, vy),
     "future_valid" bool [2, F] (and "agents_future" [A, F, 4], "agents_future_valid" with
     config agent_futures). `config` overrides the tokenizer's settings; a bad `pair` is a

@@ -182,7 +182,9 @@ pub mod agent_channel {
 }
 
 /// Channel layout of a map point (`map[.., .., c]`), `MAP_CHANNELS` wide:
-/// `x, y, z, tangent x, y, z, normal x, y, type id, previous x, previous y, valid`.
+/// `x, y, z, tangent x, y, z, normal x, y, type id, previous x, previous y, valid, speed
+/// limit`. The first [`LEGACY_MAP_CHANNELS`](map_channel::LEGACY_MAP_CHANNELS) are the
+/// layout before the speed limit was added; a model trained on them reads only those.
 pub mod map_channel {
     /// x (m).
     pub const X: usize = 0;
@@ -208,8 +210,13 @@ pub mod map_channel {
     pub const PREV_Y: usize = 10;
     /// 1 for real points, 0 for padding.
     pub const VALID: usize = 11;
+    /// The lane's speed limit (m/s; WOMD's `speed_limit_mph` converted); 0 where unknown
+    /// (a lane without one, or one that is not finite) and on every other map type.
+    pub const SPEED_LIMIT: usize = 12;
     /// Number of channels.
-    pub const MAP_CHANNELS: usize = 12;
+    pub const MAP_CHANNELS: usize = 13;
+    /// Number of channels before [`SPEED_LIMIT`] was added (the same first channels).
+    pub const LEGACY_MAP_CHANNELS: usize = 12;
 }
 
 /// Channels per future step of a target: `x, y, vx, vy` in the view's frame.

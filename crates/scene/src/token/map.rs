@@ -177,6 +177,7 @@ impl MapSegments {
                 scenario.map_features[seg.feature_index].kind.points()
             };
             let run = &source[seg.run_start..seg.run_end];
+            let speed_limit = lane_speed_limit(&scenario.map_features[seg.feature_index].kind);
             for j in 0..seg.len {
                 let i = seg.start - seg.run_start + j;
                 let pt = run[i];
@@ -203,10 +204,26 @@ impl MapSegments {
                 row[mc::PREV_X] = px;
                 row[mc::PREV_Y] = py;
                 row[mc::VALID] = 1.0;
+                row[mc::SPEED_LIMIT] = speed_limit;
                 valid[slot * p + j] = true;
             }
         }
         view.n_segments = n;
+    }
+}
+
+/// Metres per second in a mile per hour.
+const MPS_PER_MPH: f64 = 0.44704;
+
+/// The speed limit (m/s) of a lane feature: 0 where it has none (WOMD writes 0), where
+/// it is not positive or not finite in f32, and for every other kind of feature.
+fn lane_speed_limit(kind: &MapFeatureKind) -> f32 {
+    let MapFeatureKind::Lane(lane) = kind else { return 0.0 };
+    let limit = (lane.speed_limit_mph * MPS_PER_MPH) as f32;
+    if limit.is_finite() && limit > 0.0 {
+        limit
+    } else {
+        0.0
     }
 }
 
