@@ -137,7 +137,8 @@ pub struct ModelConfig {
     /// The map encoder reads each lane point's speed limit
     /// ([`nashformer_scene::token::map_channel::SPEED_LIMIT`]); without it, only the
     /// channels before it. A config without it reads false (as it trained, before the
-    /// channel existed).
+    /// channel existed); the `tiny` preset reads it (measured better on the demo's plan
+    /// over three seeds, docs/model.md e53), `small` and `paper` not (not measured).
     #[serde(default)]
     pub map_speed_limit: bool,
     /// Joint intention points, `[n_queries][4]`: both targets' endpoints, each in its
@@ -177,7 +178,7 @@ impl ModelConfig {
                 input_scale: 1.0,
                 map_type_one_hot: false,
                 polyline_norm: false,
-                map_speed_limit: false,
+                map_speed_limit: true,
                 intention_points: Vec::new(),
                 intention_unit: IntentionUnit::CurrentSpeed,
             },
