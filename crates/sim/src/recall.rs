@@ -180,6 +180,9 @@ pub struct OutcomeMatcher {
     routes: Vec<Route>,
     /// Each route pair some class of which has an order.
     ordered: Vec<OrderedPair>,
+    /// Per class (in `classes`' order): its two routes (indices into `routes`) and its
+    /// pair's entry in `ordered`, if the pair has an order.
+    class_routes: Vec<([usize; 2], Option<usize>)>,
 }
 
 /// A route of a scene's classes: its lane ids, their polylines and its centreline.
@@ -202,6 +205,7 @@ impl OutcomeMatcher {
         let classes = outcome_classes(labels);
         let mut routes: Vec<Route> = Vec::new();
         let mut ordered: Vec<OrderedPair> = Vec::new();
+        let mut pairs: Vec<[usize; 2]> = Vec::new();
         for (class, _) in &classes {
             let pair = class.lanes.clone().map(|lanes| match routes.iter().position(|r| r.lanes == lanes) {
                 Some(i) => i,
@@ -216,8 +220,12 @@ impl OutcomeMatcher {
                 let conflict = conflict_point(&routes[pair[0]].centreline, &routes[pair[1]].centreline);
                 ordered.push(OrderedPair { routes: pair, conflict });
             }
+            pairs.push(pair);
         }
-        Self { classes, routes, ordered }
+        // A pair is ordered when any of its classes has an order, so look it up after all.
+        let class_routes =
+            pairs.into_iter().map(|pair| (pair, ordered.iter().position(|o| o.routes == pair))).collect();
+        Self { classes, routes, ordered, class_routes }
     }
 
     /// The scene's classes with their probabilities ([`outcome_classes`]).
@@ -234,7 +242,6 @@ impl OutcomeMatcher {
     /// (where the routes' centrelines do not meet, the post-hoc yield labeler's order);
     /// route pairs that never conflict have one class whatever the order.
     pub fn realised(&self, futures: [&[f32]; 2], dt: f32) -> Vec<OutcomeClass> {
-        let route = |lanes: &Vec<i64>| self.routes.iter().position(|r| r.lanes == *lanes).expect("a class's route");
         let mut on_route: Vec<(usize, usize, bool)> = Vec::new();
         let mut consistent = |k: usize, r: usize| -> bool {
             if let Some((_, _, v)) = on_route.iter().find(|(kk, rr, _)| *kk == k && *rr == r) {
@@ -255,12 +262,11 @@ impl OutcomeMatcher {
             })
         };
         let mut out = Vec::new();
-        for (class, _) in &self.classes {
-            let pair = [route(&class.lanes[0]), route(&class.lanes[1])];
+        for ((class, _), &(pair, order)) in self.classes.iter().zip(&self.class_routes) {
             if !(consistent(0, pair[0]) && consistent(1, pair[1])) {
                 continue;
             }
-            let Some(order) = self.ordered.iter().find(|o| o.routes == pair) else {
+            let Some(order) = order.map(|i| &self.ordered[i]) else {
                 out.push(class.clone());
                 continue;
             };

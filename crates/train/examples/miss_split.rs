@@ -28,8 +28,17 @@ fn main() {
         })
         .collect();
     let mut scenes = HashMap::new();
-    // thresholds (lateral, longitudinal) at 3, 5, 8 s
-    let horizons = [(29usize, 1.0f64, 2.0f64), (49, 1.8, 3.6), (79, 3.0, 6.0)];
+    // The metrics' horizons (3, 5, 8 s by default): the index of each among the predicted
+    // 10 Hz future steps, and its lateral and longitudinal thresholds.
+    let horizons: Vec<(usize, f64, f64)> = cfg
+        .step_configurations
+        .iter()
+        .map(|c| {
+            let step = cfg.track_step(c.measurement_step) - cfg.track_history_samples - 1;
+            (step, f64::from(c.lateral_miss_threshold), f64::from(c.longitudinal_miss_threshold))
+        })
+        .collect();
+    assert_eq!(horizons.len(), 3, "the default configuration's three horizons");
     let mut n = [0usize; 3];
     let mut misses = [0usize; 3];
     // per horizon: bottleneck [agent first / second / no order][lon behind, lon ahead, lateral]
