@@ -37,7 +37,8 @@ maximum, as torch's max(dim) does; amax would split it. `check` reproduces these
 (`CANDLE_OPS`); `time` uses F.relu, amax and torch.softmax unless `--candle-ops`. Gradients that are 0 in exact arithmetic (`structurally_zero`) are
 compared against the largest gradient of all, and a gradient whose float32 rounding
 error in candle itself (against this model in float64) reaches the tolerance is
-reported as at float32's floor rather than failed.
+reported as at float32's floor rather than failed; so is one where candle is within the
+tolerance of the float64 model and this model's own float32 sum is farther from it.
 """
 
 import argparse
@@ -67,6 +68,8 @@ LN_EPS = 1e-5
 TRAJECTORY_CHANNELS = 7
 STEP_SECONDS = 0.1  # reference.rs
 PATH_STRIDE = 10  # model.rs: path points one second apart choose a query's map segments
+PAIR_STRIDE = 2  # pair.rs: the pair features compare path points 0.2 s apart
+PAIR_FEATURES = 8
 STATE_SPEED_UNIT = 10.0
 ANCHOR_MIN_SPEED = 2.0  # m/s: intention points in current_speed units scale by at least this
 LOG_SIGMA_RANGE = (-1.6094379124341004, 5.0)  # gmm_nll.rs: [ln 0.2, 5]
@@ -89,9 +92,9 @@ CANDLE_OPS = True
 # ---------------------------------------------------------------------------
 
 DECODER_DEFAULT = dict(refine_anchors=True, anchor_relative=False, map_along_path=16, output_scale=1.0,
-                       state_context=False)
+                       state_context=False, pair_features=False)
 DECODER_ORIGINAL = dict(refine_anchors=False, anchor_relative=False, map_along_path=0, output_scale=1.0,
-                        state_context=False)
+                        state_context=False, pair_features=False)
 LOSS_DEFAULT = dict(alpha=1.0, beta=1.0, velocity=0.2, dense=1.0, positive="nearest_intention")
 OPTIM_DEFAULT = dict(learning_rate=1e-3, weight_decay=0.01, warmup_steps=50, decay_steps=[], decay_factor=0.5,
                      grad_clip=1.0)
@@ -409,6 +412,51 @@ def path_bias(token_mask, token_xy, n_agents, path, n_segments):
     return bias[:, None]
 
 
+def pair_features(path, other_pose):
+    """The pair features of each view's joint modes (pair.rs, written from its docs): view
+    v's own path P and its partner v ^ 1's path Q of the same mode, moved into v's frame
+    by other_pose (x, y, sin, cos), both starting at the agent's current position and
+    sampled every PAIR_STRIDE steps ending at the last. Per view and mode: the paths'
+    closest approach min_ij |P_i - Q_j| / 10 m (capped at 5), its times on P and on Q
+    (over the horizon) and their difference (Q's minus P's), the closest approach at
+    equal times / 10 m (capped at 5) and its time, and each path's length to its
+    closest-approach point / 50 m. Ties go to the first i, then the first j.
+    path [V, K, F, 2], other_pose [V, 4] -> [V, K, 8] (numpy float32)."""
+    f32 = np.float32
+    v, k, f, _ = path.shape
+    steps = np.arange((f - 1) % PAIR_STRIDE, f, PAIR_STRIDE)
+    pts = np.concatenate([np.zeros((v, k, 1, 2), f32), path[:, :, steps, :].astype(f32)], axis=2)  # [V, K, n, 2]
+    times = np.concatenate([[0.0], (steps + 1) * STEP_SECONDS]).astype(f32) / f32(f * STEP_SECONDS)
+    partner = pts[np.arange(v) ^ 1]
+    x, y, sn, cs = (other_pose[:, i].astype(f32)[:, None, None] for i in range(4))
+    qx = x + cs * partner[..., 0] - sn * partner[..., 1]
+    qy = y + sn * partner[..., 0] + cs * partner[..., 1]
+    moved = np.stack([qx, qy], axis=-1)
+    dx = pts[:, :, :, None, 0] - moved[:, :, None, :, 0]
+    dy = pts[:, :, :, None, 1] - moved[:, :, None, :, 1]
+    d2 = dx * dx + dy * dy  # [V, K, n, n]
+    n = pts.shape[2]
+    flat = d2.reshape(v, k, n * n).argmin(-1)  # the first minimum in (i, j) order
+    bi, bj = flat // n, flat % n
+    best = np.take_along_axis(d2.reshape(v, k, n * n), flat[..., None], -1)[..., 0]
+    same = np.einsum("vkii->vki", d2)
+    st = same.argmin(-1)
+    same_best = np.take_along_axis(same, st[..., None], -1)[..., 0]
+
+    def length_to(p, idx):
+        seg = np.hypot(np.diff(p[..., 0], axis=-1), np.diff(p[..., 1], axis=-1))  # [V, K, n - 1]
+        upto = np.arange(n - 1)[None, None, :] < idx[..., None]
+        return np.where(upto, seg, f32(0)).sum(-1, dtype=f32)
+
+    cap = f32(5)
+    out = np.stack([
+        np.minimum(np.sqrt(best) / f32(10), cap), times[bi], times[bj], times[bj] - times[bi],
+        np.minimum(np.sqrt(same_best) / f32(10), cap), times[st],
+        length_to(pts, bi) / f32(50), length_to(moved, bj) / f32(50),
+    ], axis=-1)
+    return out.astype(f32)
+
+
 # ---------------------------------------------------------------------------
 # The model
 # ---------------------------------------------------------------------------
@@ -427,6 +475,8 @@ class NashFormer(nn.Module):
         self.query_embedding = Mlp([d, d, d])
         self.decoder = nn.ModuleList(DecoderLayer(m) for _ in range(m["decoder_layers"] + 1))
         self.dense_head = Mlp([d, d, m["tokenizer"]["n_future"] * 4]) if m["dense_future"] else None
+        self.pair_embedding = (nn.ModuleList(Mlp([PAIR_FEATURES, d, d]) for _ in range(m["decoder_layers"] + 1))
+                               if m["decoder"]["pair_features"] else None)
         pts = np.asarray(m["intention_points"], dtype=np.float32).reshape(-1, 4)
         # [2, K, 2]: agent slot, mode, endpoint
         self.register_buffer("anchors", torch.from_numpy(np.stack([pts[:, 0:2], pts[:, 2:4]])), persistent=False)
@@ -458,7 +508,7 @@ class NashFormer(nn.Module):
             s = rec["output_scale"]
             scale = torch.tensor([s, s, 1.0, 1.0, 1.0, s, s], dtype=tokens.dtype)
         path = None
-        if rec["anchor_relative"] or rec["map_along_path"] > 0:
+        if rec["anchor_relative"] or rec["map_along_path"] > 0 or rec["pair_features"]:
             vx = AC_TIME_ONE_HOT + h + AT_VX
             vel = agents[:, 0, h - 1, vx:vx + 2].detach().float().numpy()
             speeds = np.hypot(vel[:, 0], vel[:, 1])
@@ -467,7 +517,12 @@ class NashFormer(nn.Module):
         mask_np = inp["token_mask"].detach().float().numpy()
         xy_np = inp["token_xy"].detach().float().numpy()
         layers, biases = [], []
+        pose_np = inp["other_pose"].detach().float().numpy()
         for i, layer in enumerate(self.decoder):
+            if self.pair_embedding is not None and path is not None:
+                p = path if self.path_override is None or self.path_override[i] is None else self.path_override[i]
+                pf = pair_features(p.detach().float().numpy(), pose_np)
+                queries = queries + self.pair_embedding[i](torch.from_numpy(pf).to(tokens.dtype))
             pos = self.query_embedding(position_embedding(anchors, d)) if rec["refine_anchors"] else None
             if rec["map_along_path"] > 0 and path is not None:
                 p = path if self.path_override is None or self.path_override[i] is None else self.path_override[i]
@@ -761,6 +816,11 @@ def cmd_check(args):
             if e_candle >= tol / 2 and e_ours <= max(2 * e_candle, tol):
                 limited.append(f"  {n}: {err:.3g} from candle; against float64 candle {e_candle:.3g}, ours "
                                f"{e_ours:.3g}; its largest entry is {size:.2g} of the largest gradient")
+            elif e_candle <= tol and e_ours > e_candle:
+                # candle agrees with the float64 twin; the difference is mostly this float32 sum's rounding
+                limited.append(f"  {n}: {err:.3g} from candle; against float64 candle {e_candle:.3g} (within the "
+                               f"tolerance), ours {e_ours:.3g}: our float32 sum's rounding; its largest entry is "
+                               f"{size:.2g} of the largest gradient")
             else:
                 failures.append(f"grad {n}: {err:.3g} (against float64: candle {e_candle:.3g}, ours {e_ours:.3g})")
     for kind in ("output", "loss"):
@@ -779,7 +839,8 @@ def cmd_check(args):
         print(f"  {n:60s} {err:.3g}{mark}")
     if limited:
         print(f"above {tol:g} but at float32's rounding floor (candle's own error against float64 is at the "
-              "tolerance, ours no larger than twice it):")
+              "tolerance and ours no larger than twice it, or candle is within the tolerance of float64 and ours "
+              "farther):")
         print("\n".join(limited))
     worst = {k: max((e for kk, _, e in rows if kk == k), default=0.0) for k in ("output", "loss", "grad")}
     print("worst: " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()))

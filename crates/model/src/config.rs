@@ -56,6 +56,13 @@ pub struct DecoderRecipe {
     /// without it reads false. By default, this is false.
     #[serde(default)]
     pub state_context: bool,
+    /// Before each decoder layer, every query adds an embedding of its joint mode's pair
+    /// features ([`crate::pair::pair_features`]): where its own agent's path and the other
+    /// target's (the previous layer's prediction, detached; for the first layer the
+    /// reference paths) come closest, when each gets there, and how close the two come at
+    /// the same time. A config without it reads false. By default, this is false.
+    #[serde(default)]
+    pub pair_features: bool,
 }
 
 fn unit_scale() -> f32 {
@@ -70,6 +77,7 @@ impl Default for DecoderRecipe {
             map_along_path: 16,
             output_scale: 1.0,
             state_context: false,
+            pair_features: false,
         }
     }
 }
@@ -83,6 +91,7 @@ impl DecoderRecipe {
             map_along_path: 0,
             output_scale: 1.0,
             state_context: false,
+            pair_features: false,
         }
     }
 }

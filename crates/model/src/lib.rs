@@ -16,6 +16,7 @@ mod layers;
 mod linear;
 mod model;
 mod norm;
+pub mod pair;
 mod pointnet;
 pub mod reference;
 pub mod rng;

@@ -15,6 +15,7 @@ use crate::intention::IntentionUnit;
 use crate::layers::{key_bias, position_embedding, Mlp, MultiHeadAttention, PolylineEncoder, TransformerLayer};
 use crate::linear::Linear;
 use crate::norm::LayerNorm;
+use crate::pair::{pair_features, PAIR_FEATURES};
 use crate::reference::reference_paths;
 use nashformer_scene::token::agent_channel as ac;
 
@@ -359,6 +360,19 @@ fn path_bias(input: &ModelInput, path: &Tensor, n_segments: usize) -> Result<Ten
     Ok(Tensor::from_vec(bias, (v, 1, k, n), path.device())?)
 }
 
+/// The pair features of every view and query from their current paths
+/// ([`pair_features`]).
+///
+/// # Shapes
+/// - `path`: `[V, K, F, 2]` (detached, in each view's frame); returns `[V, K, PAIR_FEATURES]`
+fn pair_tensor(input: &ModelInput, path: &Tensor) -> Result<Tensor> {
+    let (v, k, f, _) = path.dims4()?;
+    let points = path.flatten_all()?.to_vec1::<f32>()?;
+    let pose = input.other_pose.flatten_all()?.to_vec1::<f32>()?;
+    let features = pair_features(&points, &pose, k, f);
+    Ok(Tensor::from_vec(features, (v, k, PAIR_FEATURES), path.device())?)
+}
+
 /// The joint predictor.
 #[derive(Debug, Clone)]
 pub struct NashFormer {
@@ -368,6 +382,9 @@ pub struct NashFormer {
     query_embedding: Mlp,
     decoder: Vec<DecoderLayer>,
     dense_head: Option<Mlp>,
+    /// One embedding of the pair features per decoder layer (`DecoderRecipe::pair_features`;
+    /// empty without it).
+    pair_embedding: Vec<Mlp>,
     /// Each view's anchors: `[2, K, 2]` (agent slot, mode, endpoint x y).
     anchors: Tensor,
 }
@@ -406,6 +423,12 @@ impl NashFormer {
                 .dense_future
                 .then(|| Mlp::new(&[d, d, cfg.n_future() * 4], vb.pp("dense_head")))
                 .transpose()?,
+            pair_embedding: match cfg.decoder.pair_features {
+                true => (0..=cfg.decoder_layers)
+                    .map(|i| Mlp::new(&[PAIR_FEATURES, d, d], vb.pp(format!("pair_embedding.{i}"))))
+                    .collect::<Result<_>>()?,
+                false => Vec::new(),
+            },
             anchors: Tensor::from_vec(anchors, (2, cfg.n_queries, 2), &device)?,
             cfg: cfg.clone(),
         })
@@ -474,13 +497,16 @@ impl NashFormer {
             Tensor::new(&[s, s, 1.0, 1.0, 1.0, s, s], tokens.device())
         });
         let output_scale = output_scale.transpose()?;
-        let mut path = match recipe.anchor_relative || recipe.map_along_path > 0 {
+        let mut path = match recipe.anchor_relative || recipe.map_along_path > 0 || recipe.pair_features {
             true => Some(first_reference(input, &anchors, f)?),
             false => None,
         };
         let token_bias = key_bias(&input.token_mask)?;
         let mut layers = Vec::with_capacity(self.decoder.len());
-        for layer in &self.decoder {
+        for (l, layer) in self.decoder.iter().enumerate() {
+            if let (Some(embedding), Some(p)) = (self.pair_embedding.get(l), &path) {
+                queries = (queries + embedding.forward(&pair_tensor(input, p)?)?)?;
+            }
             // With refinement, each layer's attention also sees its anchors' embedding (for
             // the first layer computed again rather than shared with the queries', which
             // would change the order gradients are summed in).

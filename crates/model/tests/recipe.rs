@@ -63,6 +63,7 @@ fn each_layer_is_anchored_at_the_previous_layer_s_endpoints() {
         map_along_path: 0,
         output_scale: 1.0,
         state_context: false,
+        pair_features: false,
     });
     let map = VarMap::new();
     let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();

@@ -318,3 +318,41 @@ fn the_speed_limit_channel_is_read_only_with_map_speed_limit() {
     let old: ModelConfig = serde_json::from_value(json).unwrap();
     assert!(!old.map_speed_limit);
 }
+
+#[test]
+fn the_pair_features_enter_the_queries_only_through_their_embeddings() {
+    let mut on = tiny();
+    on.decoder.pair_features = true;
+    let mut off = on.clone();
+    off.decoder.pair_features = false;
+    let map = VarMap::new();
+    let with = NashFormer::new(&on, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+    // One [8, d, d] embedding per decoder layer: two weights and two biases each.
+    let embedding_vars =
+        |map: &VarMap| map.data().lock().unwrap().keys().filter(|k| k.starts_with("pair_embedding.")).count();
+    assert_eq!(embedding_vars(&map), 4 * (on.decoder_layers + 1));
+    let inp = input(&on, 2);
+    let predict = |model: &NashFormer| -> Vec<f32> {
+        let out = model.forward(&inp).unwrap();
+        out.layers.iter().flat_map(|l| l.trajectories.flatten_all().unwrap().to_vec1::<f32>().unwrap()).collect()
+    };
+    let fed = predict(&with);
+    // Zero each embedding's output layer: the features then add exactly nothing, and the
+    // model predicts what the same weights predict without the option.
+    for (name, var) in map.data().lock().unwrap().iter() {
+        if name.starts_with("pair_embedding.") && name.split('.').nth(2) == Some("1") {
+            var.set(&var.zeros_like().unwrap()).unwrap();
+        }
+    }
+    let silent = predict(&with);
+    assert_ne!(fed, silent, "the pair features change the prediction");
+    let without = NashFormer::new(&off, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+    assert_eq!(predict(&without), silent);
+    let plain = VarMap::new();
+    NashFormer::new(&off, VarBuilder::from_varmap(&plain, DType::F32, &Device::Cpu)).unwrap();
+    assert_eq!(embedding_vars(&plain), 0);
+    let mut json = serde_json::to_value(&on).unwrap();
+    json["decoder"].as_object_mut().unwrap().remove("pair_features");
+    let old: ModelConfig = serde_json::from_value(json).unwrap();
+    assert!(!old.decoder.pair_features);
+}
