@@ -68,7 +68,7 @@ fn one() -> usize {
 }
 
 impl Plan {
-    /// `nashformer demo`: about 10 minutes on 2 CPU cores (9 min 58 s and 10 min 32 s measured, docs/results.md); `--seeds 3` about three times that.
+    /// `nashformer demo`: about 10 minutes on 2 CPU cores (9 min 0 s and 10 min 26 s measured, docs/results.md); `--seeds 3` about three times that.
     pub fn demo() -> Self {
         Self {
             name: "demo".into(),
