@@ -519,13 +519,13 @@ class NashFormer(nn.Module):
         layers, biases = [], []
         pose_np = inp["other_pose"].detach().float().numpy()
         for i, layer in enumerate(self.decoder):
-            if self.pair_embedding is not None and path is not None:
-                p = path if self.path_override is None or self.path_override[i] is None else self.path_override[i]
+            # the path this layer's map collection and pair features come from (candle's with --candle-paths)
+            p = path if self.path_override is None or self.path_override[i] is None else self.path_override[i]
+            if self.pair_embedding is not None and p is not None:
                 pf = pair_features(p.detach().float().numpy(), pose_np)
                 queries = queries + self.pair_embedding[i](torch.from_numpy(pf).to(tokens.dtype))
             pos = self.query_embedding(position_embedding(anchors, d)) if rec["refine_anchors"] else None
-            if rec["map_along_path"] > 0 and path is not None:
-                p = path if self.path_override is None or self.path_override[i] is None else self.path_override[i]
+            if rec["map_along_path"] > 0 and p is not None:
                 pb = path_bias(mask_np, xy_np, a, p.detach().float().numpy(), rec["map_along_path"])
                 biases.append(pb)
                 bias = torch.from_numpy(pb).to(tokens.dtype)

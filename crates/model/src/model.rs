@@ -365,11 +365,11 @@ fn path_bias(input: &ModelInput, path: &Tensor, n_segments: usize) -> Result<Ten
 ///
 /// # Shapes
 /// - `path`: `[V, K, F, 2]` (detached, in each view's frame); returns `[V, K, PAIR_FEATURES]`
-fn pair_tensor(input: &ModelInput, path: &Tensor) -> Result<Tensor> {
+/// - `pose`: [`ModelInput::other_pose`] flat, `[V, 4]`
+fn pair_tensor(pose: &[f32], path: &Tensor) -> Result<Tensor> {
     let (v, k, f, _) = path.dims4()?;
     let points = path.flatten_all()?.to_vec1::<f32>()?;
-    let pose = input.other_pose.flatten_all()?.to_vec1::<f32>()?;
-    let features = pair_features(&points, &pose, k, f);
+    let features = pair_features(&points, pose, k, f);
     Ok(Tensor::from_vec(features, (v, k, PAIR_FEATURES), path.device())?)
 }
 
@@ -503,9 +503,13 @@ impl NashFormer {
         };
         let token_bias = key_bias(&input.token_mask)?;
         let mut layers = Vec::with_capacity(self.decoder.len());
+        let pose = match recipe.pair_features {
+            true => input.other_pose.flatten_all()?.to_vec1::<f32>()?,
+            false => Vec::new(),
+        };
         for (l, layer) in self.decoder.iter().enumerate() {
             if let (Some(embedding), Some(p)) = (self.pair_embedding.get(l), &path) {
-                queries = (queries + embedding.forward(&pair_tensor(input, p)?)?)?;
+                queries = (queries + embedding.forward(&pair_tensor(&pose, p)?)?)?;
             }
             // With refinement, each layer's attention also sees its anchors' embedding (for
             // the first layer computed again rather than shared with the queries', which

@@ -24,24 +24,18 @@ const DISTANCE_CAP: f32 = 5.0;
 /// Path lengths in units of this many metres.
 const LENGTH_UNIT: f32 = 50.0;
 
-/// The points of a path that are compared: the agent's current position (the origin of
-/// its frame) and every [`PAIR_STRIDE`]-th future step, ending at the last.
-fn sampled(path: &[f32], f: usize) -> Vec<[f32; 2]> {
-    let mut points = vec![[0.0f32, 0.0]];
-    let mut t = (f - 1) % PAIR_STRIDE;
-    while t < f {
-        points.push([path[2 * t], path[2 * t + 1]]);
-        t += PAIR_STRIDE;
-    }
-    points
+/// The future steps compared, besides the current position: every [`PAIR_STRIDE`]-th,
+/// ending at the last of `f`.
+fn sampled_steps(f: usize) -> Vec<usize> {
+    ((f - 1) % PAIR_STRIDE..f).step_by(PAIR_STRIDE).collect()
 }
 
-/// Seconds from now to the `i`-th sampled point of a path of `f` steps.
-fn seconds(i: usize, f: usize) -> f32 {
-    match i {
-        0 => 0.0,
-        i => ((f - 1) % PAIR_STRIDE + (i - 1) * PAIR_STRIDE + 1) as f32 * STEP_SECONDS,
-    }
+/// Fills `points` with the compared points of a path (`[F, 2]` flat): the agent's
+/// current position (the origin of its frame) and each of `steps`, moved by `to_frame`.
+fn sample_into(points: &mut Vec<[f32; 2]>, path: &[f32], steps: &[usize], to_frame: impl Fn([f32; 2]) -> [f32; 2]) {
+    points.clear();
+    points.push(to_frame([0.0, 0.0]));
+    points.extend(steps.iter().map(|&t| to_frame([path[2 * t], path[2 * t + 1]])));
 }
 
 /// Length of the sampled path up to (and including) point `i`.
@@ -75,21 +69,25 @@ fn length_to(points: &[[f32; 2]], i: usize) -> f32 {
 pub fn pair_features(paths: &[f32], other_pose: &[f32], k: usize, f: usize) -> Vec<f32> {
     let v = other_pose.len() / 4;
     let horizon = f as f32 * STEP_SECONDS;
+    let steps = sampled_steps(f);
+    // Seconds from now to each compared point, over the horizon.
+    let times: Vec<f32> =
+        std::iter::once(0.0).chain(steps.iter().map(|&t| (t + 1) as f32 * STEP_SECONDS)).map(|s| s / horizon).collect();
+    let (mut own, mut moved) = (Vec::with_capacity(times.len()), Vec::with_capacity(times.len()));
+    let d2 = |a: [f32; 2], b: [f32; 2]| {
+        let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
+        dx * dx + dy * dy
+    };
     let mut out = vec![0f32; v * k * PAIR_FEATURES];
     for view in 0..v {
         let partner = view ^ 1;
         let pose = &other_pose[view * 4..view * 4 + 4];
         let (x, y, sin, cos) = (pose[0], pose[1], pose[2], pose[3]);
         for q in 0..k {
-            let own = sampled(&paths[(view * k + q) * f * 2..][..f * 2], f);
-            let moved: Vec<[f32; 2]> = sampled(&paths[(partner * k + q) * f * 2..][..f * 2], f)
-                .into_iter()
-                .map(|p| [x + cos * p[0] - sin * p[1], y + sin * p[0] + cos * p[1]])
-                .collect();
-            let d2 = |a: [f32; 2], b: [f32; 2]| {
-                let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
-                dx * dx + dy * dy
-            };
+            sample_into(&mut own, &paths[(view * k + q) * f * 2..][..f * 2], &steps, |p| p);
+            sample_into(&mut moved, &paths[(partner * k + q) * f * 2..][..f * 2], &steps, |p| {
+                [x + cos * p[0] - sin * p[1], y + sin * p[0] + cos * p[1]]
+            });
             let (mut best, mut bi, mut bj) = (f32::INFINITY, 0, 0);
             for (i, &p) in own.iter().enumerate() {
                 for (j, &o) in moved.iter().enumerate() {
@@ -106,15 +104,14 @@ pub fn pair_features(paths: &[f32], other_pose: &[f32], k: usize, f: usize) -> V
                     (same, st) = (d, t);
                 }
             }
-            let (t_own, t_other) = (seconds(bi, f) / horizon, seconds(bj, f) / horizon);
             let row = &mut out[(view * k + q) * PAIR_FEATURES..][..PAIR_FEATURES];
             row.copy_from_slice(&[
                 (best.sqrt() / DISTANCE_UNIT).min(DISTANCE_CAP),
-                t_own,
-                t_other,
-                t_other - t_own,
+                times[bi],
+                times[bj],
+                times[bj] - times[bi],
                 (same.sqrt() / DISTANCE_UNIT).min(DISTANCE_CAP),
-                seconds(st, f) / horizon,
+                times[st],
                 length_to(&own, bi) / LENGTH_UNIT,
                 length_to(&moved, bj) / LENGTH_UNIT,
             ]);
@@ -198,15 +195,15 @@ mod tests {
     #[test]
     fn the_sampled_points_end_at_the_last_step() {
         let f = 80;
-        let path = straight(1.0, f);
-        let points = sampled(&path, f);
+        let steps = sampled_steps(f);
+        assert_eq!(steps.len(), f / PAIR_STRIDE);
+        assert_eq!((steps[0], steps[steps.len() - 1]), (1, f - 1));
+        let mut points = Vec::new();
+        sample_into(&mut points, &straight(1.0, f), &steps, |p| p);
         assert_eq!(points.len(), 1 + f / PAIR_STRIDE);
         assert_eq!(points[0], [0.0, 0.0]);
         assert!((points[points.len() - 1][0] - 8.0).abs() < 1e-5);
-        assert!((seconds(points.len() - 1, f) - 8.0).abs() < 1e-5);
-        assert!((seconds(1, f) - 0.2).abs() < 1e-6);
         // An odd horizon starts at the first step.
-        assert_eq!(sampled(&straight(1.0, 5), 5).len(), 4);
-        assert!((seconds(1, 5) - 0.1).abs() < 1e-6);
+        assert_eq!(sampled_steps(5), vec![0, 2, 4]);
     }
 }
