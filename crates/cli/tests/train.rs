@@ -212,11 +212,14 @@ fn bad_configs_are_named() {
     }
 }
 
-/// The gamma comparison's sizes. Measured with these (release build, 2 cores, 46 s for
-/// both runs): held-out KL 2.92 with gamma = 0 (5.3 equilibria per scene) against 1.05
-/// with gamma = 10 (2.4), a ratio of 0.36.
+/// The gamma comparison's sizes. At 200 steps the held-out KL's ratio (gamma 10 against
+/// gamma 0) was 1.05, 1.03 and 0.64 for the training seeds 3, 4, 5 (release build with
+/// gemm's AVX-512 kernels; 0.75 for seed 3 with the composed AdamW, 0.36 once before with
+/// the AVX2 kernels): float32 rounding decided it. At 300 steps 0.69, 0.63, 0.41; at 400
+/// **0.52, 0.60, 0.32** (seed 3: KL 3.85 against 2.01, about 28 equilibria per scene;
+/// 0.38 with the composed AdamW), below the bound of 0.7 on every seed and build tried.
 const COVERAGE_TRAIN_SCENES: u32 = 128;
-const COVERAGE_STEPS: usize = 200;
+const COVERAGE_STEPS: usize = 400;
 /// The step of a run's newest checkpoint.
 fn step_of(run: &Path) -> u64 {
     let text = std::fs::read_to_string(run.join("checkpoint/state.json")).unwrap();

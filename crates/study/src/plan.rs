@@ -68,7 +68,7 @@ fn one() -> usize {
 }
 
 impl Plan {
-    /// `nashformer demo`: about 10 minutes on 2 CPU cores (9 min 0 s and 10 min 26 s measured, docs/results.md); `--seeds 3` about three times that.
+    /// `nashformer demo`: about 9 to 11 minutes on 2 CPU cores (9 min 10 s measured, docs/results.md); `--seeds 3` about three times that.
     pub fn demo() -> Self {
         Self {
             name: "demo".into(),
@@ -79,7 +79,7 @@ impl Plan {
             test_scenes: 300,
             seed: 0,
             utility_steps: 300,
-            predictor_steps: 8000,
+            predictor_steps: 11000,
             game_steps: Some(500),
             batch_size: 8,
             learning_rate: 3e-3,

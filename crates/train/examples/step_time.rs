@@ -7,7 +7,8 @@
 //! the whole batch in one pass (`candle_fwd_whole_ms`), of the training step as `train`
 //! runs it (forward, loss, backward per micro-batch of `optim.micro_batch` scenes in parallel, AdamW;
 //! `candle_step_ms`) and of the same step on the whole batch at once
-//! (`candle_step_whole_ms`), and the peak resident memory (`candle_peak_mb`).
+//! (`candle_step_whole_ms`), of the AdamW update alone within the first
+//! (`candle_adamw_ms`), and the peak resident memory (`candle_peak_mb`).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -129,7 +130,8 @@ fn main() -> anyhow::Result<()> {
     let rows: Vec<usize> = (0..b).collect();
     let (input, targets) = learner.rows(&rows)?;
     let mut optimizer = AdamW::new(&map, cfg.optim.weight_decay)?;
-    let (mut fwd, mut fwd_whole, mut step, mut whole) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut fwd, mut fwd_whole, mut step, mut whole, mut adamw) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for i in 0..repeats + 2 {
         let t = Instant::now();
         let out = model.forward_parallel(&input)?;
@@ -141,8 +143,9 @@ fn main() -> anyhow::Result<()> {
         let fw = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
         let grads = batch_gradients(&learner, 1, &rows)?;
+        let o = Instant::now();
         optimizer.step(&grads.grads, 1e-4, cfg.optim.grad_clip)?;
-        let s = t.elapsed().as_secs_f64() * 1e3;
+        let (s, o) = (t.elapsed().as_secs_f64() * 1e3, o.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
         let out = model.forward(&input)?;
         let loss = total_loss(&out, &targets, &cfg.loss)?;
@@ -153,6 +156,7 @@ fn main() -> anyhow::Result<()> {
             fwd.push(f);
             fwd_whole.push(fw);
             step.push(s);
+            adamw.push(o);
             whole.push(w);
         }
     }
@@ -167,6 +171,7 @@ fn main() -> anyhow::Result<()> {
             "candle_fwd_whole_ms": median(fwd_whole),
             "candle_step_ms": median(step),
             "candle_step_whole_ms": median(whole),
+            "candle_adamw_ms": median(adamw),
             "candle_peak_mb": peak_mb(),
         })
     );

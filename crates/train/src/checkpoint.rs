@@ -36,7 +36,7 @@ fn dir(run: &Path) -> PathBuf {
 pub fn save(run: &Path, map: &VarMap, optimizer: &AdamW, cfg: &impl Serialize, state: RunState) -> anyhow::Result<()> {
     write_dir(&dir(run), |tmp| {
         map.save(tmp.join("weights.safetensors"))?;
-        candle_core::safetensors::save(&optimizer.state(), tmp.join("optimizer.safetensors"))?;
+        candle_core::safetensors::save(&optimizer.state()?, tmp.join("optimizer.safetensors"))?;
         if let Some(average) = optimizer.average() {
             candle_core::safetensors::save(&average, tmp.join(AVERAGE_FILE))?;
         }

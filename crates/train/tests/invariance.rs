@@ -9,6 +9,7 @@ use nashformer_scene::testdata::moved;
 use nashformer_scene::{collate, tokenize, Batch, Padding, Scenario};
 use nashformer_sim::{generate_scene, SimConfig};
 use nashformer_train::evaluation::predictions::world_paths;
+use nashformer_train::init::deterministic_init;
 
 fn config(attention: Attention) -> ModelConfig {
     let mut cfg = ModelConfig::preset("tiny").unwrap();
@@ -46,10 +47,11 @@ fn worst(a: &[f32], b: &[f32]) -> f32 {
 
 #[test]
 fn a_scene_alone_and_batched_with_others_gives_the_same_outputs() {
-    for attention in [Attention::Dense, Attention::Local { k: 8 }] {
+    for (seed, attention) in [(1, Attention::Dense), (2, Attention::Dense), (3, Attention::Local { k: 8 })] {
         let cfg = config(attention);
         let map = VarMap::new();
         let model = NashFormer::new(&cfg, VarBuilder::from_varmap(&map, DType::F32, &Device::Cpu)).unwrap();
+        deterministic_init(&map, seed).unwrap();
         let all = scenes(4);
         let alone = batch(&cfg, &all[1..2]);
         let together = batch(&cfg, &[all[0].clone(), all[1].clone(), all[2].clone(), all[3].clone()]);
@@ -66,10 +68,11 @@ fn a_scene_alone_and_batched_with_others_gives_the_same_outputs() {
         let (t4, l4) = forward(&model, &cfg, &together);
         let d_traj = worst(&values(&t1), &values(&t4.narrow(0, 1, 1).unwrap()));
         let d_logit = worst(&values(&l1), &values(&l4.narrow(0, 1, 1).unwrap()));
-        // The same scene twice in one batch (the same padding) already differs from it
-        // alone by about 1e-4 of max(1, |value|) here: the matrix products sum in another
-        // order for another batch shape, so 1e-5 is below float32's floor for this model
-        // (outputs up to ~70 m). A padding leak moves outputs by 1e-2 and more.
+        // The matrix products sum in another order for another batch shape. On these seeded
+        // weights (the training runs' initialisation) the scene alone and in the batch of
+        // four differ by 6.6e-7 of max(1, |value|) (seed 1); on candle's default random
+        // weights, which were used here before, by up to 1.3e-3 (1 run of 40, outputs up to
+        // ~70 m). A padding leak moves outputs by 1e-2 and more.
         let (t2, _) = forward(&model, &cfg, &batch(&cfg, &[all[1].clone(), all[1].clone()]));
         let floor = worst(&values(&t1), &values(&t2.narrow(0, 1, 1).unwrap()));
         assert!(
