@@ -37,8 +37,11 @@ maximum, as torch's max(dim) does; amax would split it. `check` reproduces these
 (`CANDLE_OPS`); `time` uses F.relu, amax and torch.softmax unless `--candle-ops`. Gradients that are 0 in exact arithmetic (`structurally_zero`) are
 compared against the largest gradient of all, and a gradient whose float32 rounding
 error in candle itself (against this model in float64) reaches the tolerance is
-reported as at float32's floor rather than failed; so is one where candle is within the
-tolerance of the float64 model and this model's own float32 sum is farther from it.
+reported as at float32's floor rather than failed, provided this model's own float32 error
+is of the same order or, where it is ten times smaller, the float64 gradient itself jumps by
+as much when every weight moves by 1e-6 of itself, in one of 8 seeded draws (a discrete choice flipping: a ReLU's input
+crossing 0, a max-pool's winner); so is one where candle is within the tolerance of the
+float64 model and this model's own float32 sum is farther from it.
 """
 
 import argparse
@@ -793,6 +796,26 @@ def cmd_check(args):
     # either implementation; where candle's own error against float64 is already near the
     # tolerance, agreement to the tolerance cannot be expected of a second float32 sum.
     exact = float64_gradients(model, inp, targets, m, lc)
+    # Where candle is far from float64 and our float32 sum is not, candle's error is put
+    # down to float32 only if the float64 gradient itself jumps by as much when every
+    # weight moves at float32's rounding scale (a ReLU input crossing 0, a max-pool's
+    # winner changing): the largest move over JUMP_DRAWS seeded draws (one draw flips a
+    # given choice or not, about half the time in the case that made this rule), computed
+    # once, when first needed.
+    jumped = {}
+
+    def jump(n):
+        if not jumped:
+            for seed in range(JUMP_DRAWS):
+                gen = torch.Generator().manual_seed(seed)
+                moved = copy.deepcopy(model)
+                with torch.no_grad():
+                    for p in moved.parameters():
+                        p.mul_(1 + JUMP_SCALE * torch.randn(p.shape, generator=gen))
+                for name, g in float64_gradients(moved, inp, targets, m, lc).items():
+                    jumped[name] = max(jumped.get(name, 0.0), rel_err(g, exact[name]))
+        return jumped[n]
+
     grad_rows, limited = [], []
     for n, p in named.items():
         if f"grad.{n}" not in batch:
@@ -813,9 +836,12 @@ def cmd_check(args):
         if err > tol:
             e_candle, e_ours = rel_err(theirs, exact[n]), rel_err(ours, exact[n])
             size = theirs.abs().max().item() / overall
-            if e_candle >= tol / 2 and e_ours <= max(2 * e_candle, tol):
+            if e_candle >= tol / 2 and e_ours <= max(2 * e_candle, tol) and (e_ours >= e_candle / 10
+                                                                             or jump(n) >= err / 2):
                 limited.append(f"  {n}: {err:.3g} from candle; against float64 candle {e_candle:.3g}, ours "
-                               f"{e_ours:.3g}; its largest entry is {size:.2g} of the largest gradient")
+                               f"{e_ours:.3g}; its largest entry is {size:.2g} of the largest gradient"
+                               + (f"; float64 with the weights moved by {JUMP_SCALE:g} moves it by {jump(n):.3g}"
+                                  if e_ours < e_candle / 10 else ""))
             elif e_candle <= tol and e_ours > e_candle:
                 # candle agrees with the float64 twin; the difference is mostly this float32 sum's rounding
                 limited.append(f"  {n}: {err:.3g} from candle; against float64 candle {e_candle:.3g} (within the "
@@ -839,8 +865,9 @@ def cmd_check(args):
         print(f"  {n:60s} {err:.3g}{mark}")
     if limited:
         print(f"above {tol:g} but at float32's rounding floor (candle's own error against float64 is at the "
-              "tolerance and ours no larger than twice it, or candle is within the tolerance of float64 and ours "
-              "farther):")
+              "tolerance and ours no larger than twice it, and where ours is ten times smaller the float64 "
+              f"gradient jumps as much when the weights move by {JUMP_SCALE:g}; or candle is within the "
+              "tolerance of float64 and ours farther):")
         print("\n".join(limited))
     worst = {k: max((e for kk, _, e in rows if kk == k), default=0.0) for k in ("output", "loss", "grad")}
     print("worst: " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()))
@@ -850,6 +877,13 @@ def cmd_check(args):
     print(f"PASS: every output, loss term and gradient within {tol:g}"
           + (f" ({len(limited)} gradients at float32's rounding floor, listed above)" if limited else ""))
     return 0
+
+
+# The relative move of every weight (`1 + JUMP_SCALE n`, n standard normal) that tests
+# whether a gradient is discontinuous at float32's rounding scale (`check`).
+JUMP_SCALE = 1e-6
+# How many such moves are tried (the largest jump counts).
+JUMP_DRAWS = 8
 
 
 def float64_gradients(model, inp, targets, m, lc):
