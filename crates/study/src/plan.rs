@@ -94,7 +94,7 @@ impl Plan {
         }
     }
 
-    /// `nashformer demo --quick`: about a minute on 2 CPU cores (53 s measured), for smoke tests.
+    /// `nashformer demo --quick`: under a minute on 2 CPU cores (23 s measured), for smoke tests.
     pub fn quick() -> Self {
         Self {
             name: "demo --quick".into(),

@@ -85,7 +85,7 @@ pub struct DemoArgs {
     /// The study directory (data, models, report.md, pictures/); a rerun reuses what is complete.
     #[arg(long, default_value = "nashformer-demo")]
     out: PathBuf,
-    /// A smaller run of about a minute on 2 CPU cores (53 s measured), for smoke tests.
+    /// A smaller run of under a minute on 2 CPU cores (23 s measured), for smoke tests.
     #[arg(long)]
     quick: bool,
     #[command(flatten)]
