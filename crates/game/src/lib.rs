@@ -36,4 +36,5 @@ pub use labels::{nearest_modes, predicted_histogram, target_histogram, Advantage
 pub use mean_shift::{distance, KernelWeights, MeanShift, MeanShiftParams, MeanShiftResult, Mode};
 pub use pruning::keep_heavy_modes;
 pub use reference::{reference_converged, reference_fit};
+pub use utility::plain::with_values;
 pub use utility::{UtilityConfig, UtilityModel};

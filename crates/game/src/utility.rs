@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::features::STATE_DIM;
 
 mod grid;
-mod plain;
+pub(crate) mod plain;
 
 use plain::Activation;
 

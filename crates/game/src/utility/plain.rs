@@ -13,8 +13,8 @@ use candle_core::{CpuStorage, Storage, Tensor};
 use crate::exp::exp_nonpositive;
 
 /// Runs `f` on the values of `t` (row-major): in place for a contiguous `f32` tensor on
-/// the CPU, on a copy otherwise.
-pub(crate) fn with_values<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> candle_core::Result<R> {
+/// the CPU, on a copy otherwise (converted to `f32`).
+pub fn with_values<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> candle_core::Result<R> {
     {
         let (storage, layout) = t.storage_and_layout();
         if let (Storage::Cpu(CpuStorage::F32(v)), Some((start, end))) = (&*storage, layout.contiguous_offsets()) {

@@ -3,8 +3,8 @@
 //!
 //! Composed from candle's operations, one variable's AdamW update is twelve graph-free
 //! ops, each a fresh buffer and a pass over memory; over the 223 variables of `tiny`
-//! that is some 2,700 ops for a step whose arithmetic is a few million flops (4 ms of a
-//! 50 ms training step on 2 cores, docs/model.md). Here each variable is one loop over
+//! that is some 2,700 ops for a step whose arithmetic is a few million flops (3.9 ms of a
+//! 42 ms training step on 2 cores, docs/model.md). Here each variable is one loop over
 //! its weights, gradient and moments (the moments held as plain vectors), the variables
 //! spread over rayon's threads. Every factor is the composed path's: candle multiplies a
 //! tensor by a number as `x * (number as f32)` and divides it as `x * ((1 / number) as
@@ -14,6 +14,7 @@
 use std::cell::RefCell;
 
 use candle_core::{CpuStorage, DType, InplaceOp2, Layout, Tensor};
+use nashformer_game::with_values;
 
 /// An error of the fused optimizer.
 fn error(what: impl std::fmt::Display) -> candle_core::Error {
@@ -23,21 +24,6 @@ fn error(what: impl std::fmt::Display) -> candle_core::Error {
 /// Whether `t` is an `f32` tensor on the CPU, where these loops run.
 pub(super) fn runs_here(t: &Tensor) -> bool {
     t.device().is_cpu() && t.dtype() == DType::F32
-}
-
-/// The values of `t` (an `f32` CPU tensor) passed to `f`, read in place where `t` is
-/// contiguous and copied once where it is not.
-pub(super) fn with_values<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> candle_core::Result<R> {
-    {
-        let (storage, layout) = t.storage_and_layout();
-        if let (candle_core::Storage::Cpu(CpuStorage::F32(v)), Some((start, end))) =
-            (&*storage, layout.contiguous_offsets())
-        {
-            return Ok(f(&v[start..end]));
-        }
-    }
-    let copy = t.flatten_all()?.to_vec1::<f32>()?;
-    Ok(f(&copy))
 }
 
 /// The sum of the squares of `g`'s values, accumulated in f64.
